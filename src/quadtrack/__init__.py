@@ -1,0 +1,33 @@
+"""quadtrack: robust quadrotor trajectory-tracking control.
+
+Reproduces and extends Xuan-Mung & Hong (2019), "Robust Backstepping Trajectory Tracking Control
+of a Quadrotor with Input Saturation via Extended State Observer" (RAS-BSC).
+
+Conventions, stated once: SI units; world frame z-up (the paper's ``G = [0, 0, m g]``); attitude
+as ZYX Euler angles ``(phi, theta, psi)`` in radians (degrees only in reports); inputs
+``u1..u4`` in newtons as eq. (1) defines them.
+"""
+
+from quadtrack.control import BacksteppingGains, ESOParams, PaperOptions, preset
+from quadtrack.errors import InputError, QuadtrackError
+from quadtrack.scenario import Scenario, paper_scenario
+from quadtrack.sim import SimResult, simulate
+from quadtrack.vehicle import PAPER_VEHICLE, VehicleParams
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PAPER_VEHICLE",
+    "BacksteppingGains",
+    "ESOParams",
+    "InputError",
+    "PaperOptions",
+    "QuadtrackError",
+    "Scenario",
+    "SimResult",
+    "VehicleParams",
+    "__version__",
+    "paper_scenario",
+    "preset",
+    "simulate",
+]

@@ -1,0 +1,126 @@
+"""Tracking metrics with explicit, parameterised definitions.
+
+All functions take plain arrays (time ``t`` [s] and a signal sampled at ``t``), so they apply to any
+source of data, not only to :class:`~quadtrack.sim.result.SimResult`.
+
+Definitions
+-----------
+convergence time (Table 3)
+    The first time ``t*`` in the window ``[t0, t1]`` after which ``|e(t)| <= band`` for every
+    sample up to ``t1``. ``t0`` if the error never leaves the band; ``nan`` if it is outside the
+    band at ``t1`` (never converged). Measured from ``t0``.
+peak-to-peak (Table 4)
+    ``max e - min e`` over the window.
+RMSE, maximum error
+    ``sqrt(mean e^2)`` and ``max |e|`` over the window (samples weighted equally; the engine
+    samples uniformly).
+saturated fraction
+    Fraction of the control instants in the window at which the applied input differs from the
+    commanded one, per channel.
+control effort
+    ``integral of u(t)^2 dt`` over the window per channel, with ``u`` held over each sample
+    interval (zero-order hold, exact for the engine's piecewise-constant inputs).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "control_effort",
+    "convergence_time",
+    "max_abs_error",
+    "peak_to_peak",
+    "rmse",
+    "saturated_fraction",
+    "window_mask",
+]
+
+
+def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray:
+    """Boolean mask of the samples with ``window[0] <= t <= window[1]`` (all if ``None``)."""
+    t = np.asarray(t, dtype=float)
+    if window is None:
+        return np.ones(t.shape, dtype=bool)
+    t0, t1 = window
+    return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+
+
+def convergence_time(t, e, band: float, window: tuple[float, float] | None = None) -> float:
+    """First time after which ``|e| <= band`` until the end of ``window``, measured from its start.
+
+    Parameters
+    ----------
+    t, e : array_like
+        Time [s] and error samples.
+    band : float
+        Half-width of the band (same unit as ``e``).
+    window : (t0, t1), optional
+        Interval considered; the whole record if omitted.
+
+    Returns
+    -------
+    float
+        Seconds from ``t0``; ``0`` if ``e`` never leaves the band, ``nan`` if it is outside the
+        band at the last sample of the window.
+    """
+    if not band > 0:
+        raise ValueError(f"band must be > 0, got {band!r}")
+    m = window_mask(t, window)
+    tw = np.asarray(t, dtype=float)[m]
+    ew = np.abs(np.asarray(e, dtype=float)[m])
+    if tw.size == 0:
+        return math.nan
+    outside = np.flatnonzero(~(ew <= band))  # nan counts as outside
+    if outside.size == 0:
+        return 0.0
+    last = outside[-1]
+    if last == tw.size - 1:
+        return math.nan
+    return float(tw[last + 1] - tw[0])
+
+
+def peak_to_peak(t, e, window: tuple[float, float] | None = None) -> float:
+    """``max e - min e`` over ``window``."""
+    ew = np.asarray(e, dtype=float)[window_mask(t, window)]
+    return float(np.max(ew) - np.min(ew)) if ew.size else math.nan
+
+
+def rmse(t, e, window: tuple[float, float] | None = None) -> float:
+    """Root-mean-square of ``e`` over ``window``."""
+    ew = np.asarray(e, dtype=float)[window_mask(t, window)]
+    return float(np.sqrt(np.mean(ew * ew))) if ew.size else math.nan
+
+
+def max_abs_error(t, e, window: tuple[float, float] | None = None) -> float:
+    """``max |e|`` over ``window``."""
+    ew = np.asarray(e, dtype=float)[window_mask(t, window)]
+    return float(np.max(np.abs(ew))) if ew.size else math.nan
+
+
+def saturated_fraction(t, commanded, applied, window: tuple[float, float] | None = None
+                       ) -> np.ndarray:
+    """Per channel, the fraction of instants in ``window`` where ``applied != commanded``.
+
+    ``commanded`` and ``applied`` have shape ``(n, channels)``.
+    """
+    m = window_mask(t, window)
+    c = np.asarray(commanded, dtype=float)[m]
+    a = np.asarray(applied, dtype=float)[m]
+    if c.shape[0] == 0:
+        return np.full(c.shape[1:], math.nan)
+    return np.mean(c != a, axis=0)
+
+
+def control_effort(t, u, window: tuple[float, float] | None = None) -> np.ndarray:
+    """Per channel, ``integral u^2 dt`` over ``window`` with ``u`` held between samples."""
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    m = window_mask(t, window)
+    tw, uw = t[m], u[m]
+    if tw.size < 2:
+        return np.zeros(u.shape[1:])
+    dt = np.diff(tw)
+    return np.sum(uw[:-1] ** 2 * dt[:, None], axis=0)

@@ -1,0 +1,63 @@
+"""Metrics of a run, in the shape of the paper's Tables 3 and 4."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from quadtrack.analysis.metrics import (
+    control_effort, convergence_time, max_abs_error, peak_to_peak, rmse, saturated_fraction,
+)
+from quadtrack.scenario.paper import MetricSettings
+from quadtrack.sim.result import SimResult
+
+__all__ = ["AXES", "run_metrics"]
+
+AXES = ("x", "y", "z", "heading")
+
+
+def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> dict[str, Any]:
+    """All metrics of one run.
+
+    Returns a dict with ``convergence_time_s`` (stage 1, per axis), ``peak_to_peak`` (stage 2,
+    ``x_m, y_m, z_m, heading_deg``), ``rmse`` and ``max_error`` (stage 2 and whole run),
+    ``saturated_fraction`` (whole run, per input), ``control_effort`` (whole run, N^2 s) and the
+    run status. Metrics of a window the run did not reach are ``nan``.
+    """
+    ms = settings or result.scenario.metrics
+    t = result.t
+    e = result.position_error()
+    eh_deg = np.degrees(result.heading_error())
+    errors = {"x": e[:, 0], "y": e[:, 1], "z": e[:, 2], "heading": eh_deg}
+    bands = {"x": ms.position_band, "y": ms.position_band, "z": ms.position_band,
+             "heading": ms.heading_band_deg}
+    s1, s2 = ms.stage1, ms.stage2
+    reached1 = result.t_end >= s1[1] - 1e-9
+    reached2 = result.t_end >= s2[1] - 1e-9
+
+    def unit(axis: str) -> str:
+        return f"{axis}_deg" if axis == "heading" else f"{axis}_m"
+
+    conv = {a: (convergence_time(t, errors[a], bands[a], s1) if reached1 else math.nan)
+            for a in AXES}
+    p2p = {unit(a): (peak_to_peak(t, errors[a], s2) if reached2 else math.nan) for a in AXES}
+    rms2 = {unit(a): (rmse(t, errors[a], s2) if reached2 else math.nan) for a in AXES}
+    rms_all = {unit(a): rmse(t, errors[a]) for a in AXES}
+    max2 = {unit(a): (max_abs_error(t, errors[a], s2) if reached2 else math.nan) for a in AXES}
+    max_all = {unit(a): max_abs_error(t, errors[a]) for a in AXES}
+    sat = saturated_fraction(t, result.inputs("commanded"), result.inputs("applied"))
+    effort = control_effort(t, result.inputs("applied"))
+    return {
+        "status": result.status,
+        "t_end_s": result.t_end,
+        "convergence_time_s": conv,
+        "peak_to_peak": p2p,
+        "rmse_stage2": rms2,
+        "rmse": rms_all,
+        "max_error_stage2": max2,
+        "max_error": max_all,
+        "saturated_fraction": {f"u{i + 1}": float(sat[i]) for i in range(4)},
+        "control_effort_N2s": {f"u{i + 1}": float(effort[i]) for i in range(4)},
+    }

@@ -1,0 +1,323 @@
+"""The backstepping laws: RAS-BSC (eqs. (23)-(46)) and the baselines RA-BSC and BSC.
+
+One control period is split in two pure steps so that the applied input can be fed back:
+
+``controller_compute`` (before actuation)
+    (23)-(25)  e1 = X1 - P_d,   X2_bar = -k1 e1 + P_d'
+    (26)       tau2 X2f' + X2f = X2_bar             (dynamic-surface filter; X2_bar' ~ X2f')
+    (33)       F = -f2(X2_hat) - k2 (X2_hat - X2_bar - zeta1) - X3_hat + X2f' + zeta1'
+    (35)       u1, phi_d, theta_d from F and psi_d
+    (36)-(38)  e4 = X4 - X4_bar,   X5_bar = -k4 (X4_hat - X4_bar) + X4_bar'
+    (40)       tau5 X5f' + X5f = X5_bar
+    (46)       U2 = B5^-1 [-f5(X5_hat) - k5 (X5_hat - X5_bar - zeta2) - X6_hat + X5f' + zeta2']
+
+``controller_commit`` (after actuation, with the applied input)
+    (33)       zeta1' = -k3 zeta1 + dF,    dF  = sat(F)  - F
+    (46)       zeta2' = -k6 zeta2 + dU2,   dU2 = sat(U2) - U2
+    and the filter states advance by one period (forward Euler).
+
+RA-BSC is the same law with ``zeta1 = zeta2 = 0`` (no saturation compensation). BSC has no ESO: it
+uses the measured velocity and angular rate (as a full-state design assumes) and no disturbance
+estimates (``X3_hat = X6_hat = 0``). Both baselines are re-implementations from this paper's
+description, not the code of the cited authors.
+
+Each ambiguity of the printed law is an option of :class:`~quadtrack.control.options.PaperOptions`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from quadtrack._math import wrap_angle
+from quadtrack.control.gains import (
+    G_K1, G_K2, G_K3, G_K4, G_K5, G_K6, G_TAU2, G_TAU4, G_TAU5,
+)
+from quadtrack.control.options import (
+    ATT_RATE_DIFFERENCE, ATT_RATE_FILTER, O_ATAN2, O_ATT_RATE, O_B1_PRINTED, O_DF_THRUST,
+    O_DU2_RATE, O_FILTER_INIT_MEASURED, O_LOOP_DELAY,
+)
+from quadtrack.observer.eso import H_X2, H_X3, H_X4, H_X5, H_X6
+from quadtrack.plant.thrust import thrust_direction_into
+from quadtrack.reference.trajectory import REF_P, REF_PSI, REF_V
+from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
+
+KIND_BSC = 0
+KIND_RA_BSC = 1
+KIND_RAS_BSC = 2
+#: Controller names as the paper spells them, indexed by kind.
+CONTROLLER_NAMES = ("BSC", "RA-BSC", "RAS-BSC")
+
+# Controller state (persistent between periods).
+CS_X2F = 0  # filter (26) state (3)
+CS_X4F = 3  # desired-attitude derivative filter state (3)
+CS_X5F = 6  # filter (40) state (3)
+CS_ZETA1 = 9  # auxiliary system of (33) (3)
+CS_ZETA2 = 12  # auxiliary system of (46) (3)
+CS_DF = 15  # last dF = sat(F) - F (3)
+CS_DU2 = 18  # last dU2 = sat(U2) - U2 (3)
+CS_X4BAR_PREV = 21  # last desired attitude (3)
+CS_STARTED = 24
+CS_SIZE = 25
+
+# Per-period outputs of controller_compute, read by controller_commit and the recorder.
+AUX_X2BAR = 0  # virtual velocity (25) (3)
+AUX_X2FDOT = 3  # X2f' (26) (3)
+AUX_F = 6  # virtual control F (33) (3)
+AUX_X4BAR = 9  # desired attitude [phi_d, theta_d, psi_d] (3)
+AUX_X4BARDOT = 12  # its derivative estimate (3)
+AUX_X5BAR = 15  # virtual angular rate (38) (3)
+AUX_X5FDOT = 18  # X5f' (40) (3)
+AUX_U = 21  # commanded [u1, u2, u3, u4] (4)
+AUX_THRUST_DIR = 25  # commanded thrust direction (F + g e3)/|F + g e3| (3)
+AUX_B1_MEASURED = 28  # B1 of the measured attitude, scratch for option delta_f = realized (3)
+AUX_SIZE = 31
+
+_TINY = 1e-12
+
+
+@njit(cache=True, inline="always")
+def _solve_thrust_loop(c0, c1, c2, a):
+    """Root ``|w|`` of ``w (2 - s(|w|)/|w|) = c`` with ``s(r) = min(r, a)`` (option ``thrust``).
+
+    ``w = F + g e3`` is parallel to ``c``; returns the scale ``|w| / |c|``.
+    """
+    nc = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    if nc <= a or nc < _TINY:
+        return 1.0
+    return 0.5 * (nc + a) / nc
+
+
+@njit(cache=True, inline="always")
+def _solve_realized_loop(c0, c1, c2, b0, b1, b2, a):
+    """Root ``r = |w|`` of ``2 w = c + b min(r, a)`` (option ``realized``); unique for
+    ``|b| < 2``."""
+    bb = b0 * b0 + b1 * b1 + b2 * b2
+    cb = c0 * b0 + c1 * b1 + c2 * b2
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    q = 4.0 - bb
+    r = (cb + math.sqrt(max(cb * cb + q * cc, 0.0))) / q
+    if r <= a:
+        return r
+    return a
+
+
+@njit(cache=True)
+def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux):
+    """First half of a control period: the commanded input, written to ``aux[AUX_U:AUX_U+4]``.
+
+    Parameters
+    ----------
+    kind : int
+        ``KIND_BSC``, ``KIND_RA_BSC`` or ``KIND_RAS_BSC``.
+    y : float64[6]
+        Measured ``[X1, X4]`` (position, attitude).
+    rates : float64[6]
+        Measured ``[X2, X5]`` (velocity, Euler-angle rates); read by BSC only.
+    xh : float64[18]
+        ESO estimate at this instant; ignored by BSC.
+    ref : float64[REF_SIZE]
+        Reference at this instant.
+    cs : float64[CS_SIZE]
+        Controller state (read only here).
+    gp, cvp, umax, opts
+        Packed gains, the controller's vehicle model, its model of the input limits, options.
+    dt : float
+        Control period [s].
+    aux : float64[AUX_SIZE]
+        Output.
+    """
+    m = cvp[V_MASS]
+    g = cvp[V_G]
+    started = cs[CS_STARTED] > 0.5
+    init_measured = opts[O_FILTER_INIT_MEASURED] != 0
+    ras = kind == KIND_RAS_BSC
+    bsc = kind == KIND_BSC
+
+    # (23)-(26): virtual velocity and its filtered derivative.
+    for i in range(3):
+        x2bar = -gp[G_K1 + i] * (y[i] - ref[REF_P + i]) + ref[REF_V + i]
+        aux[AUX_X2BAR + i] = x2bar
+        x2f = cs[CS_X2F + i]
+        if not started:
+            x2f = x2bar if init_measured else 0.0
+        aux[AUX_X2FDOT + i] = (x2bar - x2f) / gp[G_TAU2]
+
+    # (33) without zeta1': R = -f2(v) - k2 (v - X2_bar - zeta1) - X3_hat + X2f' - k3 zeta1.
+    R0 = 0.0
+    R1 = 0.0
+    R2 = 0.0
+    for i in range(3):
+        v = rates[i] if bsc else xh[H_X2 + i]
+        dist = 0.0 if bsc else xh[H_X3 + i]
+        z1 = cs[CS_ZETA1 + i] if ras else 0.0
+        r = (cvp[V_LAMBDA1 + i] * v / m - gp[G_K2 + i] * (v - aux[AUX_X2BAR + i] - z1) - dist
+             + aux[AUX_X2FDOT + i] - (gp[G_K3 + i] * z1 if ras else 0.0))
+        if i == 0:
+            R0 = r
+        elif i == 1:
+            R1 = r
+        else:
+            R2 = r
+
+    # F = R + dF (RAS-BSC), with the algebraic loop of (33) solved or delayed.
+    w0 = R0
+    w1 = R1
+    w2 = R2 + g  # w = F + g e3
+    if ras:
+        if opts[O_LOOP_DELAY] != 0:
+            w0 += cs[CS_DF]
+            w1 += cs[CS_DF + 1]
+            w2 += cs[CS_DF + 2]
+        elif opts[O_DF_THRUST] != 0:
+            s = _solve_thrust_loop(w0, w1, w2, umax[0] / m)
+            w0 *= s
+            w1 *= s
+            w2 *= s
+        else:
+            thrust_direction_into(y[3], y[4], y[5], opts[O_B1_PRINTED] != 0, aux, AUX_B1_MEASURED)
+            b0 = aux[AUX_B1_MEASURED]
+            b1 = aux[AUX_B1_MEASURED + 1]
+            b2 = aux[AUX_B1_MEASURED + 2]
+            r = _solve_realized_loop(w0, w1, w2, b0, b1, b2, umax[0] / m)
+            w0 = 0.5 * (w0 + b0 * r)
+            w1 = 0.5 * (w1 + b1 * r)
+            w2 = 0.5 * (w2 + b2 * r)
+    aux[AUX_F] = w0
+    aux[AUX_F + 1] = w1
+    aux[AUX_F + 2] = w2 - g
+
+    # (35): thrust and desired roll / pitch.
+    nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    u1 = m * nw
+    psi_d = ref[REF_PSI]
+    sp = math.sin(psi_d)
+    cp = math.cos(psi_d)
+    if nw > _TINY:
+        arg = (w0 * sp - w1 * cp) / nw
+        phi_d = math.asin(min(1.0, max(-1.0, arg)))
+        aux[AUX_THRUST_DIR] = w0 / nw
+        aux[AUX_THRUST_DIR + 1] = w1 / nw
+        aux[AUX_THRUST_DIR + 2] = w2 / nw
+    else:
+        phi_d = 0.0
+        aux[AUX_THRUST_DIR] = 0.0
+        aux[AUX_THRUST_DIR + 1] = 0.0
+        aux[AUX_THRUST_DIR + 2] = 1.0
+    num = w0 * cp + w1 * sp
+    if opts[O_ATAN2] != 0:
+        theta_d = math.atan2(num, w2)
+    elif abs(w2) > _TINY:
+        theta_d = math.atan(num / w2)
+    else:
+        theta_d = math.copysign(0.5 * math.pi, num)
+    aux[AUX_X4BAR] = phi_d
+    aux[AUX_X4BAR + 1] = theta_d
+    aux[AUX_X4BAR + 2] = psi_d
+
+    # Derivative of the desired attitude for (38).
+    mode = opts[O_ATT_RATE]
+    for i in range(3):
+        xb = aux[AUX_X4BAR + i]
+        if mode == ATT_RATE_FILTER:
+            xf = cs[CS_X4F + i]
+            if not started:
+                xf = xb if init_measured else 0.0
+            diff = xb - xf
+            aux[AUX_X4BARDOT + i] = (wrap_angle(diff) if i == 2 else diff) / gp[G_TAU4]
+        elif mode == ATT_RATE_DIFFERENCE:
+            prev = cs[CS_X4BAR_PREV + i]
+            if not started:
+                prev = xb if init_measured else 0.0
+            diff = xb - prev
+            aux[AUX_X4BARDOT + i] = (wrap_angle(diff) if i == 2 else diff) / dt
+        else:
+            aux[AUX_X4BARDOT + i] = 0.0
+
+    # (36)-(40): virtual angular rate and its filtered derivative.
+    for i in range(3):
+        att = y[3 + i] if bsc else xh[H_X4 + i]
+        e4 = att - aux[AUX_X4BAR + i]
+        if i == 2:
+            e4 = wrap_angle(e4)
+        x5bar = -gp[G_K4 + i] * e4 + aux[AUX_X4BARDOT + i]
+        aux[AUX_X5BAR + i] = x5bar
+        x5f = cs[CS_X5F + i]
+        if not started:
+            x5f = x5bar if init_measured else 0.0
+        aux[AUX_X5FDOT + i] = (x5bar - x5f) / gp[G_TAU5]
+
+    # (46): U2, with the algebraic loop through zeta2' solved or delayed.
+    du2_rate = opts[O_DU2_RATE] != 0
+    aux[AUX_U] = u1
+    for i in range(3):
+        J = cvp[V_J + i]
+        b5 = (cvp[V_CD] if i == 2 else cvp[V_ARM]) / J
+        w = rates[3 + i] if bsc else xh[H_X5 + i]
+        dist = 0.0 if bsc else xh[H_X6 + i]
+        z2 = cs[CS_ZETA2 + i] if ras else 0.0
+        q = (cvp[V_LAMBDA2 + i] * w / J - gp[G_K5 + i] * (w - aux[AUX_X5BAR + i] - z2) - dist
+             + aux[AUX_X5FDOT + i] - (gp[G_K6 + i] * z2 if ras else 0.0))
+        if ras:
+            kappa = b5 if du2_rate else 1.0
+            if opts[O_LOOP_DELAY] != 0:
+                u = (q + kappa * cs[CS_DU2 + i]) / b5
+            elif abs(q) <= b5 * umax[1 + i]:
+                u = q / b5
+            else:
+                u = (q + kappa * math.copysign(umax[1 + i], q)) / (b5 + kappa)
+        else:
+            u = q / b5
+        aux[AUX_U + 1 + i] = u
+
+
+@njit(cache=True)
+def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
+    """Second half of a control period: update ``cs`` in place with the *applied* input.
+
+    Computes ``dF`` and ``dU2`` from ``u_app`` (kept in ``cs`` for all controllers, used by
+    RAS-BSC only), advances ``zeta1``, ``zeta2`` and the filter states by ``dt``.
+    """
+    m = cvp[V_MASS]
+    g = cvp[V_G]
+    ras = kind == KIND_RAS_BSC
+    if opts[O_DF_THRUST] != 0:
+        scale = (u_app[0] - aux[AUX_U]) / m
+        for i in range(3):
+            cs[CS_DF + i] = scale * aux[AUX_THRUST_DIR + i]
+    else:
+        # sat(F) = (B1(X4) sat(u1) - G) / m with the measured attitude.
+        thrust_direction_into(y[3], y[4], y[5], opts[O_B1_PRINTED] != 0, aux, AUX_B1_MEASURED)
+        for i in range(3):
+            cs[CS_DF + i] = aux[AUX_B1_MEASURED + i] * u_app[0] / m - aux[AUX_F + i]
+        cs[CS_DF + 2] -= g
+    for i in range(3):
+        cs[CS_DU2 + i] = u_app[1 + i] - aux[AUX_U + 1 + i]
+
+    if ras:
+        du2_rate = opts[O_DU2_RATE] != 0
+        for i in range(3):
+            cs[CS_ZETA1 + i] += dt * (-gp[G_K3 + i] * cs[CS_ZETA1 + i] + cs[CS_DF + i])
+            kappa = 1.0
+            if du2_rate:
+                kappa = (cvp[V_CD] if i == 2 else cvp[V_ARM]) / cvp[V_J + i]
+            cs[CS_ZETA2 + i] += dt * (-gp[G_K6 + i] * cs[CS_ZETA2 + i] + kappa * cs[CS_DU2 + i])
+
+    started = cs[CS_STARTED] > 0.5
+    init_measured = opts[O_FILTER_INIT_MEASURED] != 0
+    for i in range(3):
+        if not started:
+            # The filters' first value, as controller_compute assumed it.
+            xb2 = aux[AUX_X2BAR + i] if init_measured else 0.0
+            xb4 = aux[AUX_X4BAR + i] if init_measured else 0.0
+            xb5 = aux[AUX_X5BAR + i] if init_measured else 0.0
+            cs[CS_X2F + i] = xb2
+            cs[CS_X4F + i] = xb4
+            cs[CS_X5F + i] = xb5
+        cs[CS_X2F + i] += dt * aux[AUX_X2FDOT + i]
+        cs[CS_X5F + i] += dt * aux[AUX_X5FDOT + i]
+        if opts[O_ATT_RATE] == ATT_RATE_FILTER:
+            cs[CS_X4F + i] += dt * aux[AUX_X4BARDOT + i]
+        cs[CS_X4BAR_PREV + i] = aux[AUX_X4BAR + i]
+    cs[CS_STARTED] = 1.0

@@ -1,0 +1,60 @@
+"""Exceptions raised by quadtrack.
+
+Every error a user can cause with bad input is an :class:`InputError`: it names the field (a dotted
+path such as ``vehicle.mass``), the offending value and the reason, in one line. The CLI prints that
+line and exits with status 2.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["InputError", "QuadtrackError"]
+
+
+class QuadtrackError(Exception):
+    """Base class of every exception quadtrack raises on purpose."""
+
+
+class InputError(QuadtrackError, ValueError):
+    """A user-supplied value is invalid.
+
+    Parameters
+    ----------
+    field : str
+        Dotted path of the offending field, e.g. ``"eso.omega1"``.
+    value : Any
+        The value that was given.
+    reason : str
+        What is wrong with it, e.g. ``"must be > 0"``.
+    source : str, optional
+        Where the value came from (a file name, ``--set``), prefixed to the message.
+    """
+
+    def __init__(self, field: str, value: Any, reason: str, source: str | None = None):
+        self.field = field
+        self.value = value
+        self.reason = reason
+        self.source = source
+        super().__init__(self._message())
+
+    def _message(self) -> str:
+        text = f"{self.field} = {_show(self.value)}: {self.reason}" if self.field else self.reason
+        return f"{self.source}: {text}" if self.source else text
+
+    def within(self, prefix: str) -> InputError:
+        """Return the same error with ``prefix.`` put in front of the field path."""
+        field = f"{prefix}.{self.field}" if self.field else prefix
+        return InputError(field, self.value, self.reason, self.source)
+
+    def from_source(self, source: str) -> InputError:
+        """Return the same error attributed to ``source`` (a file name, say)."""
+        return InputError(self.field, self.value, self.reason, source)
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, float | int | bool | str):
+        return repr(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    return repr(value)

@@ -1,0 +1,121 @@
+"""Reference trajectories with analytic derivatives.
+
+The paper's Table 2 reference is
+
+    P_d(t) = [20 sin(0.1 t), 10 sin(0.05 t), 0.1 t]  m,     psi_d = 0.
+
+:class:`SinusoidalTrajectory` is the family ``P_d,i(t) = A_i sin(w_i t + p_i) + v_i t + c_i`` with
+heading ``psi_d(t) = psi_0 + r t``; it also gives circles, helices and Lissajous figure-eights.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from quadtrack import _validate as v
+
+__all__ = ["PAPER_TRAJECTORY", "SinusoidalTrajectory"]
+
+R_AMP = 0
+R_FREQ = 3
+R_PHASE = 6
+R_RATE = 9
+R_OFFSET = 12
+R_PSI0 = 15
+R_PSIRATE = 16
+R_SIZE = 17
+
+# Layout of the reference vector handed to the controller each period.
+REF_P = 0  # P_d (3)
+REF_V = 3  # dP_d/dt (3)
+REF_A = 6  # d2P_d/dt2 (3)
+REF_PSI = 9
+REF_PSIDOT = 10
+REF_SIZE = 11
+
+
+@dataclass(frozen=True, kw_only=True)
+class SinusoidalTrajectory:
+    """``P_d,i(t) = amplitude_i sin(frequency_i t + phase_i) + rate_i t + offset_i``.
+
+    Parameters
+    ----------
+    amplitude : tuple of 3 floats
+        [m].
+    frequency : tuple of 3 floats
+        [rad/s].
+    phase : tuple of 3 floats
+        [rad].
+    rate : tuple of 3 floats
+        Constant-velocity part [m/s].
+    offset : tuple of 3 floats
+        [m].
+    heading : float
+        ``psi_d`` at ``t = 0`` [rad].
+    heading_rate : float
+        ``d psi_d / dt`` [rad/s].
+    """
+
+    amplitude: tuple[float, float, float] = (20.0, 10.0, 0.0)
+    frequency: tuple[float, float, float] = (0.1, 0.05, 0.0)
+    phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rate: tuple[float, float, float] = (0.0, 0.0, 0.1)
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    heading: float = 0.0
+    heading_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "frequency", "phase", "rate", "offset"):
+            object.__setattr__(self, name, v.vector(name, getattr(self, name), 3))
+        object.__setattr__(self, "heading", v.real("heading", self.heading))
+        object.__setattr__(self, "heading_rate", v.real("heading_rate", self.heading_rate))
+
+    def pack(self) -> np.ndarray:
+        """Flat float64 array read by the compiled kernels (layout ``R_*``)."""
+        a = np.empty(R_SIZE)
+        a[R_AMP:R_AMP + 3] = self.amplitude
+        a[R_FREQ:R_FREQ + 3] = self.frequency
+        a[R_PHASE:R_PHASE + 3] = self.phase
+        a[R_RATE:R_RATE + 3] = self.rate
+        a[R_OFFSET:R_OFFSET + 3] = self.offset
+        a[R_PSI0] = self.heading
+        a[R_PSIRATE] = self.heading_rate
+        return a
+
+    def __call__(self, t) -> dict[str, np.ndarray]:
+        """Position, velocity, acceleration [shape (..., 3)] and heading at time(s) ``t``."""
+        t = np.asarray(t, dtype=float)
+        tt = t[..., None]
+        A, w = np.array(self.amplitude), np.array(self.frequency)
+        p, r, c = np.array(self.phase), np.array(self.rate), np.array(self.offset)
+        arg = w * tt + p
+        return {
+            "position": A * np.sin(arg) + r * tt + c,
+            "velocity": A * w * np.cos(arg) + r,
+            "acceleration": -A * w * w * np.sin(arg),
+            "heading": self.heading + self.heading_rate * t,
+        }
+
+
+#: Table 2 of the paper.
+PAPER_TRAJECTORY = SinusoidalTrajectory()
+
+
+@njit(cache=True, inline="always")
+def reference_into(t, rp, out):
+    """Compiled reference at ``t`` into ``out`` (layout ``REF_*``)."""
+    for i in range(3):
+        A = rp[R_AMP + i]
+        w = rp[R_FREQ + i]
+        arg = w * t + rp[R_PHASE + i]
+        s = math.sin(arg)
+        c = math.cos(arg)
+        out[REF_P + i] = A * s + rp[R_RATE + i] * t + rp[R_OFFSET + i]
+        out[REF_V + i] = A * w * c + rp[R_RATE + i]
+        out[REF_A + i] = -A * w * w * s
+    out[REF_PSI] = rp[R_PSI0] + rp[R_PSIRATE] * t
+    out[REF_PSIDOT] = rp[R_PSIRATE]

@@ -1,0 +1,283 @@
+"""Scenarios as validated data: the paper's Section 6 study and its variations.
+
+A :class:`Scenario` holds everything a run needs (vehicle, controller model, gains, ESO, options,
+disturbance, trajectory, initial state, time settings, metric settings) as frozen, validated
+dataclasses. It is built from plain mappings (TOML tables, ``--set`` overrides); unknown keys are
+rejected by name and every bad value raises :class:`~quadtrack.errors.InputError` naming its path.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from quadtrack import _validate as v
+from quadtrack._config import build, set_path, to_dict
+from quadtrack.control.backstepping import CONTROLLER_NAMES
+from quadtrack.control.gains import BacksteppingGains, ESOParams
+from quadtrack.control.options import PaperOptions, preset
+from quadtrack.disturbance.sinusoid import SinusoidalDisturbance
+from quadtrack.errors import InputError
+from quadtrack.reference.trajectory import SinusoidalTrajectory
+from quadtrack.vehicle.params import VehicleParams
+
+__all__ = ["InitialState", "MetricSettings", "Scenario", "SimulationSettings", "paper_scenario"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class InitialState:
+    """Initial plant state (Table 2).
+
+    Parameters
+    ----------
+    position : tuple of 3 floats
+        ``P0`` [m].
+    velocity : tuple of 3 floats
+        ``P0'`` [m/s].
+    attitude : tuple of 3 floats
+        ``Theta0 = (phi, theta, psi)`` [rad]; Table 2 gives ``[0, 0, 6] deg``.
+    angular_rate : tuple of 3 floats
+        ``Theta0'`` [rad/s].
+    """
+
+    position: tuple[float, float, float] = (-5.0, 3.0, 0.0)
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    attitude: tuple[float, float, float] = (0.0, 0.0, math.radians(6.0))
+    angular_rate: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("position", "velocity", "attitude", "angular_rate"):
+            object.__setattr__(self, name, v.vector(name, getattr(self, name), 3))
+
+    def state(self) -> list[float]:
+        """The 12-entry plant state ``[P, P', Theta, Theta']``."""
+        return [*self.position, *self.velocity, *self.attitude, *self.angular_rate]
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulationSettings:
+    """Time settings of the engine.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time [s] (150 in the paper).
+    dt : float
+        Control period [s] (0.0025 s, 400 Hz, in the paper); inputs are held over it.
+    substeps : int
+        Classical RK4 steps of the plant per control period.
+    record_every : int
+        Record one row every this many control periods.
+    max_position, max_speed, max_rate : float
+        A run whose ``|P|`` [m], ``|P'|`` [m/s] or ``|Theta'|`` [rad/s] exceeds these stops as
+        diverged.
+    """
+
+    duration: float = 150.0
+    dt: float = 0.0025
+    substeps: int = 4
+    record_every: int = 1
+    max_position: float = 1.0e4
+    max_speed: float = 1.0e3
+    max_rate: float = 1.0e3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "duration", v.positive("duration", self.duration))
+        object.__setattr__(self, "dt", v.positive("dt", self.dt))
+        object.__setattr__(self, "substeps", v.positive_int("substeps", self.substeps))
+        object.__setattr__(self, "record_every", v.positive_int("record_every", self.record_every))
+        for name in ("max_position", "max_speed", "max_rate"):
+            object.__setattr__(self, name, v.positive(name, getattr(self, name)))
+        if self.dt > self.duration:
+            raise InputError("dt", self.dt, f"must not exceed duration ({self.duration})")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control periods."""
+        return int(round(self.duration / self.dt))
+
+
+@dataclass(frozen=True, kw_only=True)
+class MetricSettings:
+    """Definitions behind the metrics of Tables 3 and 4.
+
+    Parameters
+    ----------
+    stage1 : tuple of 2 floats
+        Window [s] of the first flight stage (no disturbance); convergence times are measured in
+        it.
+    stage2 : tuple of 2 floats
+        Window [s] of the second stage (disturbance on); peak-to-peak errors are measured in it.
+    position_band : float
+        Convergence band [m]: a position error has converged at the first time after which it
+        stays within ``+-position_band`` until the end of stage 1.
+    heading_band_deg : float
+        Convergence band of the heading error [deg].
+    """
+
+    stage1: tuple[float, float] = (0.0, 50.0)
+    stage2: tuple[float, float] = (50.0, 150.0)
+    position_band: float = 0.05
+    heading_band_deg: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("stage1", "stage2"):
+            w = v.vector(name, getattr(self, name), 2, v.nonnegative)
+            if w[1] <= w[0]:
+                raise InputError(name, list(w), "end must be after start")
+            object.__setattr__(self, name, w)
+        object.__setattr__(self, "position_band", v.positive("position_band", self.position_band))
+        object.__setattr__(self, "heading_band_deg",
+                           v.positive("heading_band_deg", self.heading_band_deg))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """Everything one study needs; the default is the paper's Section 6.
+
+    Parameters
+    ----------
+    name : str
+        A label for reports.
+    vehicle : VehicleParams
+        The plant's true parameters.
+    controller_vehicle : VehicleParams or None
+        The model the ESO and the controller use; ``None`` means the nominal ``vehicle``.
+    gains : BacksteppingGains
+    eso : ESOParams
+    options : PaperOptions
+        Readings of the paper's ambiguities (a preset name is accepted when built from data).
+    disturbance : SinusoidalDisturbance
+    trajectory : SinusoidalTrajectory
+    initial : InitialState
+    simulation : SimulationSettings
+    metrics : MetricSettings
+    controllers : tuple of str
+        Which controllers a study flies.
+    """
+
+    name: str = "paper"
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    controller_vehicle: VehicleParams | None = None
+    gains: BacksteppingGains = field(default_factory=BacksteppingGains)
+    eso: ESOParams = field(default_factory=ESOParams)
+    options: PaperOptions = field(default_factory=PaperOptions)
+    disturbance: SinusoidalDisturbance = field(default_factory=SinusoidalDisturbance)
+    trajectory: SinusoidalTrajectory = field(default_factory=SinusoidalTrajectory)
+    initial: InitialState = field(default_factory=InitialState)
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    metrics: MetricSettings = field(default_factory=MetricSettings)
+    controllers: tuple[str, ...] = ("RAS-BSC", "RA-BSC", "BSC")
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise InputError("name", self.name, "must be a string")
+        ctrl = self.controllers
+        if isinstance(ctrl, str):
+            ctrl = (ctrl,)
+        ctrl = tuple(ctrl)
+        if not ctrl:
+            raise InputError("controllers", list(ctrl), "must name at least one controller")
+        for c in ctrl:
+            v.choice("controllers", c, CONTROLLER_NAMES)
+        object.__setattr__(self, "controllers", ctrl)
+
+    @property
+    def model(self) -> VehicleParams:
+        """The vehicle model the controller and the ESO use."""
+        return self.controller_vehicle if self.controller_vehicle is not None else self.vehicle
+
+    def replace(self, **changes: Any) -> Scenario:
+        """Copy with some sections replaced."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data view (JSON/TOML friendly)."""
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> Scenario:
+        """Build and validate a scenario from plain data.
+
+        ``data["options"]`` may hold ``preset = "matched" | "literal"`` and individual options that
+        override the preset's. Errors name the dotted path and, if given, the ``source``.
+        """
+        try:
+            data = dict(data)
+            options = data.pop("options", None)
+            if options is not None:
+                if not isinstance(options, Mapping):
+                    raise InputError("options", options, "must be a table")
+                options = dict(options)
+                try:
+                    base = preset(options.pop("preset", "matched"))
+                except InputError as err:
+                    raise err.within("options") from None
+                known = PaperOptions.__dataclass_fields__
+                for key, value in options.items():
+                    if key not in known:
+                        raise InputError(f"options.{key}", value, "unknown option; expected "
+                                         "one of preset, " + ", ".join(known))
+                try:
+                    opts = base.replace(**options)
+                except InputError as err:
+                    raise err.within("options") from None
+                data["options"] = opts
+            return build(cls, data)
+        except InputError as err:
+            raise (err.from_source(source) if source else err) from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Scenario:
+        """Read a scenario file (TOML)."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise InputError("scenario", str(path), f"cannot read file ({err.strerror})") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise InputError("", None, f"not valid TOML ({err})", source=str(path)) from None
+        return cls.from_dict(data, source=str(path))
+
+    def with_overrides(self, overrides: Mapping[str, Any], source: str = "--set") -> Scenario:
+        """Copy with dotted-path overrides applied, e.g. ``{"vehicle.mass": 2.2}``."""
+        data = _without_nones(self.to_dict())
+        data["options"] = {} if "options.preset" in overrides else to_dict(self.options)
+        for key, value in overrides.items():
+            set_path(data, key, value)
+        return Scenario.from_dict(data, source=source)
+
+
+def _without_nones(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: (_without_nones(v) if isinstance(v, dict) else v) for k, v in d.items()
+            if v is not None}
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``KEY=VALUE`` where VALUE is a TOML value (a bare word is taken as a string).
+
+    Nothing is evaluated as code.
+    """
+    if "=" not in text:
+        raise InputError("--set", text, "must look like key=value, e.g. vehicle.mass=2.2")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part.isidentifier() for part in key.split(".")):
+        raise InputError("--set", text, "the key must be a dotted name, e.g. eso.omega1")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def paper_scenario(preset_name: str = "matched") -> Scenario:
+    """The paper's Section 6 study under options preset ``preset_name``."""
+    return Scenario(options=preset(preset_name))

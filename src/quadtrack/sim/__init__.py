@@ -1,0 +1,7 @@
+"""The simulation engine: compiled closed loop, result object."""
+
+from quadtrack.sim.engine import pack, simulate
+from quadtrack.sim.layout import COLUMNS, UNITS
+from quadtrack.sim.result import SimResult
+
+__all__ = ["COLUMNS", "UNITS", "SimResult", "pack", "simulate"]

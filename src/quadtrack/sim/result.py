@@ -1,0 +1,120 @@
+"""The result of one closed-loop run: one object, time series plus what produced them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from quadtrack.sim.layout import COLUMNS, UNITS
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from quadtrack.scenario.paper import Scenario
+
+__all__ = ["SimResult"]
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """Time series of one run and what produced them.
+
+    Attributes
+    ----------
+    controller : str
+        ``"RAS-BSC"``, ``"RA-BSC"`` or ``"BSC"``.
+    scenario : Scenario
+        The scenario that was flown.
+    data : ndarray, shape (n_rows, len(COLUMNS))
+        One row per recorded control instant; column names in :attr:`columns`.
+    status : str
+        ``"ok"`` or why the run stopped early (``"diverged"``, ``"nonfinite_command"``).
+    message : str
+        Human-readable status.
+    periods : int
+        Control periods completed.
+    wall_time_s : float
+        Wall-clock time of the compiled loop.
+    """
+
+    controller: str
+    scenario: Scenario
+    data: np.ndarray
+    status: str
+    message: str
+    periods: int
+    wall_time_s: float = 0.0
+    columns: tuple[str, ...] = field(default=COLUMNS)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """Column ``name`` as a 1-D array (a view)."""
+        try:
+            return self.data[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(f"no column {name!r}; columns are {', '.join(self.columns)}") from None
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time [s]."""
+        return self["t"]
+
+    @property
+    def ok(self) -> bool:
+        """Whether the run reached its end."""
+        return self.status == "ok"
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last recorded row [s]."""
+        return float(self.data[-1, 0]) if len(self.data) else 0.0
+
+    def position_error(self) -> np.ndarray:
+        """``e1 = P - P_d`` [m], shape ``(n, 3)``."""
+        return np.stack([self[c] - self[c + "_ref"] for c in ("x", "y", "z")], axis=1)
+
+    def heading_error(self) -> np.ndarray:
+        """``psi - psi_d`` wrapped to ``[-pi, pi)`` [rad]."""
+        e = self["psi"] - self["psi_ref"]
+        return (e + np.pi) % (2 * np.pi) - np.pi
+
+    def inputs(self, which: str = "applied") -> np.ndarray:
+        """``(n, 4)`` inputs ``u1..u4`` [N]: ``"applied"`` or ``"commanded"``."""
+        suffix = "" if which == "applied" else "_cmd"
+        return np.stack([self[f"u{i}{suffix}"] for i in range(1, 5)], axis=1)
+
+    def to_pandas(self) -> pd.DataFrame:
+        """All columns as a DataFrame indexed by ``t``; units in ``df.attrs["units"]``."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.data, columns=list(self.columns))
+        df = df.set_index("t")
+        df.attrs["controller"] = self.controller
+        df.attrs["status"] = self.status
+        df.attrs["units"] = {c: UNITS.get(c, "") for c in self.columns}
+        return df
+
+    def save(self, path: str | Path, format: str | None = None) -> Path:
+        """Write the time series to ``path`` as Parquet or CSV (by suffix or ``format``)."""
+        path = Path(path)
+        fmt = format or path.suffix.lstrip(".") or "parquet"
+        df = self.to_pandas().reset_index()
+        df.insert(0, "controller", self.controller)
+        if fmt == "parquet":
+            df.to_parquet(path, index=False)
+        elif fmt == "csv":
+            df.to_csv(path, index=False)
+        else:
+            raise ValueError(f"format must be 'parquet' or 'csv', got {fmt!r}")
+        return path
+
+    def summary(self) -> dict[str, Any]:
+        """Status and size, for reports."""
+        return {"controller": self.controller, "status": self.status, "message": self.message,
+                "periods": self.periods, "t_end": self.t_end, "rows": len(self.data)}
+
+    def __repr__(self) -> str:
+        return (f"SimResult(controller={self.controller!r}, status={self.status!r}, "
+                f"rows={len(self.data)}, t_end={self.t_end:g})")
+

@@ -1,0 +1,18 @@
+"""Termination status of a run."""
+
+from __future__ import annotations
+
+OK = 0
+DIVERGED = 1
+NONFINITE_COMMAND = 2
+
+STATUS_NAMES = {
+    OK: "ok",
+    DIVERGED: "diverged",
+    NONFINITE_COMMAND: "nonfinite_command",
+}
+STATUS_TEXT = {
+    OK: "completed",
+    DIVERGED: "stopped: the plant state left its bounds or became non-finite",
+    NONFINITE_COMMAND: "stopped: the controller produced a non-finite command (not applied)",
+}
