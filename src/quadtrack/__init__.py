@@ -8,9 +8,27 @@ as ZYX Euler angles ``(phi, theta, psi)`` in radians (degrees only in reports); 
 ``u1..u4`` in newtons as eq. (1) defines them.
 """
 
-from quadtrack.control import BacksteppingGains, ESOParams, PaperOptions, preset
+from quadtrack.analysis import run_metrics
+from quadtrack.analysis.stability import check_stability
+from quadtrack.control import (
+    BacksteppingGains,
+    Command,
+    ESOParams,
+    FlightController,
+    PaperOptions,
+    preset,
+)
+from quadtrack.disturbance import SinusoidalDisturbance
 from quadtrack.errors import InputError, QuadtrackError
-from quadtrack.scenario import Scenario, paper_scenario
+from quadtrack.plant import plant_step
+from quadtrack.reference import SinusoidalTrajectory
+from quadtrack.scenario import (
+    InitialState,
+    MetricSettings,
+    Scenario,
+    SimulationSettings,
+    paper_scenario,
+)
 from quadtrack.sim import SimResult, simulate
 from quadtrack.vehicle import PAPER_VEHICLE, VehicleParams
 
@@ -19,15 +37,25 @@ __version__ = "0.1.0"
 __all__ = [
     "PAPER_VEHICLE",
     "BacksteppingGains",
+    "Command",
     "ESOParams",
+    "FlightController",
+    "InitialState",
     "InputError",
+    "MetricSettings",
     "PaperOptions",
     "QuadtrackError",
     "Scenario",
     "SimResult",
+    "SimulationSettings",
+    "SinusoidalDisturbance",
+    "SinusoidalTrajectory",
     "VehicleParams",
     "__version__",
+    "check_stability",
     "paper_scenario",
+    "plant_step",
     "preset",
+    "run_metrics",
     "simulate",
 ]

@@ -20,6 +20,13 @@ __all__ = ["Actuation", "input_limits", "saturate"]
 def input_limits(vehicle: VehicleParams, options: PaperOptions) -> np.ndarray:
     """Limits on ``u1..u4`` [N] implied by Table 1's ``u_max`` and option ``u_max_units``.
 
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    options : PaperOptions
+
+    Notes
+    -----
     ``"input"``: ``|u_i| <= u_max_i`` as eq. (4) says. ``"moment"``: Table 1's N·m bound the
     moments, so ``|u2|, |u3| <= u_max / l`` and ``|u4| <= u_max4 / c_d``.
     """
@@ -50,7 +57,15 @@ def saturate_into(u_cmd, limits, u_app):
 
 @dataclass(frozen=True)
 class Actuation:
-    """What actuation did in one period: commanded and applied input [N]."""
+    """What actuation did in one period.
+
+    Parameters
+    ----------
+    commanded : ndarray
+        Input asked for [N].
+    applied : ndarray
+        Input delivered [N].
+    """
 
     commanded: np.ndarray
     applied: np.ndarray
@@ -67,7 +82,15 @@ class Actuation:
 
 
 def saturate(u_cmd, limits) -> Actuation:
-    """Eqs. (3)-(4) for one command (or a batch, last axis 4)."""
+    """Eqs. (3)-(4) for one command (or a batch).
+
+    Parameters
+    ----------
+    u_cmd : array_like, shape (..., 4)
+        Commanded ``u1..u4`` [N].
+    limits : array_like, shape (4,)
+        ``u_i^max`` [N] (see :func:`input_limits`).
+    """
     u_cmd = np.asarray(u_cmd, dtype=float)
     lim = np.asarray(limits, dtype=float)
     return Actuation(commanded=u_cmd, applied=np.clip(u_cmd, -lim, lim))

@@ -83,19 +83,40 @@ def convergence_time(t, e, band: float, window: tuple[float, float] | None = Non
 
 
 def peak_to_peak(t, e, window: tuple[float, float] | None = None) -> float:
-    """``max e - min e`` over ``window``."""
+    """``max e - min e`` over ``window``.
+
+    Parameters
+    ----------
+    t, e : array_like
+        Time [s] and error samples.
+    window : (t0, t1), optional
+    """
     ew = np.asarray(e, dtype=float)[window_mask(t, window)]
     return float(np.max(ew) - np.min(ew)) if ew.size else math.nan
 
 
 def rmse(t, e, window: tuple[float, float] | None = None) -> float:
-    """Root-mean-square of ``e`` over ``window``."""
+    """Root-mean-square of ``e`` over ``window``.
+
+    Parameters
+    ----------
+    t, e : array_like
+        Time [s] and error samples.
+    window : (t0, t1), optional
+    """
     ew = np.asarray(e, dtype=float)[window_mask(t, window)]
     return float(np.sqrt(np.mean(ew * ew))) if ew.size else math.nan
 
 
 def max_abs_error(t, e, window: tuple[float, float] | None = None) -> float:
-    """``max |e|`` over ``window``."""
+    """``max |e|`` over ``window``.
+
+    Parameters
+    ----------
+    t, e : array_like
+        Time [s] and error samples.
+    window : (t0, t1), optional
+    """
     ew = np.asarray(e, dtype=float)[window_mask(t, window)]
     return float(np.max(np.abs(ew))) if ew.size else math.nan
 
@@ -104,7 +125,11 @@ def saturated_fraction(t, commanded, applied, window: tuple[float, float] | None
                        ) -> np.ndarray:
     """Per channel, the fraction of instants in ``window`` where ``applied != commanded``.
 
-    ``commanded`` and ``applied`` have shape ``(n, channels)``.
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+    commanded, applied : array_like, shape (n, channels)
+    window : (t0, t1), optional
     """
     m = window_mask(t, window)
     c = np.asarray(commanded, dtype=float)[m]
@@ -115,7 +140,14 @@ def saturated_fraction(t, commanded, applied, window: tuple[float, float] | None
 
 
 def control_effort(t, u, window: tuple[float, float] | None = None) -> np.ndarray:
-    """Per channel, ``integral u^2 dt`` over ``window`` with ``u`` held between samples."""
+    """Per channel, ``integral u^2 dt`` over ``window`` with ``u`` held between samples.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+    u : array_like, shape (n, channels)
+    window : (t0, t1), optional
+    """
     t = np.asarray(t, dtype=float)
     u = np.asarray(u, dtype=float)
     m = window_mask(t, window)

@@ -8,7 +8,12 @@ from typing import Any
 import numpy as np
 
 from quadtrack.analysis.metrics import (
-    control_effort, convergence_time, max_abs_error, peak_to_peak, rmse, saturated_fraction,
+    control_effort,
+    convergence_time,
+    max_abs_error,
+    peak_to_peak,
+    rmse,
+    saturated_fraction,
 )
 from quadtrack.scenario.paper import MetricSettings
 from quadtrack.sim.result import SimResult
@@ -20,6 +25,12 @@ AXES = ("x", "y", "z", "heading")
 
 def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> dict[str, Any]:
     """All metrics of one run.
+
+    Parameters
+    ----------
+    result : SimResult
+    settings : MetricSettings, optional
+        Bands and windows; the scenario's own by default.
 
     Returns a dict with ``convergence_time_s`` (stage 1, per axis), ``peak_to_peak`` (stage 2,
     ``x_m, y_m, z_m, heading_deg``), ``rmse`` and ``max_error`` (stage 2 and whole run),

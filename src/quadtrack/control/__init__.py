@@ -13,3 +13,7 @@ __all__ = [
     "PaperOptions",
     "preset",
 ]
+
+from quadtrack.control.flight import Command, FlightController
+
+__all__ += ["Command", "FlightController"]

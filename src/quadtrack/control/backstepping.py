@@ -32,11 +32,26 @@ from numba import njit
 
 from quadtrack._math import wrap_angle
 from quadtrack.control.gains import (
-    G_K1, G_K2, G_K3, G_K4, G_K5, G_K6, G_TAU2, G_TAU4, G_TAU5,
+    G_K1,
+    G_K2,
+    G_K3,
+    G_K4,
+    G_K5,
+    G_K6,
+    G_TAU2,
+    G_TAU4,
+    G_TAU5,
 )
 from quadtrack.control.options import (
-    ATT_RATE_DIFFERENCE, ATT_RATE_FILTER, O_ATAN2, O_ATT_RATE, O_B1_PRINTED, O_DF_THRUST,
-    O_DU2_RATE, O_FILTER_INIT_MEASURED, O_LOOP_DELAY,
+    ATT_RATE_DIFFERENCE,
+    ATT_RATE_FILTER,
+    O_ATAN2,
+    O_ATT_RATE,
+    O_B1_PRINTED,
+    O_DF_THRUST,
+    O_DU2_RATE,
+    O_FILTER_INIT_MEASURED,
+    O_LOOP_DELAY,
 )
 from quadtrack.observer.eso import H_X2, H_X3, H_X4, H_X5, H_X6
 from quadtrack.plant.thrust import thrust_direction_into

@@ -17,7 +17,9 @@ from quadtrack.errors import InputError
 
 __all__ = ["OPTION_CHOICES", "PRESETS", "PaperOptions", "preset"]
 
-#: Allowed values of every option; the first entry is the literal reading.
+#: Allowed values of every option; the first entry is the literal reading (except ``eso_input``:
+#: the paper's U_hat uses the computed u, but both presets feed the ESO the applied input, as the
+#: observer must see what the actuators delivered; ``"commanded"`` is kept for studies).
 OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "b1": ("printed", "standard"),
     "algebraic_loop": ("solve", "delay"),
@@ -29,7 +31,7 @@ OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "d2": ("torque", "angular_acceleration"),
     "theta_d": ("arctan", "atan2"),
     "u_max_units": ("input", "moment"),
-    "eso_input": ("commanded", "applied"),
+    "eso_input": ("applied", "commanded"),
     "eso_integration": ("euler", "rk4"),
 }
 
@@ -95,15 +97,17 @@ class PaperOptions:
     u_max_units : {"input", "moment"}
         Whether ``u_max`` of Table 1 bounds ``u_i`` as (3)-(4) say (``u2..u4`` are forces by
         (1)), or, as Table 1's unit N m says, the moments ``l u2, l u3, c_d u4``.
-    eso_input : {"commanded", "applied"}
-        The input in ``U_hat`` of (8): the computed ``u`` as printed, or the applied ``sat(u)``.
+    eso_input : {"applied", "commanded"}
+        The input in ``U_hat`` of (8): the applied ``sat(u)`` (both presets), or the computed
+        ``u`` the paper's symbols show (then the ESO reads the saturation deficit as a
+        disturbance).
     eso_integration : {"euler", "rk4"}
         Discretisation of the continuous ESO (8) over one control period (input held).
     """
 
     b1: str = "standard"
     algebraic_loop: str = "solve"
-    delta_f: str = "realized"
+    delta_f: str = "thrust"
     delta_u2_units: str = "rate"
     attitude_rate: str = "zero"
     eso_init: str = "zero"
@@ -153,7 +157,12 @@ PRESETS: dict[str, PaperOptions] = {
 
 
 def preset(name: str) -> PaperOptions:
-    """The options of preset ``name`` (``"matched"`` or ``"literal"``)."""
+    """The options of a named preset.
+
+    Parameters
+    ----------
+    name : {"matched", "literal"}
+    """
     if name not in PRESETS:
         raise InputError("preset", name, "must be one of " + ", ".join(repr(p) for p in PRESETS))
     return PRESETS[name]

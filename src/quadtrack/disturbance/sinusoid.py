@@ -6,7 +6,8 @@ The paper's eq. (60), switched on at ``t = 50 s`` (the start of its second fligh
     d2(t) = 0.15 [sin(0.3 t + 0.2), sin(0.3 t - 0.25), sin(0.3 t)]^T
 
 ``d1`` is a force in the world frame. Whether ``d2`` is a moment [N m] (as eq. (2) reads) or an
-angular acceleration [rad/s^2] is the option ``d2`` of :class:`~quadtrack.control.options.PaperOptions`.
+angular acceleration [rad/s^2] is the option ``d2`` of
+:class:`~quadtrack.control.options.PaperOptions`.
 """
 
 from __future__ import annotations

@@ -115,8 +115,21 @@ def eso_step(xh, y, u, vp, ep, opts, dt, work):
 
 
 def eso_derivative(x_hat, y, u, vehicle, eso, options) -> np.ndarray:
-    """Eq. (8) in plain Python: ``d X_hat / dt`` (18) for measurement ``y = [X1, X4]`` (6) and
-    input ``u`` (4)."""
+    """Eq. (8) in plain Python: ``d X_hat / dt``.
+
+    Parameters
+    ----------
+    x_hat : array_like, shape (18,)
+        ESO state.
+    y : array_like, shape (6,)
+        Measurement ``[X1, X4]``.
+    u : array_like, shape (4,)
+        Input ``u1..u4`` [N] (applied, by default).
+    vehicle : VehicleParams
+        The observer's model.
+    eso : ESOParams
+    options : PaperOptions
+    """
     out = np.empty(H_SIZE)
     eso_deriv_into(np.asarray(x_hat, float), np.asarray(y, float), np.asarray(u, float),
                    vehicle.pack(), eso.pack(), options.pack(), out)
@@ -124,7 +137,15 @@ def eso_derivative(x_hat, y, u, vehicle, eso, options) -> np.ndarray:
 
 
 def eso_initial_state(y0, options) -> np.ndarray:
-    """Initial ESO state (18) for first measurement ``y0 = [X1, X4]`` under ``options``."""
+    """Initial ESO state (18).
+
+    Parameters
+    ----------
+    y0 : array_like, shape (6,)
+        First measurement ``[X1, X4]``.
+    options : PaperOptions
+        ``eso_init`` decides.
+    """
     out = np.empty(H_SIZE)
     eso_init_into(np.asarray(y0, float), options.pack(), out)
     return out

@@ -14,11 +14,18 @@ import numpy as np
 from numba import njit
 
 from quadtrack.control.options import O_B1_PRINTED, O_D2_ACCEL
-from quadtrack.disturbance.sinusoid import phasor_advance, phasor_value_into
+from quadtrack.disturbance.sinusoid import (
+    D_ONSET,
+    PH_SIZE,
+    phasor_advance,
+    phasor_anchor,
+    phasor_rotation,
+    phasor_value_into,
+)
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 
-__all__ = ["paper_plant_derivative"]
+__all__ = ["paper_plant_derivative", "plant_step"]
 
 X_P = 0
 X_V = 3
@@ -99,3 +106,47 @@ def paper_plant_derivative(x, u, d, vehicle, options) -> np.ndarray:
     paper_plant_deriv_into(np.asarray(x, float), np.asarray(u, float), np.asarray(d, float),
                            vehicle.pack(), options.pack(), out)
     return out
+
+
+@njit(cache=True)
+def _plant_advance(t, dt, n_sub, x, u, vp, dp, opts):
+    work = np.empty((6, X_SIZE))
+    ph = np.zeros(PH_SIZE)
+    rot = np.empty(PH_SIZE)
+    h = dt / n_sub
+    phasor_rotation(dp, 0.5 * h, rot)
+    if t + dt >= dp[D_ONSET]:
+        phasor_anchor(t, dp, ph)
+    for j in range(n_sub):
+        rk4_plant_step(t + j * h, h, x, u, vp, dp, rot, ph, opts, work)
+
+
+def plant_step(x, u_applied, t: float, dt: float, vehicle, disturbance, options,
+               substeps: int = 4) -> np.ndarray:
+    """Advance eq. (2) from ``t`` to ``t + dt`` with ``u_applied`` held; returns the new state.
+
+    The same compiled RK4 the engine uses (``substeps`` classical RK4 steps), so a loop closed by
+    hand around it reproduces :func:`quadtrack.simulate` exactly.
+
+    Parameters
+    ----------
+    x : array_like, shape (12,)
+        ``[P, P', Theta, Theta']``.
+    u_applied : array_like, shape (4,)
+        The input the actuators delivered [N]; the plant does not clip it.
+    t, dt : float
+        Start time and length of the hold interval [s].
+    vehicle : VehicleParams
+    disturbance : SinusoidalDisturbance
+    options : PaperOptions
+    substeps : int
+    """
+    x = np.array(x, dtype=float)
+    if x.shape != (X_SIZE,):
+        raise ValueError(f"x must have shape (12,), got {x.shape}")
+    u = np.asarray(u_applied, dtype=float)
+    if u.shape != (4,):
+        raise ValueError(f"u_applied must have shape (4,), got {u.shape}")
+    _plant_advance(float(t), float(dt), int(substeps), x, u, vehicle.pack(),
+                   disturbance.pack(), options.pack())
+    return x

@@ -35,8 +35,15 @@ def thrust_direction_into(phi, theta, psi, printed, out, o):
 
 
 def thrust_direction(attitude, form: str = "standard") -> np.ndarray:
-    """``B1`` for attitudes ``(..., 3) = (phi, theta, psi)`` [rad]; ``form`` is ``standard`` or
-    ``printed``."""
+    """The thrust direction ``B1``.
+
+    Parameters
+    ----------
+    attitude : array_like, shape (..., 3)
+        ``(phi, theta, psi)`` [rad].
+    form : {"standard", "printed"}
+        The unit vector eq. (35) inverts, or the paper's printed second component.
+    """
     a = np.asarray(attitude, dtype=float)
     f, t, p = a[..., 0], a[..., 1], a[..., 2]
     second = (np.sin(f) * np.sin(t) * np.cos(p) - np.cos(f) * np.sin(p) if form == "printed"

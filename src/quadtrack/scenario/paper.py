@@ -98,7 +98,7 @@ class SimulationSettings:
     @property
     def n_steps(self) -> int:
         """Number of control periods."""
-        return int(round(self.duration / self.dt))
+        return round(self.duration / self.dt)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -260,9 +260,14 @@ def _without_nones(d: dict[str, Any]) -> dict[str, Any]:
 
 
 def parse_override(text: str) -> tuple[str, Any]:
-    """Parse ``KEY=VALUE`` where VALUE is a TOML value (a bare word is taken as a string).
+    """Parse an override ``KEY=VALUE``; VALUE is a TOML value (a bare word is a string).
 
     Nothing is evaluated as code.
+
+    Parameters
+    ----------
+    text : str
+        E.g. ``"vehicle.mass=2.2"`` or ``"gains.k1=[1, 1, 0.3]"``.
     """
     if "=" not in text:
         raise InputError("--set", text, "must look like key=value, e.g. vehicle.mass=2.2")
@@ -279,5 +284,10 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def paper_scenario(preset_name: str = "matched") -> Scenario:
-    """The paper's Section 6 study under options preset ``preset_name``."""
+    """The paper's Section 6 study under an options preset.
+
+    Parameters
+    ----------
+    preset_name : {"matched", "literal"}
+    """
     return Scenario(options=preset(preset_name))

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadtrack import _validate as v
 from quadtrack.actuation.saturation import input_limits
 from quadtrack.control.backstepping import CONTROLLER_NAMES
 from quadtrack.scenario.paper import Scenario
@@ -14,7 +15,6 @@ from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import B_SIZE, closed_loop
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import STATUS_NAMES, STATUS_TEXT
-from quadtrack import _validate as v
 
 __all__ = ["PackedRun", "pack", "simulate"]
 
@@ -47,7 +47,13 @@ class PackedRun:
 
 
 def pack(scenario: Scenario, controller: str) -> PackedRun:
-    """Flatten ``scenario`` for ``controller`` into the arrays of the compiled loop."""
+    """Flatten a scenario into the arrays of the compiled loop.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller : {"RAS-BSC", "RA-BSC", "BSC"}
+    """
     v.choice("controller", controller, CONTROLLER_NAMES)
     sim = scenario.simulation
     bounds = np.empty(B_SIZE)

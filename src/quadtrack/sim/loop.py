@@ -9,7 +9,8 @@ Per control period ``k`` (``t_k = k dt``, 400 Hz in the paper):
 5. controller, second half: ``zeta1``, ``zeta2`` and the filters advance with ``u_app``;
 6. record the row of instant ``t_k``;
 7. ESO: advance to ``t_{k+1}`` with ``y`` and ``u_app`` held;
-8. plant: ``n_sub`` classical RK4 substeps over ``[t_k, t_{k+1}]``, ``u_app`` held (zero-order hold).
+8. plant: ``n_sub`` classical RK4 substeps over ``[t_k, t_{k+1}]``, ``u_app`` held
+   (zero-order hold).
 
 The loop stops early, keeping what it recorded, if the plant state leaves its bounds or the
 controller produces a non-finite command (which is then never applied).
@@ -24,19 +25,43 @@ from numba import njit
 
 from quadtrack.actuation.saturation import saturate_into
 from quadtrack.control.backstepping import (
-    AUX_SIZE, AUX_U, AUX_X4BAR, CS_DF, CS_DU2, CS_SIZE, CS_ZETA1, CS_ZETA2, controller_commit,
+    AUX_SIZE,
+    AUX_U,
+    AUX_X4BAR,
+    CS_DF,
+    CS_DU2,
+    CS_SIZE,
+    CS_ZETA1,
+    CS_ZETA2,
+    controller_commit,
     controller_compute,
 )
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
 from quadtrack.disturbance.sinusoid import (
-    D_ONSET, PH_SIZE, phasor_anchor, phasor_rotation, phasor_value_into,
+    D_ONSET,
+    PH_SIZE,
+    phasor_anchor,
+    phasor_rotation,
+    phasor_value_into,
 )
 from quadtrack.observer.eso import H_SIZE, eso_init_into, eso_step
 from quadtrack.plant.paper import X_SIZE, rk4_plant_step
 from quadtrack.reference.trajectory import REF_P, REF_PSI, REF_SIZE, reference_into
 from quadtrack.sim.layout import (
-    C_ATT_DES, C_DF, C_DU2, C_ESO, C_REF, C_ROTOR, C_STATE, C_T, C_UAPP, C_UCMD, C_X3, C_X6,
-    C_ZETA1, C_ZETA2,
+    C_ATT_DES,
+    C_DF,
+    C_DU2,
+    C_ESO,
+    C_REF,
+    C_ROTOR,
+    C_STATE,
+    C_T,
+    C_UAPP,
+    C_UCMD,
+    C_X3,
+    C_X6,
+    C_ZETA1,
+    C_ZETA2,
 )
 from quadtrack.sim.status import DIVERGED, NONFINITE_COMMAND, OK
 from quadtrack.vehicle.mixer import rotor_forces_into

@@ -37,6 +37,8 @@ class SimResult:
         Control periods completed.
     wall_time_s : float
         Wall-clock time of the compiled loop.
+    columns : tuple of str
+        Names of the columns of ``data`` (:data:`quadtrack.sim.COLUMNS`).
     """
 
     controller: str

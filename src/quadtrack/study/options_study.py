@@ -5,6 +5,12 @@ convergence times, four peak-to-peak errors), of ``|ln(simulated / paper)|``, ea
 ``ln 10`` (an entry that is ``nan`` - never converged, diverged - counts ``ln 10``). 0 is a perfect
 reproduction; 0.1 means entries are off by about 10 % on average.
 
+The paper also states two properties its reading must have (Section 6.2): RAS-BSC "performs
+similarly to the RA-BSC approach as long as the control input is not saturated", and RAS-BSC
+converges faster than RA-BSC while the inputs saturate (Table 3, every axis). ``matched`` is the
+best-scoring set of options that has both (:func:`claims_violated` checks them) and completes
+every run.
+
 Run ``python -m quadtrack.study.options_study`` to redo the search and print the tables that
 ``docs/options.md`` shows.
 """
@@ -28,7 +34,9 @@ from quadtrack.study.paper_values import PAPER_TABLE3, PAPER_TABLE4
 __all__ = ["DEPENDS", "OptionsScore", "one_at_a_time", "score", "search"]
 
 CONTROLLERS = ("BSC", "RA-BSC", "RAS-BSC")
-_NUMERICS = ("eso_integration",)
+#: Not searched: numerics, the ESO input (the design fixes it to the applied input), and the printed
+#: B1 (it leaves y uncontrollable; see the one-at-a-time table).
+_FIXED = {"b1": "standard", "eso_integration": "rk4", "eso_input": "applied"}
 #: The options each controller's trajectory depends on (others cannot change its result).
 DEPENDS: dict[str, tuple[str, ...]] = {
     "BSC": ("b1", "attitude_rate", "filter_init", "d2", "theta_d", "u_max_units"),
@@ -63,6 +71,24 @@ def score(metrics: dict[str, dict[str, dict[str, float]]]) -> float:
     return sum(errs) / len(errs)
 
 
+def claims_violated(metrics: dict[str, dict]) -> list[str]:
+    """The paper's qualitative claims that these results contradict (empty: all hold)."""
+    out = []
+    if any(metrics[c]["status"] != "ok" for c in CONTROLLERS):
+        out.append("a run did not complete")
+    ra, ras = metrics["RA-BSC"], metrics["RAS-BSC"]
+    for k in ("x_m", "y_m", "z_m", "heading_deg"):
+        a, b = ra["peak_to_peak"][k], ras["peak_to_peak"][k]
+        if not (math.isfinite(a) and math.isfinite(b)) or abs(a - b) > 0.02 * max(a, b):
+            out.append("RAS-BSC differs from RA-BSC without saturation (stage 2)")
+            break
+    for k in ("x", "y", "z", "heading"):
+        a, b = ra["convergence_time_s"][k], ras["convergence_time_s"][k]
+        if not (math.isfinite(b) and (not math.isfinite(a) or b <= a)):
+            out.append(f"RAS-BSC converges slower than RA-BSC in {k}")
+    return out
+
+
 @dataclass(frozen=True)
 class OptionsScore:
     """One evaluated set of options."""
@@ -71,9 +97,14 @@ class OptionsScore:
     score: float
     metrics: dict
 
+    @property
+    def violated(self) -> list[str]:
+        """Qualitative claims of the paper these results contradict."""
+        return claims_violated(self.metrics)
+
 
 def _key(options: PaperOptions, controller: str) -> tuple:
-    return (controller,) + tuple(getattr(options, n) for n in DEPENDS[controller])
+    return (controller, *(getattr(options, n) for n in DEPENDS[controller]))
 
 
 def _job(args):
@@ -146,20 +177,29 @@ def markdown_row(label: str, s: OptionsScore) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-HEADER = ("| change | score | T3 BSC x/y/z/ψ [s] | T3 RA-BSC | T3 RAS-BSC | T4 BSC x/y/z [m] / ψ [°] "
+HEADER = ("| change | score | T3 BSC x/y/z/ψ [s] | T3 RA-BSC | T3 RAS-BSC "
+          "| T4 BSC x/y/z [m] / ψ [°] "
           "| T4 RA-BSC | T4 RAS-BSC |\n|---|---|---|---|---|---|---|---|")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Redo the search: exhaustive over the model/law options, then one-at-a-time tables."""
-    names = [n for n in OPTION_CHOICES if n not in ("b1",) + _NUMERICS]
-    print(f"exhaustive search over {', '.join(names)} (b1 = standard, eso_integration = rk4)")
-    ranked = search(names, preset("matched").replace(b1="standard", eso_integration="rk4"))
-    print(HEADER)
-    for i, s in enumerate(ranked[:10]):
-        diff = s.options.differences(preset("matched"))
-        label = f"#{i + 1} " + (", ".join(f"{k}={v[0]}" for k, v in diff.items()) or "= matched")
-        print(markdown_row(label, s))
+    names = [n for n in OPTION_CHOICES if n not in _FIXED]
+    fixed = ", ".join(f"{k} = {v}" for k, v in _FIXED.items())
+    print(f"exhaustive search over {', '.join(names)} ({fixed})")
+    ranked = search(names, preset("matched").replace(**_FIXED))
+    admissible = [s for s in ranked if not s.violated]
+    print(f"{len(admissible)} of {len(ranked)} combinations keep the paper's qualitative claims")
+    for title, rows in (("best overall", ranked[:8]), ("best admissible", admissible[:8])):
+        print(f"\n{title} (changes relative to `matched`):")
+        print(HEADER)
+        for i, s in enumerate(rows):
+            diff = s.options.differences(preset("matched"))
+            label = f"#{i + 1} " + (", ".join(f"{k}={v[0]}" for k, v in diff.items())
+                                    or "= matched")
+            if s.violated:
+                label += " (violates: " + "; ".join(s.violated) + ")"
+            print(markdown_row(label, s))
     for name in ("matched", "literal"):
         print(f"\none option changed from `{name}`:")
         print(HEADER)

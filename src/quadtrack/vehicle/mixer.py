@@ -33,12 +33,24 @@ MIXER_INV = np.array(
 
 
 def inputs_from_rotor_forces(F: np.ndarray) -> np.ndarray:
-    """Eq. (1): ``(u1, u2, u3, u4)`` from rotor forces ``(F1, F2, F3, F4)``; last axis has length 4."""
+    """Eq. (1): ``(u1, u2, u3, u4)`` from rotor forces.
+
+    Parameters
+    ----------
+    F : array_like, shape (..., 4)
+        Rotor forces ``F1..F4`` [N].
+    """
     return np.asarray(F, dtype=float) @ MIXER.T
 
 
 def rotor_forces_from_inputs(u: np.ndarray) -> np.ndarray:
-    """Inverse of eq. (1): rotor forces ``(F1..F4)`` [N] from ``(u1..u4)``; last axis has length 4."""
+    """Inverse of eq. (1): rotor forces ``F1..F4`` [N].
+
+    Parameters
+    ----------
+    u : array_like, shape (..., 4)
+        Inputs ``u1..u4`` [N].
+    """
     return np.asarray(u, dtype=float) @ MIXER_INV.T
 
 

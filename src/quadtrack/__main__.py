@@ -1,0 +1,5 @@
+"""``python -m quadtrack``."""
+
+from quadtrack.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,110 @@
+"""Command-line interface: ``quadtrack reproduce``, ``quadtrack stability``.
+
+Every user error is one line on stderr (``quadtrack: error: FIELD = VALUE: reason``) and exit
+status 2; nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+from quadtrack import __version__
+from quadtrack.errors import InputError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"quadtrack: error: {message} (see '{self.prog} --help')\n")
+
+
+def _overrides(items: Sequence[str] | None) -> dict:
+    from quadtrack.scenario.paper import parse_override
+
+    out = {}
+    for item in items or ():
+        key, value = parse_override(item)
+        out[key] = value
+    return out
+
+
+def _cmd_reproduce(args) -> int:
+    from quadtrack.study.reproduce import reproduce
+
+    t0 = time.perf_counter()
+    reproduce(args.preset, args.out, fmt=args.format, figures=not args.no_figures,
+              overrides=_overrides(args.set))
+    print(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _cmd_stability(args) -> int:
+    from quadtrack.analysis.stability import check_stability
+    from quadtrack.scenario.paper import Scenario
+
+    sc = Scenario().with_overrides(_overrides(args.set)) if args.set else Scenario()
+    c = tuple(args.c) if args.c else (1.0,) * 5
+    report = check_stability(sc.gains, sc.eso, sc.model, c=c,
+                             gamma=tuple(args.gamma) if args.gamma else None,
+                             H1=args.H1, H2=args.H2)
+    print(report.text())
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="quadtrack", description="Robust quadrotor trajectory tracking (RAS-BSC).")
+    p.add_argument("--version", action="version", version=f"quadtrack {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("reproduce", help="run the paper's Section 6 study (Tables 3-4, Figs 2-17)",
+                       description="Fly RAS-BSC, RA-BSC and BSC through the paper's study, print "
+                                   "Tables 3 and 4 beside the paper's values, write figures, "
+                                   "time series and metrics.json.")
+    r.add_argument("--preset", default="matched",
+                   help="readings of the paper's ambiguities: matched (default) or literal")
+    r.add_argument("--out", default=None,
+                   help="output folder (default: quadtrack-results/reproduce-PRESET)")
+    r.add_argument("--format", default="parquet", help="time-series format: parquet or csv")
+    r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set vehicle.mass=2.2 "
+                        "--set gains.k1=[1,1,0.3] (TOML values; repeatable)")
+    r.set_defaults(func=_cmd_reproduce)
+
+    s = sub.add_parser("stability", help="check the conditions of Theorems 1 and 2",
+                       description="Solve A'P + PA = -I, compute alpha (Theorem 1) and "
+                                   "lambda_min(Pi) (Theorem 2) for the paper's gains, or for "
+                                   "gains given with --set, and say which condition fails.")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override gains/eso/vehicle, e.g. --set eso.omega1=8")
+    s.add_argument("--c", type=float, nargs=5, metavar="C", help="c1..c5 of (55) (default 1)")
+    s.add_argument("--gamma", type=float, nargs=3, metavar="G",
+                   help="gamma1 gamma2 gamma5 (default: derived from the vehicle)")
+    s.add_argument("--H1", type=float, default=None, help="bound on ||h_p|| for (20)-(21)")
+    s.add_argument("--H2", type=float, default=None, help="bound on ||h_theta|| for (20)-(21)")
+    s.set_defaults(func=_cmd_stability)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``quadtrack`` command."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as err:
+        print(f"quadtrack: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("quadtrack: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

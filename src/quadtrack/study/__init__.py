@@ -1,0 +1,6 @@
+"""Studies: the paper's reproduction and the options study."""
+
+from quadtrack.study.paper_values import PAPER_TABLE3, PAPER_TABLE4, paper_metrics
+from quadtrack.study.reproduce import StudyResult, reproduce, run_study
+
+__all__ = ["PAPER_TABLE3", "PAPER_TABLE4", "StudyResult", "paper_metrics", "reproduce", "run_study"]

@@ -1,0 +1,194 @@
+"""``quadtrack reproduce``: the paper's Section 6 study for the three controllers, in one call."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from quadtrack._config import to_dict
+from quadtrack.analysis.report import run_metrics
+from quadtrack.control.options import preset as get_preset
+from quadtrack.errors import InputError
+from quadtrack.scenario.paper import Scenario
+from quadtrack.sim.engine import simulate
+from quadtrack.sim.result import SimResult
+from quadtrack.study.options_study import score as table_score
+from quadtrack.study.outputs import check_writable, staged_output, write_json
+from quadtrack.study.paper_values import paper_metrics
+
+__all__ = ["StudyResult", "format_tables", "metrics_document", "reproduce", "run_study"]
+
+DEFAULT_OUT = Path("quadtrack-results")
+PAPER_ORDER = ("BSC", "RA-BSC", "RAS-BSC")
+
+
+@dataclass
+class StudyResult:
+    """What a study produced.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    results : dict of str to SimResult
+    metrics : dict
+        The content of ``metrics.json``.
+    out : Path or None
+        Where the files went.
+    files : list of Path
+    timings : dict of str to float
+        Seconds spent simulating and writing.
+    """
+
+    scenario: Scenario
+    results: dict[str, SimResult]
+    metrics: dict[str, Any]
+    out: Path | None = None
+    files: list[Path] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def run_study(scenario: Scenario, controllers: Sequence[str] | None = None,
+              echo: Callable[[str], None] | None = None) -> dict[str, SimResult]:
+    """Fly every controller of the study; returns ``{name: SimResult}`` in the paper's order.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controllers : sequence of str, optional
+        Default: ``scenario.controllers``.
+    echo : callable, optional
+        Receives one progress line per run.
+    """
+    names = list(controllers or scenario.controllers)
+    names.sort(key=lambda c: PAPER_ORDER.index(c) if c in PAPER_ORDER else len(PAPER_ORDER))
+    out = {}
+    for c in names:
+        r = simulate(scenario, c)
+        if echo:
+            echo(f"  {c:8s} {r.status:>9s}  t_end = {r.t_end:6.1f} s  "
+                 f"({r.periods} periods in {r.wall_time_s:.2f} s)")
+        out[c] = r
+    return out
+
+
+def metrics_document(scenario: Scenario, results: Mapping[str, SimResult],
+                     preset_name: str | None = None) -> dict[str, Any]:
+    """The content of ``metrics.json``."""
+    ms = scenario.metrics
+    per = {c: run_metrics(r) for c, r in results.items()}
+    doc: dict[str, Any] = {
+        "preset": preset_name,
+        "scenario": scenario.name,
+        "definitions": {
+            "convergence_time": "first time after which |error| stays within the band until the "
+                                "end of stage 1, measured from its start; null if never",
+            "position_band_m": ms.position_band,
+            "heading_band_deg": ms.heading_band_deg,
+            "stage1_s": list(ms.stage1),
+            "stage2_s": list(ms.stage2),
+            "peak_to_peak": "max(error) - min(error) over stage 2",
+            "saturated_fraction": "fraction of control instants where applied != commanded",
+        },
+        "options": to_dict(scenario.options),
+        "controllers": per,
+        "paper": paper_metrics(),
+    }
+    if all(c in per for c in PAPER_ORDER):
+        doc["score_vs_paper"] = table_score(per)
+    return doc
+
+
+def _cell(sim: float, paper: float | None, digits: int) -> str:
+    s = "  n/a" if sim is None or not math.isfinite(sim) else f"{sim:.{digits}f}"
+    p = "" if paper is None else f"{paper:g}"
+    return f"{s:>7s} ({p:>4s})"
+
+
+def format_tables(doc: Mapping[str, Any]) -> str:
+    """Tables 3 and 4, simulated beside the paper's values in brackets."""
+    d = doc["definitions"]
+    lines = [f"Table 3 - convergence time in stage 1 [s]   (band +-{d['position_band_m']:g} m, "
+             f"+-{d['heading_band_deg']:g} deg; paper in brackets)",
+             f"{'controller':10s} {'x':>14s} {'y':>14s} {'z':>14s} {'heading':>14s}"]
+    for c, m in doc["controllers"].items():
+        p = doc["paper"].get(c, {}).get("convergence_time_s", {})
+        cells = [_cell(m["convergence_time_s"][k], p.get(k), 1) for k in ("x", "y", "z", "heading")]
+        lines.append(f"{c:10s} " + " ".join(f"{x:>14s}" for x in cells))
+    lines += ["", "Table 4 - peak-to-peak error in stage 2   (paper in brackets)",
+              f"{'controller':10s} {'x [m]':>14s} {'y [m]':>14s} {'z [m]':>14s} "
+              f"{'heading [deg]':>14s}"]
+    for c, m in doc["controllers"].items():
+        p = doc["paper"].get(c, {}).get("peak_to_peak", {})
+        keys = (("x_m", 2), ("y_m", 2), ("z_m", 3), ("heading_deg", 2))
+        cells = [_cell(m["peak_to_peak"][k], p.get(k), n) for k, n in keys]
+        lines.append(f"{c:10s} " + " ".join(f"{x:>14s}" for x in cells))
+    lines += ["", "Saturated fraction of the flight per input (u1 u2 u3 u4):"]
+    for c, m in doc["controllers"].items():
+        f = m["saturated_fraction"]
+        lines.append(f"{c:10s} " + "  ".join(f"{f[k]:6.3%}" for k in ("u1", "u2", "u3", "u4")))
+    if "score_vs_paper" in doc:
+        lines += ["", "Mean |ln(simulated/paper)| over the 24 entries: "
+                  f"{doc['score_vs_paper']:.3f}"]
+    return "\n".join(lines)
+
+
+def reproduce(preset: str = "matched", out: str | Path | None = None, *, fmt: str = "parquet",
+              figures: bool = True, overrides: Mapping[str, Any] | None = None,
+              echo: Callable[[str], None] | None = print) -> StudyResult:
+    """Run the paper's study and write tables, figures, time series and ``metrics.json``.
+
+    Parameters
+    ----------
+    preset : {"matched", "literal"}
+        Readings of the paper's ambiguities.
+    out : path, optional
+        Output folder (default ``quadtrack-results/reproduce-<preset>``).
+    fmt : {"parquet", "csv"}
+        Format of the time series.
+    figures : bool
+        Write the PNG figures (Figs. 2-17 of the paper).
+    overrides : mapping, optional
+        Dotted-path scenario overrides, e.g. ``{"vehicle.mass": 2.2}``.
+    echo : callable or None
+        Where progress lines go.
+    """
+    say = echo or (lambda s: None)
+    options = get_preset(preset)
+    if fmt not in ("parquet", "csv"):
+        raise InputError("--format", fmt, "must be 'parquet' or 'csv'")
+    scenario = Scenario(options=options)
+    if overrides:
+        scenario = scenario.with_overrides(overrides)
+    out_dir = check_writable(out if out is not None else DEFAULT_OUT / f"reproduce-{preset}")
+
+    timings = {}
+    t0 = time.perf_counter()
+    say(f"quadtrack reproduce: Xuan-Mung & Hong (2019), Section 6, preset '{preset}'")
+    results = run_study(scenario, echo=say)
+    timings["simulate_s"] = time.perf_counter() - t0
+    doc = metrics_document(scenario, results, preset)
+    say("")
+    say(format_tables(doc))
+
+    t1 = time.perf_counter()
+    files: list[Path] = []
+    with staged_output(out_dir) as stage:
+        write_json(stage / "metrics.json", doc)
+        write_json(stage / "scenario.json", scenario.to_dict())
+        for c, r in results.items():
+            r.save(stage / f"timeseries_{c}.{fmt}", format=fmt)
+        if figures:
+            from quadtrack.plotting.figures import paper_figures
+
+            paper_figures(results, stage / "figures")
+        files = [out_dir / p.relative_to(stage) for p in sorted(stage.rglob("*")) if p.is_file()]
+    timings["write_s"] = time.perf_counter() - t1
+    say("")
+    say(f"wrote {len(files)} files to {out_dir}/ (metrics.json, timeseries_*.{fmt}"
+        + (", figures/*.png" if figures else "") + f") in {timings['write_s']:.1f} s")
+    return StudyResult(scenario=scenario, results=results, metrics=doc, out=out_dir, files=files,
+                       timings=timings)
