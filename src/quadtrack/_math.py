@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from quadtrack._jit import kernel
 
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def wrap_angle(a):
     """``a`` wrapped to ``[-pi, pi)``."""
     return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)

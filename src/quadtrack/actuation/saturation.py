@@ -9,8 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from quadtrack._jit import kernel
 from quadtrack.control.options import PaperOptions
 from quadtrack.vehicle.params import VehicleParams
 
@@ -36,7 +36,7 @@ def input_limits(vehicle: VehicleParams, options: PaperOptions) -> np.ndarray:
     return lim
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def saturate_into(u_cmd, limits, u_app):
     """Compiled eq. (4), ``u_app = sat(u_cmd)`` channel by channel; returns the saturated mask
     as a 4-bit integer (bit ``i`` set when channel ``i`` clipped)."""

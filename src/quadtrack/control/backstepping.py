@@ -28,8 +28,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
 from quadtrack.control.gains import (
     G_K1,
@@ -92,7 +91,7 @@ AUX_SIZE = 31
 _TINY = 1e-12
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _solve_thrust_loop(c0, c1, c2, a):
     """Root ``|w|`` of ``w (2 - s(|w|)/|w|) = c`` with ``s(r) = min(r, a)`` (option ``thrust``).
 
@@ -104,7 +103,7 @@ def _solve_thrust_loop(c0, c1, c2, a):
     return 0.5 * (nc + a) / nc
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _solve_realized_loop(c0, c1, c2, b0, b1, b2, a):
     """Root ``r = |w|`` of ``2 w = c + b min(r, a)`` (option ``realized``); unique for
     ``|b| < 2``."""
@@ -118,7 +117,7 @@ def _solve_realized_loop(c0, c1, c2, b0, b1, b2, a):
     return a
 
 
-@njit(cache=True)
+@kernel
 def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux):
     """First half of a control period: the commanded input, written to ``aux[AUX_U:AUX_U+4]``.
 
@@ -287,7 +286,7 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
         aux[AUX_U + 1 + i] = u
 
 
-@njit(cache=True)
+@kernel
 def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
     """Second half of a control period: update ``cs`` in place with the *applied* input.
 

@@ -16,9 +16,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from quadtrack import _validate as v
+from quadtrack._jit import kernel
 
 __all__ = ["NO_DISTURBANCE", "PAPER_DISTURBANCE", "SinusoidalDisturbance"]
 
@@ -97,7 +97,7 @@ PH_COS = 6
 PH_SIZE = 12
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def phasor_anchor(t, dp, ph):
     """Set the phasors to their exact values at time ``t``."""
     for i in range(6):
@@ -106,7 +106,7 @@ def phasor_anchor(t, dp, ph):
         ph[PH_COS + i] = math.cos(a)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def phasor_rotation(dp, delta, rot):
     """Rotation that advances every phasor by ``delta`` seconds (``rot`` has ``PH_SIZE``)."""
     for i in range(6):
@@ -115,7 +115,7 @@ def phasor_rotation(dp, delta, rot):
         rot[PH_COS + i] = math.cos(a)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def phasor_advance(rot, ph):
     """Advance the phasors by the rotation's time step (angle addition; exact up to rounding)."""
     for i in range(6):
@@ -125,7 +125,7 @@ def phasor_advance(rot, ph):
         ph[PH_COS + i] = c * rot[PH_COS + i] - s * rot[PH_SIN + i]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def phasor_value_into(t, dp, ph, out):
     """``[d1, d2](t)`` into ``out[0:6]`` from phasors that hold time ``t``."""
     if t < dp[D_ONSET]:
@@ -136,7 +136,7 @@ def phasor_value_into(t, dp, ph, out):
         out[i] = dp[D_OFFSET + i] + dp[D_AMP + i] * ph[PH_SIN + i]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def disturbance_into(t, dp, out):
     """Compiled ``[d1, d2](t)`` into ``out[0:6]``."""
     if t < dp[D_ONSET]:

@@ -20,8 +20,8 @@ innovation is wrapped to ``[-pi, pi)``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
 from quadtrack.control.gains import E_OMEGA1, E_OMEGA2
 from quadtrack.control.options import O_B1_PRINTED, O_ESO_INIT_MEASURED, O_ESO_RK4
@@ -47,7 +47,7 @@ ESO_NAMES = (
 )
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def eso_deriv_into(xh, y, u, vp, ep, opts, out):
     """Compiled right-hand side of eq. (8) into ``out`` (18)."""
     w1 = ep[E_OMEGA1]
@@ -76,7 +76,7 @@ def eso_deriv_into(xh, y, u, vp, ep, opts, out):
         out[H_X6 + i] = w2 * w2 * w2 * e
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def eso_init_into(y, opts, xh):
     """Initial ESO state: zero, or ``X1_hat = X1``, ``X4_hat = X4`` per option ``eso_init``."""
     for i in range(H_SIZE):
@@ -87,7 +87,7 @@ def eso_init_into(y, opts, xh):
             xh[H_X4 + i] = y[3 + i]
 
 
-@njit(cache=True)
+@kernel
 def eso_step(xh, y, u, vp, ep, opts, dt, work):
     """Advance the ESO over one control period with ``y`` and ``u`` held (in place).
 

@@ -11,8 +11,8 @@ Per option ``d2``, ``d2`` enters as a moment (``J^-1 d2``) or as an angular acce
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from quadtrack._jit import kernel
 from quadtrack.control.options import O_B1_PRINTED, O_D2_ACCEL
 from quadtrack.disturbance.sinusoid import (
     D_ONSET,
@@ -34,7 +34,7 @@ X_RATE = 9
 X_SIZE = 12
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def paper_plant_deriv_into(x, u, d, vp, opts, out):
     """Compiled eq. (2): ``out = dx/dt`` for state ``x``, applied input ``u``, disturbance ``d``."""
     m = vp[V_MASS]
@@ -56,13 +56,13 @@ def paper_plant_deriv_into(x, u, d, vp, opts, out):
         out[X_RATE + i] = moment / J
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _axpy(x, h, k, out):
     for i in range(x.shape[0]):
         out[i] = x[i] + h * k[i]
 
 
-@njit(cache=True)
+@kernel(inline=True)
 def rk4_plant_step(t, h, x, u, vp, dp, rot, ph, opts, work):
     """One classical RK4 step of eq. (2) over ``[t, t+h]``, input held, ``x`` updated in place.
 
@@ -108,11 +108,8 @@ def paper_plant_derivative(x, u, d, vehicle, options) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
-def _plant_advance(t, dt, n_sub, x, u, vp, dp, opts):
-    work = np.empty((6, X_SIZE))
-    ph = np.zeros(PH_SIZE)
-    rot = np.empty(PH_SIZE)
+@kernel
+def _plant_advance(t, dt, n_sub, x, u, vp, dp, opts, work, ph, rot):
     h = dt / n_sub
     phasor_rotation(dp, 0.5 * h, rot)
     if t + dt >= dp[D_ONSET]:
@@ -148,5 +145,6 @@ def plant_step(x, u_applied, t: float, dt: float, vehicle, disturbance, options,
     if u.shape != (4,):
         raise ValueError(f"u_applied must have shape (4,), got {u.shape}")
     _plant_advance(float(t), float(dt), int(substeps), x, u, vehicle.pack(),
-                   disturbance.pack(), options.pack())
+                   disturbance.pack(), options.pack(), np.empty((6, X_SIZE)),
+                   np.zeros(PH_SIZE), np.empty(PH_SIZE))
     return x

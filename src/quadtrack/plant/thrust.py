@@ -15,12 +15,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from quadtrack._jit import kernel
 
 __all__ = ["thrust_direction"]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def thrust_direction_into(phi, theta, psi, printed, out, o):
     """Compiled ``B1(phi, theta, psi)`` into ``out[o:o+3]``."""
     sf, cf = math.sin(phi), math.cos(phi)

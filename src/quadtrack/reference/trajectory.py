@@ -14,9 +14,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from quadtrack import _validate as v
+from quadtrack._jit import kernel
 
 __all__ = ["PAPER_TRAJECTORY", "SinusoidalTrajectory"]
 
@@ -105,7 +105,7 @@ class SinusoidalTrajectory:
 PAPER_TRAJECTORY = SinusoidalTrajectory()
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def reference_into(t, rp, out):
     """Compiled reference at ``t`` into ``out`` (layout ``REF_*``)."""
     for i in range(3):

@@ -12,7 +12,7 @@ from quadtrack.actuation.saturation import input_limits
 from quadtrack.control.backstepping import CONTROLLER_NAMES
 from quadtrack.scenario.paper import Scenario
 from quadtrack.sim.layout import N_COLUMNS
-from quadtrack.sim.loop import B_SIZE, closed_loop
+from quadtrack.sim.loop import B_SIZE, Workspace, closed_loop
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import STATUS_NAMES, STATUS_TEXT
 
@@ -98,7 +98,7 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     rec = np.empty((run.n_steps // every + 1, N_COLUMNS))
     x = run.x0.copy()
     t0 = time.perf_counter()
-    status, n_rec, periods = closed_loop(*run.args(x), rec, every)
+    status, n_rec, periods = closed_loop(*run.args(x), rec, every, *Workspace().args())
     wall = time.perf_counter() - t0
     return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
                      status=STATUS_NAMES[status], message=STATUS_TEXT[status], periods=periods,

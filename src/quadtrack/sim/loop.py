@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from quadtrack._jit import kernel
 from quadtrack.actuation.saturation import saturate_into
 from quadtrack.control.backstepping import (
     AUX_SIZE,
@@ -74,7 +74,7 @@ B_RATE = 2  # max |Theta'| [rad/s]
 B_SIZE = 3
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def measure_into(x, y, rates):
     """Perfect sensors of the paper model: ``y = [P, Theta]``, ``rates = [P', Theta']``."""
     for i in range(3):
@@ -84,7 +84,7 @@ def measure_into(x, y, rates):
         rates[3 + i] = x[9 + i]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _out_of_bounds(x, bounds):
     p2 = 0.0
     v2 = 0.0
@@ -100,29 +100,59 @@ def _out_of_bounds(x, bounds):
             or w2 > bounds[B_RATE] ** 2)
 
 
-@njit(cache=True)
+# Layout of the scratch buffer of closed_loop (see Workspace).
+_S_Y = 0
+_S_RATES = _S_Y + 6
+_S_REF = _S_RATES + 6
+_S_XH = _S_REF + REF_SIZE
+_S_CS = _S_XH + H_SIZE
+_S_AUX = _S_CS + CS_SIZE
+_S_UAPP = _S_AUX + AUX_SIZE
+_S_ZETA = _S_UAPP + 4
+_S_D = _S_ZETA + 6
+_S_PH = _S_D + 6
+_S_ROT = _S_PH + PH_SIZE
+SCRATCH_SIZE = _S_ROT + PH_SIZE
+
+
+class Workspace:
+    """Buffers for one closed loop (kernels never allocate); reusable run after run."""
+
+    __slots__ = ("eso", "plant", "scratch")
+
+    def __init__(self) -> None:
+        self.scratch = np.zeros(SCRATCH_SIZE)
+        self.plant = np.zeros((6, X_SIZE))
+        self.eso = np.zeros((5, H_SIZE))
+
+    def args(self):
+        """The trailing arguments of :func:`closed_loop`."""
+        return self.scratch, self.plant, self.eso
+
+
+@kernel
 def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, opts, dp, rp, gp,
-                ep, bounds, rec, rec_every):
+                ep, bounds, rec, rec_every, scratch, work_p, work_e):
     """Fly one closed loop for ``n_steps`` control periods (plus the final instant).
 
     ``x`` (12) is the initial plant state and is left holding the last state reached. Rows are
-    written to ``rec`` every ``rec_every`` periods. Returns ``(status, rows_written,
-    periods_completed)``.
+    written to ``rec`` every ``rec_every`` periods. ``scratch``, ``work_p``, ``work_e`` are the
+    buffers of a :class:`Workspace`. Returns ``(status, rows_written, periods_completed)``.
     """
-    y = np.empty(6)
-    rates = np.empty(6)
-    ref = np.empty(REF_SIZE)
-    xh = np.empty(H_SIZE)
-    cs = np.zeros(CS_SIZE)
-    aux = np.zeros(AUX_SIZE)
-    u_app = np.empty(4)
-    zeta = np.empty(6)
-    d = np.empty(6)
-    work_p = np.empty((6, X_SIZE))
-    work_e = np.empty((5, H_SIZE))
+    y = scratch[_S_Y:_S_Y + 6]
+    rates = scratch[_S_RATES:_S_RATES + 6]
+    ref = scratch[_S_REF:_S_REF + REF_SIZE]
+    xh = scratch[_S_XH:_S_XH + H_SIZE]
+    cs = scratch[_S_CS:_S_CS + CS_SIZE]
+    aux = scratch[_S_AUX:_S_AUX + AUX_SIZE]
+    u_app = scratch[_S_UAPP:_S_UAPP + 4]
+    zeta = scratch[_S_ZETA:_S_ZETA + 6]
+    d = scratch[_S_D:_S_D + 6]
+    ph = scratch[_S_PH:_S_PH + PH_SIZE]
+    rot = scratch[_S_ROT:_S_ROT + PH_SIZE]
+    for i in range(SCRATCH_SIZE):
+        scratch[i] = 0.0
     h = dt / n_sub
-    ph = np.zeros(PH_SIZE)
-    rot = np.empty(PH_SIZE)
     phasor_rotation(dp, 0.5 * h, rot)
     eso_applied = opts[O_ESO_APPLIED] != 0
     d2_accel = opts[O_D2_ACCEL] != 0

@@ -12,7 +12,8 @@ moments through ``B2 = diag(l, l, c_d)``. The map is invertible; both directions
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from quadtrack._jit import kernel
 
 __all__ = ["MIXER", "MIXER_INV", "inputs_from_rotor_forces", "rotor_forces_from_inputs"]
 
@@ -54,7 +55,7 @@ def rotor_forces_from_inputs(u: np.ndarray) -> np.ndarray:
     return np.asarray(u, dtype=float) @ MIXER_INV.T
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def rotor_forces_into(u, out, o):
     """Compiled inverse of eq. (1), writing ``F1..F4`` into ``out[o:o+4]``."""
     out[o + 0] = 0.25 * u[0] - 0.5 * u[2] - 0.25 * u[3]
