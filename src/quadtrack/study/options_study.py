@@ -113,7 +113,7 @@ def _job(args):
 
 
 def evaluate_many(option_sets: Sequence[PaperOptions], base: Scenario | None = None,
-                  workers: int | None = None, progress: bool = True) -> list[OptionsScore]:
+                  workers: int | None = None, progress: bool | None = None) -> list[OptionsScore]:
     """Score every set of options, flying each distinct (controller, relevant options) once."""
     base = base or Scenario()
     jobs: dict[tuple, Scenario] = {}
@@ -124,7 +124,7 @@ def evaluate_many(option_sets: Sequence[PaperOptions], base: Scenario | None = N
     results: dict[tuple, dict] = {}
     with ProcessPoolExecutor(max_workers=workers) as pool:
         it = pool.map(_job, list(jobs.values()), chunksize=4)
-        if progress:
+        if progress or (progress is None and sys.stderr.isatty()):
             from tqdm import tqdm
 
             it = tqdm(it, total=len(jobs), desc="runs", unit="run", file=sys.stderr)
