@@ -31,7 +31,7 @@ from _machine import machine, median_time
 import quadtrack as q
 from quadtrack.sim.engine import pack
 from quadtrack.sim.layout import N_COLUMNS
-from quadtrack.sim.loop import Workspace, closed_loop
+from quadtrack.sim.loop import closed_loop
 
 HERE = Path(__file__).parent
 
@@ -40,7 +40,7 @@ def quadtrack_loop(controller: str, record: bool, repeats: int) -> tuple[float, 
     run = pack(q.Scenario(), controller)
     every = 1 if record else run.n_steps
     rec = np.empty((run.n_steps // every + 1, N_COLUMNS))
-    ws = Workspace()
+    ws = run.workspace()
     x = run.x0.copy()
 
     def once():
@@ -48,7 +48,7 @@ def quadtrack_loop(controller: str, record: bool, repeats: int) -> tuple[float, 
         closed_loop(*run.args(x), rec, every, *ws.args())
 
     med, _ = median_time(once, repeats)
-    return med / run.n_steps, x.copy()
+    return med / run.n_steps, x[:12].copy()
 
 
 def c_reference(repeats: int) -> tuple[float, np.ndarray] | None:

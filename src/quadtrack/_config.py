@@ -38,14 +38,22 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
         where = f"{path}.{key}" if path else str(key)
         if key not in fields:
             raise InputError(where, value, "unknown key; expected one of " + ", ".join(fields))
-        sub = _dataclass_of(hints.get(key))
+        hint = hints.get(key)
+        sub = _dataclass_of(hint)
         if sub is not None and isinstance(value, Mapping):
             value = build(sub, value, where)
+        elif sub is not None and _is_tuple_of(hint) and isinstance(value, list | tuple):
+            value = tuple(build(sub, item, f"{where}[{i}]") if isinstance(item, Mapping)
+                          else item for i, item in enumerate(value))
         kwargs[key] = value
     try:
         return cls(**kwargs)
     except InputError as err:
         raise err.within(path) if path else err from None
+
+
+def _is_tuple_of(hint: Any) -> bool:
+    return typing.get_origin(hint) is tuple
 
 
 def _dataclass_of(hint: Any) -> type | None:

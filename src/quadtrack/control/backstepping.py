@@ -40,6 +40,7 @@ from quadtrack.control.gains import (
     G_TAU2,
     G_TAU4,
     G_TAU5,
+    G_TILT_TAN,
 )
 from quadtrack.control.options import (
     ATT_RATE_DIFFERENCE,
@@ -117,6 +118,34 @@ def _solve_realized_loop(c0, c1, c2, b0, b1, b2, a):
     return a
 
 
+@kernel(inline=True)
+def _cone_scale(w0, w1, w2, a):
+    """Euclidean projection of ``w`` onto the cone ``|w_h| <= a w_z``: ``(s_h, w_z')`` so that
+    the projection is ``(s_h w0, s_h w1, w_z')``."""
+    h = math.sqrt(w0 * w0 + w1 * w1)
+    if h <= a * w2:
+        return 1.0, w2
+    if a * h <= -w2:
+        return 0.0, 0.0
+    t = (a * h + w2) / (1.0 + a * a)
+    return a * t / h, t
+
+
+@kernel(inline=True)
+def _saturate_thrust_vector(w0, w1, w2, a, r):
+    """``ball(cone(w))``: the thrust vector (over m) the tilt limit ``a`` (< 0: none) and the
+    thrust limit ``r`` allow."""
+    if a >= 0.0:
+        s, w2 = _cone_scale(w0, w1, w2, a)
+        w0 *= s
+        w1 *= s
+    n = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    if n > r:
+        k = r / n
+        return w0 * k, w1 * k, w2 * k
+    return w0, w1, w2
+
+
 @kernel
 def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux):
     """First half of a control period: the commanded input, written to ``aux[AUX_U:AUX_U+4]``.
@@ -176,6 +205,7 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
             R2 = r
 
     # F = R + dF (RAS-BSC), with the algebraic loop of (33) solved or delayed.
+    tilt = gp[G_TILT_TAN]
     w0 = R0
     w1 = R1
     w2 = R2 + g  # w = F + g e3
@@ -184,6 +214,17 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
             w0 += cs[CS_DF]
             w1 += cs[CS_DF + 1]
             w2 += cs[CS_DF + 2]
+        elif opts[O_DF_THRUST] != 0 and tilt >= 0.0:
+            # 2 w - S(w) = c with S = ball(cone(.)) non-expansive: w = (c + S(w)) / 2 contracts
+            # by 1/2 per iteration.
+            c0, c1, c2 = w0, w1, w2
+            for _ in range(60):
+                s0, s1, s2 = _saturate_thrust_vector(w0, w1, w2, tilt, umax[0] / m)
+                n0, n1, n2 = 0.5 * (c0 + s0), 0.5 * (c1 + s1), 0.5 * (c2 + s2)
+                done = abs(n0 - w0) + abs(n1 - w1) + abs(n2 - w2) < 1e-13 * (1.0 + abs(c2))
+                w0, w1, w2 = n0, n1, n2
+                if done:
+                    break
         elif opts[O_DF_THRUST] != 0:
             s = _solve_thrust_loop(w0, w1, w2, umax[0] / m)
             w0 *= s
@@ -201,6 +242,10 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     aux[AUX_F] = w0
     aux[AUX_F + 1] = w1
     aux[AUX_F + 2] = w2 - g
+    if tilt >= 0.0:  # the commanded thrust direction respects the tilt limit
+        s, w2 = _cone_scale(w0, w1, w2, tilt)
+        w0 *= s
+        w1 *= s
 
     # (35): thrust and desired roll / pitch.
     nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
@@ -297,9 +342,11 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
     g = cvp[V_G]
     ras = kind == KIND_RAS_BSC
     if opts[O_DF_THRUST] != 0:
-        scale = (u_app[0] - aux[AUX_U]) / m
+        # sat(F) = (applied thrust / m) along the commanded direction - G/m
+        a = u_app[0] / m
         for i in range(3):
-            cs[CS_DF + i] = scale * aux[AUX_THRUST_DIR + i]
+            cs[CS_DF + i] = a * aux[AUX_THRUST_DIR + i] - aux[AUX_F + i]
+        cs[CS_DF + 2] -= g
     else:
         # sat(F) = (B1(X4) sat(u1) - G) / m with the measured attitude.
         thrust_direction_into(y[3], y[4], y[5], opts[O_B1_PRINTED] != 0, aux, AUX_B1_MEASURED)

@@ -98,6 +98,8 @@ class FlightController:
     timing : {"fixed", "measured"}
         ``"fixed"`` integrates every period with ``dt`` (the paper's discrete controller; times
         must increase); ``"measured"`` uses the time between consecutive :meth:`step` calls.
+    max_tilt_deg : float, optional
+        Tilt limit of the desired thrust direction (:class:`~quadtrack.scenario.ControlLimits`).
 
     Examples
     --------
@@ -110,7 +112,7 @@ class FlightController:
     def __init__(self, controller: str = "RAS-BSC", *, vehicle: VehicleParams | None = None,
                  gains: BacksteppingGains | None = None, eso: ESOParams | None = None,
                  options: PaperOptions | None = None, dt: float = 0.0025,
-                 timing: str = "fixed") -> None:
+                 timing: str = "fixed", max_tilt_deg: float | None = None) -> None:
         v.choice("controller", controller, CONTROLLER_NAMES)
         self.controller = controller
         self.vehicle = vehicle or VehicleParams()
@@ -121,7 +123,7 @@ class FlightController:
         self.timing = v.choice("timing", timing, ("fixed", "measured"))
         self._kind = CONTROLLER_NAMES.index(controller)
         self._vp = self.vehicle.pack()
-        self._gp = self.gains.pack()
+        self._gp = self.gains.pack(max_tilt_deg)
         self._ep = self.eso.pack()
         self._opts = self.options.pack()
         self._limits = input_limits(self.vehicle, self.options)
@@ -135,6 +137,7 @@ class FlightController:
         self._cs = np.zeros(CS_SIZE)
         self._aux = np.zeros(AUX_SIZE)
         self._y = np.zeros(6)
+        self._valid = np.ones(6)
         self._rates = np.zeros(6)
         self._ref = np.zeros(REF_SIZE)
         self._t: float | None = None
@@ -150,10 +153,11 @@ class FlightController:
         ----------
         t : float
             Measurement time [s].
-        position : array_like (3,)
-            Measured ``X1 = P`` [m], world frame z-up.
-        attitude : array_like (3,)
-            Measured ``X4 = (phi, theta, psi)`` [rad].
+        position : array_like (3,) or None
+            Measured ``X1 = P`` [m], world frame z-up; ``None`` when no measurement arrived
+            (the ESO then predicts it).
+        attitude : array_like (3,) or None
+            Measured ``X4 = (phi, theta, psi)`` [rad]; ``None`` when missing.
         reference : mapping
             ``position`` (3) [m], ``velocity`` (3) [m/s], ``heading`` [rad]; optional
             ``acceleration`` and ``heading_rate``. A trajectory's ``__call__(t)`` output fits.
@@ -162,7 +166,13 @@ class FlightController:
             controllers.
         """
         t = v.real("t", t)
-        y = np.concatenate([_vec("position", position, 3), _vec("attitude", attitude, 3)])
+        if self._t is None and (position is None or attitude is None):
+            raise InputError("position" if position is None else "attitude", None,
+                             "the first step needs a measurement")
+        if self._t is not None and not t > self._t:
+            raise InputError("t", t, f"must be later than the previous step ({self._t})")
+        pos = None if position is None else _vec("position", position, 3)
+        att = None if attitude is None else _vec("attitude", attitude, 3)
         rates = np.zeros(6)
         if self._kind == KIND_BSC:
             if velocity is None or angular_rate is None:
@@ -172,16 +182,22 @@ class FlightController:
             rates[3:] = _vec("angular_rate", angular_rate, 3)
         ref = self._reference(reference)
         if self._t is None:
-            eso_init_into(y, self._opts, self._xh)
             period = self.dt
+            eso_init_into(np.concatenate([pos, att]), self._opts, self._xh)
         else:
-            if not t > self._t:
-                raise InputError("t", t, f"must be later than the previous step ({self._t})")
             period = self.dt if self.timing == "fixed" else t - self._t
-            self._finish_period(period)
+            self._finish_period(period)  # the ESO now predicts time t
+        valid = np.ones(6)
+        if pos is None:  # no measurement: the ESO's prediction stands in (BSC: the last one)
+            valid[:3] = 0.0
+            pos = self._y[:3] if self._kind == KIND_BSC else self._xh[0:3].copy()
+        if att is None:
+            valid[3:] = 0.0
+            att = self._y[3:] if self._kind == KIND_BSC else self._xh[9:12].copy()
+        y = np.concatenate([pos, att])
         controller_compute(self._kind, y, rates, self._xh, ref, self._cs, self._gp, self._vp,
                            self._limits, self._opts, period, self._aux)
-        self._y, self._rates, self._ref, self._t = y, rates, ref, t
+        self._y, self._valid, self._rates, self._ref, self._t = y, valid, rates, ref, t
         self._applied = None
         u = self._aux[AUX_U:AUX_U + 4].copy()
         sat = np.clip(u, -self._limits, self._limits)
@@ -200,8 +216,8 @@ class FlightController:
                  else np.clip(u_cmd, -self._limits, self._limits))
         controller_commit(self._kind, self._y, u_app, self._cs, self._gp, self._vp, self._opts,
                           period, self._aux)
-        eso_step(self._xh, self._y, u_app if self._eso_applied else u_cmd, self._vp, self._ep,
-                 self._opts, period, self._work)
+        eso_step(self._xh, self._y, self._valid, u_app if self._eso_applied else u_cmd,
+                 self._vp, self._ep, self._opts, period, self._work)
 
     @staticmethod
     def _reference(reference: Mapping[str, Any]) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -19,7 +20,8 @@ G_K6 = 15
 G_TAU2 = 18
 G_TAU4 = 19
 G_TAU5 = 20
-G_SIZE = 21
+G_TILT_TAN = 21  # tan(max tilt) of the desired thrust direction, < 0: unlimited
+G_SIZE = 22
 
 E_OMEGA1 = 0
 E_OMEGA2 = 1
@@ -75,12 +77,19 @@ class BacksteppingGains:
         """Copy with some gains changed (validated again)."""
         return replace(self, **changes)
 
-    def pack(self) -> np.ndarray:
-        """Flat float64 array read by the compiled kernels (layout ``G_*``)."""
+    def pack(self, max_tilt_deg: float | None = None) -> np.ndarray:
+        """Flat float64 array read by the compiled kernels (layout ``G_*``).
+
+        Parameters
+        ----------
+        max_tilt_deg : float, optional
+            Tilt limit of the desired thrust direction (``ControlLimits``); none by default.
+        """
         a = np.empty(G_SIZE)
         for i, name in enumerate(("k1", "k2", "k3", "k4", "k5", "k6")):
             a[3 * i:3 * i + 3] = getattr(self, name)
         a[G_TAU2], a[G_TAU4], a[G_TAU5] = self.tau2, self.tau4, self.tau5
+        a[G_TILT_TAN] = -1.0 if max_tilt_deg is None else math.tan(math.radians(max_tilt_deg))
         return a
 
 

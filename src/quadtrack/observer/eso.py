@@ -48,15 +48,16 @@ ESO_NAMES = (
 
 
 @kernel(inline=True)
-def eso_deriv_into(xh, y, u, vp, ep, opts, out):
-    """Compiled right-hand side of eq. (8) into ``out`` (18)."""
+def eso_deriv_into(xh, y, valid, u, vp, ep, opts, out):
+    """Compiled right-hand side of eq. (8) into ``out`` (18). Channels with ``valid[i] == 0``
+    (no measurement) contribute no innovation: the ESO predicts them."""
     w1 = ep[E_OMEGA1]
     w2 = ep[E_OMEGA2]
     m = vp[V_MASS]
     thrust_direction_into(xh[H_X4], xh[H_X4 + 1], xh[H_X4 + 2], opts[O_B1_PRINTED] != 0, out, 0)
     b = (out[0], out[1], out[2])  # B1(X4_hat), read before out is overwritten
     for i in range(3):
-        e = y[i] - xh[H_X1 + i]
+        e = (y[i] - xh[H_X1 + i]) * valid[i]
         b1 = b[i]
         out[H_X1 + i] = xh[H_X2 + i] + 3.0 * w1 * e
         acc = xh[H_X3 + i] - vp[V_LAMBDA1 + i] * xh[H_X2 + i] / m + b1 * u[0] / m
@@ -68,6 +69,7 @@ def eso_deriv_into(xh, y, u, vp, ep, opts, out):
         e = y[3 + i] - xh[H_X4 + i]
         if i == 2:
             e = wrap_angle(e)
+        e *= valid[3 + i]
         J = vp[V_J + i]
         b5 = (vp[V_CD] if i == 2 else vp[V_ARM]) / J
         out[H_X4 + i] = xh[H_X5 + i] + 3.0 * w2 * e
@@ -88,14 +90,14 @@ def eso_init_into(y, opts, xh):
 
 
 @kernel
-def eso_step(xh, y, u, vp, ep, opts, dt, work):
+def eso_step(xh, y, valid, u, vp, ep, opts, dt, work):
     """Advance the ESO over one control period with ``y`` and ``u`` held (in place).
 
-    ``work`` is a ``(5, 18)`` scratch array. Forward Euler or classical RK4 per option
-    ``eso_integration``.
+    ``valid`` (6) flags the measured channels. ``work`` is a ``(5, 18)`` scratch array. Forward
+    Euler or classical RK4 per option ``eso_integration``.
     """
     k1 = work[0]
-    eso_deriv_into(xh, y, u, vp, ep, opts, k1)
+    eso_deriv_into(xh, y, valid, u, vp, ep, opts, k1)
     if opts[O_ESO_RK4] == 0:
         for i in range(H_SIZE):
             xh[i] += dt * k1[i]
@@ -103,13 +105,13 @@ def eso_step(xh, y, u, vp, ep, opts, dt, work):
     k2, k3, k4, xt = work[1], work[2], work[3], work[4]
     for i in range(H_SIZE):
         xt[i] = xh[i] + 0.5 * dt * k1[i]
-    eso_deriv_into(xt, y, u, vp, ep, opts, k2)
+    eso_deriv_into(xt, y, valid, u, vp, ep, opts, k2)
     for i in range(H_SIZE):
         xt[i] = xh[i] + 0.5 * dt * k2[i]
-    eso_deriv_into(xt, y, u, vp, ep, opts, k3)
+    eso_deriv_into(xt, y, valid, u, vp, ep, opts, k3)
     for i in range(H_SIZE):
         xt[i] = xh[i] + dt * k3[i]
-    eso_deriv_into(xt, y, u, vp, ep, opts, k4)
+    eso_deriv_into(xt, y, valid, u, vp, ep, opts, k4)
     for i in range(H_SIZE):
         xh[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
@@ -131,8 +133,8 @@ def eso_derivative(x_hat, y, u, vehicle, eso, options) -> np.ndarray:
     options : PaperOptions
     """
     out = np.empty(H_SIZE)
-    eso_deriv_into(np.asarray(x_hat, float), np.asarray(y, float), np.asarray(u, float),
-                   vehicle.pack(), eso.pack(), options.pack(), out)
+    eso_deriv_into(np.asarray(x_hat, float), np.asarray(y, float), np.ones(6),
+                   np.asarray(u, float), vehicle.pack(), eso.pack(), options.pack(), out)
     return out
 
 

@@ -1,6 +1,14 @@
-"""Plants: the paper's model (2) and its RK4 integration."""
+"""Plants: the paper's model (2) and a full 6-DoF rigid body, integrated by fixed-step RK4."""
 
-from quadtrack.plant.paper import paper_plant_derivative, plant_step
+from quadtrack.plant.integrate import plant_step
+from quadtrack.plant.paper import paper_plant_derivative
+from quadtrack.plant.rigid_body import euler_from_quaternion, quaternion_from_euler
 from quadtrack.plant.thrust import thrust_direction
 
-__all__ = ["paper_plant_derivative", "plant_step", "thrust_direction"]
+__all__ = [
+    "euler_from_quaternion",
+    "paper_plant_derivative",
+    "plant_step",
+    "quaternion_from_euler",
+    "thrust_direction",
+]

@@ -20,14 +20,23 @@ from quadtrack._jit import kernel
 
 __all__ = ["PAPER_TRAJECTORY", "SinusoidalTrajectory"]
 
-R_AMP = 0
-R_FREQ = 3
-R_PHASE = 6
-R_RATE = 9
-R_OFFSET = 12
-R_PSI0 = 15
-R_PSIRATE = 16
-R_SIZE = 17
+R_KIND = 0  # 0: sinusoidal family, 1: piecewise polynomial (minimum snap)
+R_AMP = 1
+R_FREQ = 4
+R_PHASE = 7
+R_RATE = 10
+R_OFFSET = 13
+R_PSI0 = 16
+R_PSIRATE = 17
+R_SIZE = 18
+# Piecewise polynomial layout: kind, n_seg, psi0, psi_rate, times (n_seg + 1), coefficients
+# (n_seg x 3 x 8, ascending powers of the normalised time tau = (t - t_i)/T_i).
+RP_NSEG = 1
+RP_PSI0 = 2
+RP_PSIRATE = 3
+RP_TIMES = 4
+REF_SINUSOID = 0
+REF_PIECEWISE = 1
 
 # Layout of the reference vector handed to the controller each period.
 REF_P = 0  # P_d (3)
@@ -77,6 +86,7 @@ class SinusoidalTrajectory:
     def pack(self) -> np.ndarray:
         """Flat float64 array read by the compiled kernels (layout ``R_*``)."""
         a = np.empty(R_SIZE)
+        a[R_KIND] = REF_SINUSOID
         a[R_AMP:R_AMP + 3] = self.amplitude
         a[R_FREQ:R_FREQ + 3] = self.frequency
         a[R_PHASE:R_PHASE + 3] = self.phase
@@ -106,8 +116,46 @@ PAPER_TRAJECTORY = SinusoidalTrajectory()
 
 
 @kernel(inline=True)
+def _piecewise_into(t, rp, out):
+    n = int(rp[RP_NSEG])
+    times = rp[RP_TIMES:RP_TIMES + n + 1]
+    base = RP_TIMES + n + 1
+    hold = False
+    if t <= times[0]:
+        seg = 0
+        tau = 0.0
+    elif t >= times[n]:
+        seg = n - 1
+        tau = 1.0
+        hold = True
+    else:
+        seg = 0
+        while seg < n - 1 and t >= times[seg + 1]:
+            seg += 1
+        tau = (t - times[seg]) / (times[seg + 1] - times[seg])
+    T = times[seg + 1] - times[seg]
+    for i in range(3):
+        o = base + (seg * 3 + i) * 8
+        p = 0.0
+        dp = 0.0
+        ddp = 0.0
+        for j in range(7, -1, -1):  # Horner, value and two derivatives in tau
+            ddp = ddp * tau + 2.0 * dp
+            dp = dp * tau + p
+            p = p * tau + rp[o + j]
+        out[REF_P + i] = p
+        out[REF_V + i] = 0.0 if hold else dp / T
+        out[REF_A + i] = 0.0 if hold else ddp / (T * T)
+    out[REF_PSI] = rp[RP_PSI0] + rp[RP_PSIRATE] * t
+    out[REF_PSIDOT] = rp[RP_PSIRATE]
+
+
+@kernel(inline=True)
 def reference_into(t, rp, out):
     """Compiled reference at ``t`` into ``out`` (layout ``REF_*``)."""
+    if rp[R_KIND] == REF_PIECEWISE:
+        _piecewise_into(t, rp, out)
+        return
     for i in range(3):
         A = rp[R_AMP + i]
         w = rp[R_FREQ + i]

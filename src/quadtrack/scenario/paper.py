@@ -21,8 +21,18 @@ from quadtrack.control.backstepping import CONTROLLER_NAMES
 from quadtrack.control.gains import BacksteppingGains, ESOParams
 from quadtrack.control.options import PaperOptions, preset
 from quadtrack.disturbance.sinusoid import SinusoidalDisturbance
+from quadtrack.disturbance.wind import WindSettings
 from quadtrack.errors import InputError
+from quadtrack.reference.library import trajectory_from_dict, trajectory_to_dict
+from quadtrack.reference.min_snap import MinSnapTrajectory
 from quadtrack.reference.trajectory import SinusoidalTrajectory
+from quadtrack.scenario.realism import (
+    ActuationSettings,
+    ControlLimits,
+    MismatchSettings,
+    PlantSettings,
+)
+from quadtrack.sensors.model import SensorSettings
 from quadtrack.vehicle.params import VehicleParams
 
 __all__ = ["InitialState", "MetricSettings", "Scenario", "SimulationSettings", "paper_scenario"]
@@ -54,8 +64,21 @@ class InitialState:
             object.__setattr__(self, name, v.vector(name, getattr(self, name), 3))
 
     def state(self) -> list[float]:
-        """The 12-entry plant state ``[P, P', Theta, Theta']``."""
+        """The 12-entry state ``[P, P', Theta, Theta']`` of the paper's plant."""
         return [*self.position, *self.velocity, *self.attitude, *self.angular_rate]
+
+    def rigid_body_state(self) -> list[float]:
+        """The 17-entry rigid-body state ``[P, P', q, omega, Omega]`` (rotors still)."""
+        from quadtrack.plant.rigid_body import quaternion_from_euler
+
+        f, t, _ = self.attitude
+        q = quaternion_from_euler(*self.attitude)
+        df, dt_, dp = self.angular_rate
+        # body rates from Euler rates: omega = W(Theta)^-1 Theta'
+        w = [df - math.sin(t) * dp,
+             math.cos(f) * dt_ + math.sin(f) * math.cos(t) * dp,
+             -math.sin(f) * dt_ + math.cos(f) * math.cos(t) * dp]
+        return [*self.position, *self.velocity, *q, *w, 0.0, 0.0, 0.0, 0.0]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -144,15 +167,24 @@ class Scenario:
     name : str
         A label for reports.
     vehicle : VehicleParams
-        The plant's true parameters.
-    controller_vehicle : VehicleParams or None
-        The model the ESO and the controller use; ``None`` means the nominal ``vehicle``.
+        The nominal vehicle (Table 1): what the ESO and the controller know.
+    mismatch : MismatchSettings
+        Factors that turn the nominal vehicle into the true plant.
+    plant : PlantSettings
+        Paper model or rigid body, and what it includes.
+    actuation : ActuationSettings
+        Per-channel saturation or rotor-level allocation with motor dynamics.
+    sensors : SensorSettings
+        Perfect measurement (the paper) or GPS / barometer / INS models.
+    wind : WindSettings
     gains : BacksteppingGains
     eso : ESOParams
     options : PaperOptions
         Readings of the paper's ambiguities (a preset name is accepted when built from data).
+    limits : ControlLimits
+        Limits added to the paper's law (tilt).
     disturbance : SinusoidalDisturbance
-    trajectory : SinusoidalTrajectory
+    trajectory : SinusoidalTrajectory or MinSnapTrajectory
     initial : InitialState
     simulation : SimulationSettings
     metrics : MetricSettings
@@ -162,12 +194,18 @@ class Scenario:
 
     name: str = "paper"
     vehicle: VehicleParams = field(default_factory=VehicleParams)
-    controller_vehicle: VehicleParams | None = None
+    mismatch: MismatchSettings = field(default_factory=MismatchSettings)
+    plant: PlantSettings = field(default_factory=PlantSettings)
+    actuation: ActuationSettings = field(default_factory=ActuationSettings)
+    sensors: SensorSettings = field(default_factory=SensorSettings)
+    wind: WindSettings = field(default_factory=WindSettings)
     gains: BacksteppingGains = field(default_factory=BacksteppingGains)
     eso: ESOParams = field(default_factory=ESOParams)
     options: PaperOptions = field(default_factory=PaperOptions)
+    limits: ControlLimits = field(default_factory=ControlLimits)
     disturbance: SinusoidalDisturbance = field(default_factory=SinusoidalDisturbance)
-    trajectory: SinusoidalTrajectory = field(default_factory=SinusoidalTrajectory)
+    trajectory: SinusoidalTrajectory | MinSnapTrajectory = field(
+        default_factory=SinusoidalTrajectory)
     initial: InitialState = field(default_factory=InitialState)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     metrics: MetricSettings = field(default_factory=MetricSettings)
@@ -176,6 +214,31 @@ class Scenario:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
             raise InputError("name", self.name, "must be a string")
+        sections = {"vehicle": VehicleParams, "mismatch": MismatchSettings,
+                    "plant": PlantSettings, "actuation": ActuationSettings,
+                    "sensors": SensorSettings, "wind": WindSettings,
+                    "gains": BacksteppingGains, "eso": ESOParams, "options": PaperOptions,
+                    "limits": ControlLimits, "disturbance": SinusoidalDisturbance,
+                    "initial": InitialState, "simulation": SimulationSettings,
+                    "metrics": MetricSettings}
+        for name, cls in sections.items():
+            if not isinstance(getattr(self, name), cls):
+                raise InputError(name, getattr(self, name), f"must be a {cls.__name__} table")
+        if not isinstance(self.trajectory, SinusoidalTrajectory | MinSnapTrajectory):
+            raise InputError("trajectory", self.trajectory, "must be a trajectory table")
+        if self.actuation.model == "rotors" and self.plant.model != "rigid_body":
+            raise InputError("actuation.model", "rotors",
+                             "rotor-level actuation needs plant.model = 'rigid_body'")
+        weight = self.plant_vehicle.mass * self.plant_vehicle.gravity
+        if self.actuation.model == "rotors":
+            thrust = 4 * self.actuation.f_max
+            if thrust <= weight:
+                raise InputError("actuation.f_max", self.actuation.f_max,
+                                 f"4 x f_max = {thrust:g} N cannot hold the weight m g = "
+                                 f"{weight:g} N")
+        elif self.vehicle.u_max[0] <= weight:
+            raise InputError("vehicle.u_max[0]", self.vehicle.u_max[0],
+                             f"cannot hold the weight m g = {weight:g} N")
         ctrl = self.controllers
         if isinstance(ctrl, str):
             ctrl = (ctrl,)
@@ -188,16 +251,23 @@ class Scenario:
 
     @property
     def model(self) -> VehicleParams:
-        """The vehicle model the controller and the ESO use."""
-        return self.controller_vehicle if self.controller_vehicle is not None else self.vehicle
+        """The vehicle model the controller and the ESO use (the nominal vehicle)."""
+        return self.vehicle
+
+    @property
+    def plant_vehicle(self) -> VehicleParams:
+        """The true plant's parameters (nominal vehicle with the mismatch applied)."""
+        return self.mismatch.apply(self.vehicle)
 
     def replace(self, **changes: Any) -> Scenario:
         """Copy with some sections replaced."""
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data view (JSON/TOML friendly)."""
-        return to_dict(self)
+        """Plain-data view (JSON/TOML friendly); ``from_dict`` of it gives this scenario."""
+        d = to_dict(self)
+        d["trajectory"] = trajectory_to_dict(self.trajectory)
+        return _without_nones(d)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> Scenario:
@@ -227,6 +297,8 @@ class Scenario:
                 except InputError as err:
                     raise err.within("options") from None
                 data["options"] = opts
+            if "trajectory" in data and isinstance(data["trajectory"], Mapping):
+                data["trajectory"] = trajectory_from_dict(data["trajectory"])
             return build(cls, data)
         except InputError as err:
             raise (err.from_source(source) if source else err) from None
@@ -247,16 +319,21 @@ class Scenario:
 
     def with_overrides(self, overrides: Mapping[str, Any], source: str = "--set") -> Scenario:
         """Copy with dotted-path overrides applied, e.g. ``{"vehicle.mass": 2.2}``."""
-        data = _without_nones(self.to_dict())
+        data = self.to_dict()
         data["options"] = {} if "options.preset" in overrides else to_dict(self.options)
         for key, value in overrides.items():
             set_path(data, key, value)
         return Scenario.from_dict(data, source=source)
 
 
-def _without_nones(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: (_without_nones(v) if isinstance(v, dict) else v) for k, v in d.items()
-            if v is not None}
+def _without_nones(d: Any) -> Any:
+    if isinstance(d, dict):
+        return {k: _without_nones(v) for k, v in d.items() if v is not None}
+    if isinstance(d, list):
+        return [_without_nones(v) for v in d]
+    if isinstance(d, float) and math.isinf(d):
+        return 1e300 if d > 0 else -1e300
+    return d
 
 
 def parse_override(text: str) -> tuple[str, Any]:

@@ -10,6 +10,7 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack.actuation.saturation import input_limits
 from quadtrack.control.backstepping import CONTROLLER_NAMES
+from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import B_SIZE, Workspace, closed_loop
@@ -38,12 +39,24 @@ class PackedRun:
     gains: np.ndarray
     eso: np.ndarray
     bounds: np.ndarray
+    plant: np.ndarray
+    actuation: np.ndarray
+    sensors: np.ndarray
+    faults: np.ndarray
+    noise: np.ndarray
+    wind: np.ndarray
+    ring_len: int
 
     def args(self, x: np.ndarray):
         """Positional arguments of :func:`~quadtrack.sim.loop.closed_loop` before ``rec``."""
         return (self.kind, x, self.n_steps, self.dt, self.substeps, self.vehicle, self.model,
                 self.umax_plant, self.umax_model, self.options, self.disturbance,
-                self.reference, self.gains, self.eso, self.bounds)
+                self.reference, self.gains, self.eso, self.bounds, self.plant, self.actuation,
+                self.sensors, self.faults, self.noise, self.wind)
+
+    def workspace(self) -> Workspace:
+        """Fresh buffers sized for this run."""
+        return Workspace(self.ring_len)
 
 
 def pack(scenario: Scenario, controller: str) -> PackedRun:
@@ -58,22 +71,39 @@ def pack(scenario: Scenario, controller: str) -> PackedRun:
     sim = scenario.simulation
     bounds = np.empty(B_SIZE)
     bounds[:] = (sim.max_position, sim.max_speed, sim.max_rate)
+    x0 = np.zeros(STATE_SIZE)
+    if scenario.plant.model == "rigid_body":
+        x0[:] = scenario.initial.rigid_body_state()
+    else:
+        x0[:12] = scenario.initial.state()
+    truth = scenario.plant_vehicle
+    sc, faults = scenario.sensors.pack(sim.dt)
+    n = sim.n_steps
+    wind = (np.zeros((1, 3)) if scenario.wind.calm
+            else scenario.wind.series(np.arange(n + 1) * sim.dt))
     return PackedRun(
         kind=CONTROLLER_NAMES.index(controller),
-        x0=np.array(scenario.initial.state(), dtype=float),
-        n_steps=sim.n_steps,
+        x0=x0,
+        n_steps=n,
         dt=sim.dt,
         substeps=sim.substeps,
-        vehicle=scenario.vehicle.pack(),
+        vehicle=truth.pack(),
         model=scenario.model.pack(),
-        umax_plant=input_limits(scenario.vehicle, scenario.options),
+        umax_plant=input_limits(truth, scenario.options),
         umax_model=input_limits(scenario.model, scenario.options),
         options=scenario.options.pack(),
         disturbance=scenario.disturbance.pack(),
         reference=scenario.trajectory.pack(),
-        gains=scenario.gains.pack(),
+        gains=scenario.gains.pack(scenario.limits.max_tilt_deg),
         eso=scenario.eso.pack(),
         bounds=bounds,
+        plant=scenario.plant.pack(scenario.actuation, scenario.mismatch),
+        actuation=scenario.actuation.pack(),
+        sensors=sc,
+        faults=faults,
+        noise=scenario.sensors.noise(n),
+        wind=wind,
+        ring_len=scenario.sensors.max_latency_steps(sim.dt) + 1,
     )
 
 
@@ -89,8 +119,8 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     Returns
     -------
     SimResult
-        Recorded time series. A run that diverges stops early with ``status != "ok"`` and keeps
-        the rows recorded up to that point.
+        Recorded time series. A run that diverges or crashes stops early with
+        ``status != "ok"`` and keeps the rows recorded up to that point.
     """
     scenario = Scenario() if scenario is None else scenario
     run = pack(scenario, controller)
@@ -98,7 +128,7 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     rec = np.empty((run.n_steps // every + 1, N_COLUMNS))
     x = run.x0.copy()
     t0 = time.perf_counter()
-    status, n_rec, periods = closed_loop(*run.args(x), rec, every, *Workspace().args())
+    status, n_rec, periods = closed_loop(*run.args(x), rec, every, *run.workspace().args())
     wall = time.perf_counter() - t0
     return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
                      status=STATUS_NAMES[status], message=STATUS_TEXT[status], periods=periods,

@@ -4,7 +4,9 @@ Units: SI and radians. Frames: world z-up; ``phi, theta, psi`` are ZYX Euler ang
 their rates. ``u*_cmd`` is the commanded input, ``u*`` the applied one (after saturation);
 ``dF_*`` is ``sat(F) - F`` [m/s^2], ``dU2_*`` is ``sat(U2) - U2`` [N]; ``X3_*`` and ``X6_*`` are
 the true lumped disturbances the ESO estimates as ``est_X3_*`` and ``est_X6_*``; ``F1..F4`` are the
-rotor forces of the applied input (inverse of eq. (1)).
+rotor forces (the actual rotor thrusts ``k_f Omega^2`` with rotor actuation, otherwise the inverse of
+eq. (1) of the applied input); ``meas_*`` is what the sensors delivered; ``tilt`` the angle of the
+body z-axis from the vertical.
 """
 
 from __future__ import annotations
@@ -25,6 +27,10 @@ COLUMNS: tuple[str, ...] = (
     "zeta1_x", "zeta1_y", "zeta1_z", "zeta2_phi", "zeta2_theta", "zeta2_psi",
     "X3_x", "X3_y", "X3_z", "X6_phi", "X6_theta", "X6_psi",
     "F1", "F2", "F3", "F4",
+    "meas_x", "meas_y", "meas_z", "meas_phi", "meas_theta", "meas_psi",
+    "wind_x", "wind_y", "wind_z",
+    "rotor_speed_1", "rotor_speed_2", "rotor_speed_3", "rotor_speed_4",
+    "tilt",
 )
 
 _UNITS_IN_ORDER = (
@@ -37,6 +43,10 @@ _UNITS_IN_ORDER = (
     + ["m/s"] * 3 + ["rad/s"] * 3
     + ["m/s^2"] * 3 + ["rad/s^2"] * 3
     + ["N"] * 4
+    + ["m"] * 3 + ["rad"] * 3
+    + ["m/s"] * 3
+    + ["rad/s"] * 4
+    + ["rad"]
 )
 #: Unit of every column.
 UNITS: dict[str, str] = dict(zip(COLUMNS, _UNITS_IN_ORDER, strict=True))
@@ -55,9 +65,15 @@ C_ZETA2 = 54  # 3
 C_X3 = 57  # 3
 C_X6 = 60  # 3
 C_ROTOR = 63  # 4
-N_COLUMNS = 67
+C_MEAS = 67  # 6: position and attitude as the sensors deliver them
+C_WIND = 73  # 3
+C_OMEGA = 76  # 4: rotor speeds (rigid body with rotor actuation)
+C_TILT = 80  # angle of the body z-axis from the vertical
+N_COLUMNS = 81
 
 assert len(COLUMNS) == N_COLUMNS
 assert COLUMNS[C_STATE] == "x" and COLUMNS[C_REF] == "x_ref" and COLUMNS[C_ESO] == "est_x"
 assert COLUMNS[C_UCMD] == "u1_cmd" and COLUMNS[C_UAPP] == "u1" and COLUMNS[C_DF] == "dF_x"
 assert COLUMNS[C_ZETA1] == "zeta1_x" and COLUMNS[C_X3] == "X3_x" and COLUMNS[C_ROTOR] == "F1"
+assert COLUMNS[C_MEAS] == "meas_x" and COLUMNS[C_OMEGA] == "rotor_speed_1"
+assert COLUMNS[C_TILT] == "tilt"

@@ -2,18 +2,21 @@
 
 Per control period ``k`` (``t_k = k dt``, 400 Hz in the paper):
 
-1. sensors: ``y = [X1, X4]`` from the plant state (perfect measurement in the paper model);
+1. sensors: sample what is due from the true state (perfect in the paper model) and hold it;
 2. reference at ``t_k``;
-3. controller, first half: commanded ``u`` from ``y``, the ESO estimate and the reference;
-4. actuation: ``u_app = sat(u)`` (eqs. (3)-(4));
+3. controller, first half: commanded ``u`` from the measurement, the ESO estimate and the
+   reference (a channel without a valid measurement is replaced by the ESO's prediction);
+4. actuation: per-channel ``u_app = sat(u)`` (eqs. (3)-(4)), or rotor allocation within
+   ``[0, Fmax]`` with ``u_app`` = eq. (1) of the allocated forces;
 5. controller, second half: ``zeta1``, ``zeta2`` and the filters advance with ``u_app``;
 6. record the row of instant ``t_k``;
-7. ESO: advance to ``t_{k+1}`` with ``y`` and ``u_app`` held;
-8. plant: ``n_sub`` classical RK4 substeps over ``[t_k, t_{k+1}]``, ``u_app`` held
-   (zero-order hold).
+7. ESO: advance to ``t_{k+1}`` with the measurement and ``u_app`` held;
+8. plant: ``n_sub`` classical RK4 substeps over ``[t_k, t_{k+1}]`` with its input held
+   (zero-order hold): ``u_app``, or the rotor speed commands.
 
-The loop stops early, keeping what it recorded, if the plant state leaves its bounds or the
-controller produces a non-finite command (which is then never applied).
+The loop stops early, keeping what it recorded, if the plant state leaves its bounds, the vehicle
+crashes (tilt past ``plant.crash_tilt_deg``, out of its box), or the controller produces a
+non-finite command (which is then never applied).
 """
 
 from __future__ import annotations
@@ -23,6 +26,16 @@ import math
 import numpy as np
 
 from quadtrack._jit import kernel
+from quadtrack.actuation.rotors import (
+    AC_DESAT,
+    AC_FMAX,
+    AC_KF,
+    AC_KIND,
+    ACT_ROTORS,
+    allocate_into,
+    inputs_from_forces_into,
+    rotor_speed_commands_into,
+)
 from quadtrack.actuation.saturation import saturate_into
 from quadtrack.control.backstepping import (
     AUX_SIZE,
@@ -33,38 +46,51 @@ from quadtrack.control.backstepping import (
     CS_SIZE,
     CS_ZETA1,
     CS_ZETA2,
+    KIND_BSC,
     controller_commit,
     controller_compute,
 )
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
-from quadtrack.disturbance.sinusoid import (
-    D_ONSET,
-    PH_SIZE,
-    phasor_anchor,
-    phasor_rotation,
-    phasor_value_into,
+from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into
+from quadtrack.observer.eso import H_SIZE, H_X1, H_X4, eso_init_into, eso_step
+from quadtrack.plant.integrate import STATE_SIZE, plant_advance
+from quadtrack.plant.rigid_body import (
+    PC_BOX_MAX,
+    PC_BOX_MIN,
+    PC_CRASH_COS,
+    PC_KF,
+    PC_KIND,
+    PC_ROTORS,
+    PLANT_RIGID,
+    RB_Q,
+    RB_ROTOR,
+    RB_W,
+    euler_from_quaternion_into,
+    euler_rates_into,
 )
-from quadtrack.observer.eso import H_SIZE, eso_init_into, eso_step
-from quadtrack.plant.paper import X_SIZE, rk4_plant_step
 from quadtrack.reference.trajectory import REF_P, REF_PSI, REF_SIZE, reference_into
+from quadtrack.sensors.model import N_CH, SS_SIZE, TRUTH_SIZE, sensors_init, sensors_update
 from quadtrack.sim.layout import (
     C_ATT_DES,
     C_DF,
     C_DU2,
     C_ESO,
+    C_MEAS,
+    C_OMEGA,
     C_REF,
     C_ROTOR,
     C_STATE,
     C_T,
+    C_TILT,
     C_UAPP,
     C_UCMD,
+    C_WIND,
     C_X3,
     C_X6,
     C_ZETA1,
     C_ZETA2,
 )
-from quadtrack.sim.status import DIVERGED, NONFINITE_COMMAND, OK
-from quadtrack.vehicle.mixer import rotor_forces_into
+from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK
 from quadtrack.vehicle.params import V_J, V_MASS
 
 # Bounds beyond which a run is declared diverged (layout of the ``bounds`` argument).
@@ -72,33 +98,6 @@ B_POSITION = 0  # max |P| [m]
 B_SPEED = 1  # max |P'| [m/s]
 B_RATE = 2  # max |Theta'| [rad/s]
 B_SIZE = 3
-
-
-@kernel(inline=True)
-def measure_into(x, y, rates):
-    """Perfect sensors of the paper model: ``y = [P, Theta]``, ``rates = [P', Theta']``."""
-    for i in range(3):
-        y[i] = x[i]
-        y[3 + i] = x[6 + i]
-        rates[i] = x[3 + i]
-        rates[3 + i] = x[9 + i]
-
-
-@kernel(inline=True)
-def _out_of_bounds(x, bounds):
-    p2 = 0.0
-    v2 = 0.0
-    w2 = 0.0
-    for i in range(3):
-        p2 += x[i] * x[i]
-        v2 += x[3 + i] * x[3 + i]
-        w2 += x[9 + i] * x[9 + i]
-    for i in range(X_SIZE):
-        if not math.isfinite(x[i]):
-            return True
-    return (p2 > bounds[B_POSITION] ** 2 or v2 > bounds[B_SPEED] ** 2
-            or w2 > bounds[B_RATE] ** 2)
-
 
 # Layout of the scratch buffer of closed_loop (see Workspace).
 _S_Y = 0
@@ -108,36 +107,110 @@ _S_XH = _S_REF + REF_SIZE
 _S_CS = _S_XH + H_SIZE
 _S_AUX = _S_CS + CS_SIZE
 _S_UAPP = _S_AUX + AUX_SIZE
-_S_ZETA = _S_UAPP + 4
+_S_UPLANT = _S_UAPP + 4
+_S_FALLOC = _S_UPLANT + 4
+_S_ZETA = _S_FALLOC + 4
 _S_D = _S_ZETA + 6
 _S_PH = _S_D + 6
 _S_ROT = _S_PH + PH_SIZE
-SCRATCH_SIZE = _S_ROT + PH_SIZE
+_S_TRUTH = _S_ROT + PH_SIZE
+_S_MEAS = _S_TRUTH + TRUTH_SIZE
+_S_VALID = _S_MEAS + N_CH
+_S_SS = _S_VALID + N_CH
+_S_WA = _S_SS + SS_SIZE
+_S_WB = _S_WA + 3
+_S_STATE = _S_WB + 3  # Euler angles and rates of the true state (6)
+SCRATCH_SIZE = _S_STATE + 6
 
 
 class Workspace:
-    """Buffers for one closed loop (kernels never allocate); reusable run after run."""
+    """Buffers for one closed loop (kernels never allocate); reusable run after run.
 
-    __slots__ = ("eso", "plant", "scratch")
+    Parameters
+    ----------
+    ring_len : int
+        Rows of the sensor history (longest sensor latency in control periods, plus one).
+    """
 
-    def __init__(self) -> None:
+    __slots__ = ("eso", "plant", "ring", "scratch")
+
+    def __init__(self, ring_len: int = 1) -> None:
         self.scratch = np.zeros(SCRATCH_SIZE)
-        self.plant = np.zeros((6, X_SIZE))
+        self.plant = np.zeros((8, STATE_SIZE))
         self.eso = np.zeros((5, H_SIZE))
+        self.ring = np.zeros((max(1, ring_len), TRUTH_SIZE))
 
     def args(self):
         """The trailing arguments of :func:`closed_loop`."""
-        return self.scratch, self.plant, self.eso
+        return self.scratch, self.plant, self.eso, self.ring
+
+
+@kernel(inline=True)
+def truth_into(x, pc, truth, state):
+    """True ``[P, Theta, P', body rates]`` (12) and ``[Theta, Theta']`` (6) of the plant state."""
+    for i in range(3):
+        truth[i] = x[i]
+        truth[6 + i] = x[3 + i]
+    if pc[PC_KIND] == PLANT_RIGID:
+        euler_from_quaternion_into(x[RB_Q], x[RB_Q + 1], x[RB_Q + 2], x[RB_Q + 3], truth, 3)
+        for i in range(3):
+            truth[9 + i] = x[RB_W + i]
+        euler_rates_into(truth[3], truth[4], x[RB_W], x[RB_W + 1], x[RB_W + 2], state, 3)
+    else:  # the paper's model treats Euler-angle rates as body rates
+        for i in range(3):
+            truth[3 + i] = x[6 + i]
+            truth[9 + i] = x[9 + i]
+            state[3 + i] = x[9 + i]
+    for i in range(3):
+        state[i] = truth[3 + i]
+
+
+@kernel(inline=True)
+def tilt_cosine(x, pc):
+    """``cos`` of the angle between the body z-axis and the vertical."""
+    if pc[PC_KIND] == PLANT_RIGID:
+        return 1.0 - 2.0 * (x[RB_Q + 1] ** 2 + x[RB_Q + 2] ** 2)
+    return math.cos(x[6]) * math.cos(x[7])
+
+
+@kernel(inline=True)
+def _out_of_bounds(x, truth, state, bounds):
+    p2 = 0.0
+    v2 = 0.0
+    w2 = 0.0
+    for i in range(3):
+        p2 += truth[i] * truth[i]
+        v2 += truth[6 + i] * truth[6 + i]
+        w2 += state[3 + i] * state[3 + i]
+    for i in range(STATE_SIZE):
+        if not math.isfinite(x[i]):
+            return True
+    return (p2 > bounds[B_POSITION] ** 2 or v2 > bounds[B_SPEED] ** 2
+            or w2 > bounds[B_RATE] ** 2)
+
+
+@kernel(inline=True)
+def _crashed(x, pc):
+    if tilt_cosine(x, pc) < pc[PC_CRASH_COS]:
+        return True
+    for i in range(3):
+        if x[i] < pc[PC_BOX_MIN + i] or x[i] > pc[PC_BOX_MAX + i]:
+            return True
+    return False
 
 
 @kernel
 def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, opts, dp, rp, gp,
-                ep, bounds, rec, rec_every, scratch, work_p, work_e):
+                ep, bounds, pc, ac, sc, faults, noise, wind, rec, rec_every, scratch, work_p,
+                work_e, ring):
     """Fly one closed loop for ``n_steps`` control periods (plus the final instant).
 
-    ``x`` (12) is the initial plant state and is left holding the last state reached. Rows are
-    written to ``rec`` every ``rec_every`` periods. ``scratch``, ``work_p``, ``work_e`` are the
-    buffers of a :class:`Workspace`. Returns ``(status, rows_written, periods_completed)``.
+    ``x`` (``STATE_SIZE``) is the initial plant state and is left holding the last state
+    reached. ``vp``/``cvp``: true and nominal vehicle; ``pc``, ``ac``: plant and actuation
+    configuration; ``sc``, ``faults``, ``noise``: sensors; ``wind`` (``n_steps + 1`` x 3).
+    Rows are written to ``rec`` every ``rec_every`` periods. ``scratch``, ``work_p``,
+    ``work_e``, ``ring`` are the buffers of a :class:`Workspace`. Returns
+    ``(status, rows_written, periods_completed)``.
     """
     y = scratch[_S_Y:_S_Y + 6]
     rates = scratch[_S_RATES:_S_RATES + 6]
@@ -146,28 +219,59 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
     cs = scratch[_S_CS:_S_CS + CS_SIZE]
     aux = scratch[_S_AUX:_S_AUX + AUX_SIZE]
     u_app = scratch[_S_UAPP:_S_UAPP + 4]
+    u_plant = scratch[_S_UPLANT:_S_UPLANT + 4]
+    F_alloc = scratch[_S_FALLOC:_S_FALLOC + 4]
     zeta = scratch[_S_ZETA:_S_ZETA + 6]
     d = scratch[_S_D:_S_D + 6]
     ph = scratch[_S_PH:_S_PH + PH_SIZE]
     rot = scratch[_S_ROT:_S_ROT + PH_SIZE]
+    truth = scratch[_S_TRUTH:_S_TRUTH + TRUTH_SIZE]
+    meas = scratch[_S_MEAS:_S_MEAS + N_CH]
+    valid = scratch[_S_VALID:_S_VALID + N_CH]
+    ss = scratch[_S_SS:_S_SS + SS_SIZE]
+    wa = scratch[_S_WA:_S_WA + 3]
+    wb = scratch[_S_WB:_S_WB + 3]
+    state = scratch[_S_STATE:_S_STATE + 6]
     for i in range(SCRATCH_SIZE):
         scratch[i] = 0.0
-    h = dt / n_sub
-    phasor_rotation(dp, 0.5 * h, rot)
+    sensors_init(ss)
+    ring_len = ring.shape[0]
     eso_applied = opts[O_ESO_APPLIED] != 0
     d2_accel = opts[O_D2_ACCEL] != 0
+    rotors = ac[AC_KIND] == ACT_ROTORS
+    rigid = pc[PC_KIND] == PLANT_RIGID
+    rotor_states = pc[PC_ROTORS] != 0.0
     m = vp[V_MASS]
+    valid_y = valid[0:6]
 
-    measure_into(x, y, rates)
-    eso_init_into(y, opts, xh)
     status = OK
     n_rec = 0
     k = 0
     for k in range(n_steps + 1):
         t = k * dt
-        if t + dt >= dp[D_ONSET]:
-            phasor_anchor(t, dp, ph)
-        measure_into(x, y, rates)
+        # 1. sensors
+        truth_into(x, pc, truth, state)
+        row_now = k % ring_len
+        for i in range(TRUTH_SIZE):
+            ring[row_now, i] = truth[i]
+        sensors_update(k, t, ring, ring_len, sc, noise, faults, ss, meas, valid)
+        for i in range(6):
+            y[i] = meas[i]
+            rates[i] = meas[6 + i] if i < 3 else 0.0
+        if k == 0:
+            eso_init_into(y, opts, xh)
+        if kind != KIND_BSC:
+            for i in range(3):
+                if valid[i] == 0.0:
+                    y[i] = xh[H_X1 + i]
+                if valid[3 + i] == 0.0:
+                    y[3 + i] = xh[H_X4 + i]
+        if rigid:
+            euler_rates_into(y[3], y[4], meas[9], meas[10], meas[11], rates, 3)
+        else:
+            for i in range(3):
+                rates[3 + i] = meas[9 + i]
+        # 2-3. reference, controller
         reference_into(t, rp, ref)
         controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax_model, opts, dt, aux)
         u_cmd = aux[AUX_U:AUX_U + 4]
@@ -175,22 +279,42 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
         for i in range(4):
             if not math.isfinite(u_cmd[i]):
                 finite = False
-        if finite:
-            saturate_into(u_cmd, umax_plant, u_app)
-        else:
+        # 4. actuation
+        if not finite:
             for i in range(4):
                 u_app[i] = 0.0
+                u_plant[i] = 0.0
+                F_alloc[i] = 0.0
+        elif rotors:
+            allocate_into(u_cmd, ac[AC_FMAX], int(ac[AC_DESAT]), F_alloc)
+            inputs_from_forces_into(F_alloc, u_app)
+            if rotor_states:
+                rotor_speed_commands_into(F_alloc, ac[AC_KF], u_plant)
+            else:
+                for i in range(4):
+                    u_plant[i] = u_app[i]
+        else:
+            saturate_into(u_cmd, umax_plant, u_app)
+            for i in range(4):
+                u_plant[i] = u_app[i]
+        if k == 0 and rotor_states:  # motors start spinning at the first command
+            for i in range(4):
+                x[RB_ROTOR + i] = u_plant[i]
         for i in range(3):
             zeta[i] = cs[CS_ZETA1 + i]
             zeta[3 + i] = cs[CS_ZETA2 + i]
+        # 5. controller, second half
         controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
 
+        # 6. record
         if k % rec_every == 0 and n_rec < rec.shape[0]:
             row = rec[n_rec]
             row[C_T] = t
-            for i in range(X_SIZE):
-                row[C_STATE + i] = x[i]
             for i in range(3):
+                row[C_STATE + i] = truth[i]
+                row[C_STATE + 3 + i] = truth[6 + i]
+                row[C_STATE + 6 + i] = state[i]
+                row[C_STATE + 9 + i] = state[3 + i]
                 row[C_REF + i] = ref[REF_P + i]
             row[C_REF + 3] = ref[REF_PSI]
             row[C_ATT_DES] = aux[AUX_X4BAR]
@@ -205,11 +329,28 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
                 row[C_DU2 + i] = cs[CS_DU2 + i]
                 row[C_ZETA1 + i] = zeta[i]
                 row[C_ZETA2 + i] = zeta[3 + i]
-            phasor_value_into(t, dp, ph, d)
+            disturbance_into(t, dp, d)
             for i in range(3):
                 row[C_X3 + i] = d[i] / m
                 row[C_X6 + i] = d[3 + i] if d2_accel else d[3 + i] / vp[V_J + i]
-            rotor_forces_into(u_app, row, C_ROTOR)
+            if rotor_states:
+                for i in range(4):
+                    w = x[RB_ROTOR + i]
+                    row[C_ROTOR + i] = pc[PC_KF] * w * w
+                    row[C_OMEGA + i] = w
+            else:
+                row[C_ROTOR] = 0.25 * u_app[0] - 0.5 * u_app[2] - 0.25 * u_app[3]
+                row[C_ROTOR + 1] = 0.25 * u_app[0] + 0.5 * u_app[1] + 0.25 * u_app[3]
+                row[C_ROTOR + 2] = 0.25 * u_app[0] + 0.5 * u_app[2] - 0.25 * u_app[3]
+                row[C_ROTOR + 3] = 0.25 * u_app[0] - 0.5 * u_app[1] + 0.25 * u_app[3]
+                for i in range(4):
+                    row[C_OMEGA + i] = 0.0
+            for i in range(6):
+                row[C_MEAS + i] = meas[i]
+            wk = min(k, wind.shape[0] - 1)
+            for i in range(3):
+                row[C_WIND + i] = wind[wk, i]
+            row[C_TILT] = math.acos(min(1.0, max(-1.0, tilt_cosine(x, pc))))
             n_rec += 1
 
         if not finite:
@@ -217,11 +358,18 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
             break
         if k == n_steps:
             break
-        eso_step(xh, y, u_app if eso_applied else u_cmd, cvp, ep, opts, dt, work_e)
-        for j in range(n_sub):
-            rk4_plant_step(t + j * h, h, x, u_app, vp, dp, rot, ph, opts, work_p)
-        if _out_of_bounds(x, bounds):
+        # 7. observer, 8. plant
+        eso_step(xh, y, valid_y, u_app if eso_applied else u_cmd, cvp, ep, opts, dt, work_e)
+        w0 = wind[min(k, wind.shape[0] - 1)]
+        w1 = wind[min(k + 1, wind.shape[0] - 1)]
+        plant_advance(t, dt, n_sub, x, u_plant, vp, dp, w0, w1, pc, opts, work_p, ph, rot, wa, wb)
+        truth_into(x, pc, truth, state)
+        if _out_of_bounds(x, truth, state, bounds):
             status = DIVERGED
+            k += 1
+            break
+        if _crashed(x, pc):
+            status = CRASHED
             k += 1
             break
     return status, n_rec, k

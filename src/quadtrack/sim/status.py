@@ -5,14 +5,17 @@ from __future__ import annotations
 OK = 0
 DIVERGED = 1
 NONFINITE_COMMAND = 2
+CRASHED = 3
 
 STATUS_NAMES = {
     OK: "ok",
     DIVERGED: "diverged",
     NONFINITE_COMMAND: "nonfinite_command",
+    CRASHED: "crashed",
 }
 STATUS_TEXT = {
     OK: "completed",
     DIVERGED: "stopped: the plant state left its bounds or became non-finite",
     NONFINITE_COMMAND: "stopped: the controller produced a non-finite command (not applied)",
+    CRASHED: "crashed: the tilt exceeded plant.crash_tilt_deg or the vehicle left its box",
 }

@@ -1,0 +1,195 @@
+"""Minimum-snap trajectories through waypoints (Mellinger & Kumar, ICRA 2011).
+
+Per axis, a piecewise polynomial of degree 7 per segment minimises the integral of the squared snap
+subject to: passing every waypoint at its time, starting and ending at rest (velocity,
+acceleration and jerk zero), and continuity of derivatives 1-6 at interior waypoints. With the
+segment times fixed this is an equality-constrained quadratic programme, solved exactly through its
+KKT system. Each segment uses the normalised time ``tau = (t - t_i)/T_i`` in ``[0, 1]`` for
+conditioning. Derivatives for the feed-forward terms are analytic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from quadtrack import _validate as v
+from quadtrack.errors import InputError
+from quadtrack.reference.trajectory import REF_PIECEWISE, RP_NSEG, RP_PSI0, RP_PSIRATE, RP_TIMES
+
+__all__ = ["MinSnapTrajectory", "min_snap_coefficients"]
+
+DEG = 7
+NC = DEG + 1
+
+
+def _deriv_row(n: int, tau: float) -> np.ndarray:
+    """Row r with r @ a = d^n/dtau^n of sum a_j tau^j at tau."""
+    r = np.zeros(NC)
+    for j in range(n, NC):
+        r[j] = math.factorial(j) / math.factorial(j - n) * tau ** (j - n)
+    return r
+
+
+def _snap_cost(T: float) -> np.ndarray:
+    """Q with a' Q a = integral over t of (d^4 p/dt^4)^2 for one segment of length T."""
+    Q = np.zeros((NC, NC))
+    for i in range(4, NC):
+        for j in range(4, NC):
+            ci = math.factorial(i) / math.factorial(i - 4)
+            cj = math.factorial(j) / math.factorial(j - 4)
+            Q[i, j] = ci * cj / (i + j - 7)
+    return Q / T**7
+
+
+def min_snap_coefficients(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    """Coefficients ``(n_seg, 8)`` (ascending powers of tau) of one axis.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n_seg + 1,)
+        Waypoint coordinates of this axis.
+    durations : ndarray, shape (n_seg,)
+        Segment durations [s].
+    """
+    n = len(durations)
+    N = n * NC
+    H = np.zeros((N, N))
+    rows, rhs = [], []
+
+    def block(seg):
+        return slice(seg * NC, (seg + 1) * NC)
+
+    for s, T in enumerate(durations):
+        H[block(s), block(s)] = 2 * _snap_cost(T)
+        r = np.zeros(N)
+        r[block(s)] = _deriv_row(0, 0.0)
+        rows.append(r)
+        rhs.append(points[s])
+        r = np.zeros(N)
+        r[block(s)] = _deriv_row(0, 1.0)
+        rows.append(r)
+        rhs.append(points[s + 1])
+    for d in (1, 2, 3):  # rest to rest
+        r = np.zeros(N)
+        r[block(0)] = _deriv_row(d, 0.0) / durations[0] ** d
+        rows.append(r)
+        rhs.append(0.0)
+        r = np.zeros(N)
+        r[block(n - 1)] = _deriv_row(d, 1.0) / durations[-1] ** d
+        rows.append(r)
+        rhs.append(0.0)
+    for s in range(n - 1):  # continuity of derivatives 1..6
+        for d in range(1, 7):
+            r = np.zeros(N)
+            r[block(s)] = _deriv_row(d, 1.0) / durations[s] ** d
+            r[block(s + 1)] = -_deriv_row(d, 0.0) / durations[s + 1] ** d
+            rows.append(r)
+            rhs.append(0.0)
+    A = np.array(rows)
+    b = np.array(rhs)
+    m = A.shape[0]
+    K = np.block([[H, A.T], [A, np.zeros((m, m))]])
+    sol = np.linalg.lstsq(K, np.concatenate([np.zeros(N), b]), rcond=None)[0]
+    return sol[:N].reshape(n, NC)
+
+
+@dataclass(frozen=True, kw_only=True)
+class MinSnapTrajectory:
+    """Minimum-snap flight through ``waypoints``, at rest at both ends.
+
+    Parameters
+    ----------
+    waypoints : tuple of (x, y, z)
+        At least two points [m]; the first is reached at ``start_time``.
+    speed : float
+        Average speed used to set segment durations from their lengths [m/s] (ignored when
+        ``durations`` is given).
+    durations : tuple of float, optional
+        Segment durations [s], one per segment.
+    start_time : float
+        When the trajectory leaves the first waypoint [s]; before it the reference holds there.
+    heading : float
+        Constant ``psi_d`` [rad].
+    """
+
+    waypoints: tuple[tuple[float, float, float], ...]
+    speed: float = 1.0
+    durations: tuple[float, ...] | None = None
+    start_time: float = 0.0
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        wps = self.waypoints
+        if isinstance(wps, str) or len(wps) < 2:
+            raise InputError("waypoints", wps, "must list at least two [x, y, z] points")
+        pts = tuple(v.vector(f"waypoints[{i}]", p, 3) for i, p in enumerate(wps))
+        object.__setattr__(self, "waypoints", pts)
+        object.__setattr__(self, "speed", v.positive("speed", self.speed))
+        object.__setattr__(self, "start_time", v.nonnegative("start_time", self.start_time))
+        object.__setattr__(self, "heading", v.real("heading", self.heading))
+        if self.durations is not None:
+            d = v.vector("durations", self.durations, len(pts) - 1, v.positive)
+        else:
+            P = np.array(pts)
+            seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+            if np.any(seg <= 0):
+                raise InputError("waypoints", [list(p) for p in pts],
+                                 "consecutive waypoints must differ")
+            # Rest-to-rest segments at the ends need more time than cruise: x1.5 there.
+            d = seg / self.speed
+            d[0] *= 1.5
+            d[-1] *= 1.5
+            d = tuple(float(x) for x in d)
+        object.__setattr__(self, "durations", d)
+
+    @cached_property
+    def coefficients(self) -> np.ndarray:
+        """``(n_seg, 3, 8)`` polynomial coefficients in the normalised segment time."""
+        P = np.array(self.waypoints)
+        T = np.array(self.durations)
+        return np.stack([min_snap_coefficients(P[:, i], T) for i in range(3)], axis=1)
+
+    @property
+    def times(self) -> np.ndarray:
+        """Waypoint times [s]."""
+        return self.start_time + np.concatenate([[0.0], np.cumsum(self.durations)])
+
+    @property
+    def duration(self) -> float:
+        """Time at the last waypoint [s]."""
+        return float(self.times[-1])
+
+    def pack(self) -> np.ndarray:
+        """Flat float64 array read by the compiled reference (piecewise layout)."""
+        n = len(self.durations)
+        a = np.zeros(RP_TIMES + n + 1 + n * 3 * NC)
+        a[0] = REF_PIECEWISE
+        a[RP_NSEG] = n
+        a[RP_PSI0] = self.heading
+        a[RP_PSIRATE] = 0.0
+        a[RP_TIMES:RP_TIMES + n + 1] = self.times
+        a[RP_TIMES + n + 1:] = self.coefficients.ravel()
+        return a
+
+    def __call__(self, t) -> dict[str, np.ndarray]:
+        """Position, velocity, acceleration ``(..., 3)`` and heading at time(s) ``t``."""
+        t = np.asarray(t, dtype=float)
+        times = self.times
+        seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(self.durations) - 1)
+        T = np.asarray(self.durations)[seg]
+        tau = np.clip((t - times[seg]) / T, 0.0, 1.0)
+        C = self.coefficients[seg]  # (..., 3, 8)
+        powers = np.arange(NC)
+        tt = tau[..., None, None]
+        pos = np.sum(C * tt**powers, axis=-1)
+        vel = np.sum(C[..., 1:] * powers[1:] * tt ** (powers[1:] - 1), axis=-1) / T[..., None]
+        acc = np.sum(C[..., 2:] * (powers[2:] * (powers[2:] - 1)) * tt ** (powers[2:] - 2),
+                     axis=-1) / T[..., None] ** 2
+        moving = ((t > times[0]) & (t < times[-1]))[..., None]
+        return {"position": pos, "velocity": np.where(moving, vel, 0.0),
+                "acceleration": np.where(moving, acc, 0.0),
+                "heading": np.full(t.shape, self.heading)}

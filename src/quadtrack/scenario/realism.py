@@ -1,0 +1,216 @@
+"""Scenario sections beyond the paper's model: plant fidelity, actuation, mismatch, limits."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from quadtrack import _validate as v
+from quadtrack.actuation.rotors import AC_DESAT, AC_FMAX, AC_KF, AC_KIND, AC_SIZE
+from quadtrack.errors import InputError
+from quadtrack.plant.rigid_body import (
+    PC_BOX_MAX,
+    PC_BOX_MIN,
+    PC_CRASH_COS,
+    PC_GYRO,
+    PC_KF,
+    PC_KIND,
+    PC_QDRAG,
+    PC_ROTOR_GYRO,
+    PC_ROTOR_INERTIA,
+    PC_ROTORS,
+    PC_SIZE,
+    PC_TAU_M,
+)
+from quadtrack.vehicle.params import VehicleParams
+
+__all__ = ["ActuationSettings", "ControlLimits", "MismatchSettings", "PlantSettings"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantSettings:
+    """Which plant is flown and what it models.
+
+    Parameters
+    ----------
+    model : {"paper", "rigid_body"}
+        Eq. (2) (Euler angles, rates as body rates, no coupling), or the full 6-DoF rigid body of
+        :mod:`quadtrack.plant.rigid_body`.
+    gyroscopic : bool
+        Rigid body: include ``omega x J omega``.
+    rotor_gyroscopic : bool
+        Rigid body with rotor actuation: include the rotors' gyroscopic moment.
+    rotor_inertia : float
+        Rotor + propeller inertia about its axis [kg m^2].
+    quadratic_drag : tuple of 3 floats
+        ``K_q`` of the drag ``K_q |v_rel| v_rel`` per world axis [N s^2/m^2] (rigid body).
+    crash_tilt_deg : float or None
+        A run whose tilt (angle of the body z-axis from the vertical) exceeds this stops with
+        status ``crashed``; ``None`` disables the check.
+    box_min, box_max : tuple of 3 floats
+        Bounding box [m]; leaving it stops the run as ``crashed``.
+    """
+
+    model: str = "paper"
+    gyroscopic: bool = True
+    rotor_gyroscopic: bool = True
+    rotor_inertia: float = 6.0e-5
+    quadratic_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    crash_tilt_deg: float | None = None
+    box_min: tuple[float, float, float] = (-1e4, -1e4, -1e4)
+    box_max: tuple[float, float, float] = (1e4, 1e4, 1e4)
+
+    def __post_init__(self) -> None:
+        v.choice("model", self.model, ("paper", "rigid_body"))
+        for name in ("gyroscopic", "rotor_gyroscopic"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(name, getattr(self, name), "must be true or false")
+        object.__setattr__(self, "rotor_inertia", v.nonnegative("rotor_inertia",
+                                                                 self.rotor_inertia))
+        object.__setattr__(self, "quadratic_drag", v.vector("quadratic_drag", self.quadratic_drag,
+                                                            3, v.nonnegative))
+        if self.crash_tilt_deg is not None:
+            t = v.positive("crash_tilt_deg", self.crash_tilt_deg)
+            if t > 180:
+                raise InputError("crash_tilt_deg", t, "must be at most 180")
+            object.__setattr__(self, "crash_tilt_deg", t)
+        lo = v.vector("box_min", self.box_min, 3)
+        hi = v.vector("box_max", self.box_max, 3)
+        if any(a >= b for a, b in zip(lo, hi, strict=True)):
+            raise InputError("box_max", list(hi), f"must exceed box_min {list(lo)} on every axis")
+        object.__setattr__(self, "box_min", lo)
+        object.__setattr__(self, "box_max", hi)
+
+    def pack(self, actuation: ActuationSettings, mismatch: MismatchSettings) -> np.ndarray:
+        """Flat float64 array ``pc`` (true plant: mismatched motor constants)."""
+        a = np.zeros(PC_SIZE)
+        a[PC_KIND] = 1.0 if self.model == "rigid_body" else 0.0
+        a[PC_GYRO] = float(self.gyroscopic)
+        a[PC_ROTOR_GYRO] = float(self.rotor_gyroscopic)
+        a[PC_ROTOR_INERTIA] = self.rotor_inertia
+        a[PC_QDRAG:PC_QDRAG + 3] = self.quadratic_drag
+        a[PC_CRASH_COS] = (math.cos(math.radians(self.crash_tilt_deg))
+                           if self.crash_tilt_deg is not None else -2.0)
+        a[PC_BOX_MIN:PC_BOX_MIN + 3] = self.box_min
+        a[PC_BOX_MAX:PC_BOX_MAX + 3] = self.box_max
+        rotors = self.model == "rigid_body" and actuation.model == "rotors"
+        a[PC_ROTORS] = float(rotors)
+        a[PC_KF] = actuation.thrust_coefficient * mismatch.thrust_coefficient
+        a[PC_TAU_M] = actuation.motor_time_constant * mismatch.motor_time_constant
+        return a
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActuationSettings:
+    """How commanded inputs become applied ones.
+
+    Parameters
+    ----------
+    model : {"per_channel", "rotors"}
+        The paper's per-channel saturation (3)-(4), or rotor-level allocation with per-rotor
+        limits ``[0, f_max]`` and first-order motor dynamics (rigid-body plant only).
+    f_max : float
+        Largest rotor thrust [N]. F450 with 2312E motors and 9450 propellers: about 800 gf per
+        rotor on 4S; 7.5 N makes ``4 f_max = u1max = 30 N`` of Table 1.
+    thrust_coefficient : float
+        ``k_f`` in ``F = k_f Omega^2`` [N s^2/rad^2] (7.5 N at about 10,000 rpm).
+    motor_time_constant : float
+        First-order time constant of the rotor speed [s]; 0 makes motors instantaneous.
+    desaturation : {"rp_thrust_yaw", "clip"}
+        Strategy when a command asks for more than the rotors can give
+        (:mod:`quadtrack.actuation.rotors`).
+    """
+
+    model: str = "per_channel"
+    f_max: float = 7.5
+    thrust_coefficient: float = 6.84e-6
+    motor_time_constant: float = 0.04
+    desaturation: str = "rp_thrust_yaw"
+
+    def __post_init__(self) -> None:
+        v.choice("model", self.model, ("per_channel", "rotors"))
+        object.__setattr__(self, "f_max", v.positive("f_max", self.f_max))
+        object.__setattr__(self, "thrust_coefficient",
+                           v.positive("thrust_coefficient", self.thrust_coefficient))
+        object.__setattr__(self, "motor_time_constant",
+                           v.nonnegative("motor_time_constant", self.motor_time_constant))
+        v.choice("desaturation", self.desaturation, ("rp_thrust_yaw", "clip"))
+
+    def pack(self) -> np.ndarray:
+        """Flat float64 array ``ac`` (nominal constants: what the flight software knows)."""
+        a = np.zeros(AC_SIZE)
+        a[AC_KIND] = 1.0 if self.model == "rotors" else 0.0
+        a[AC_FMAX] = self.f_max
+        a[AC_KF] = self.thrust_coefficient
+        a[AC_DESAT] = 0.0 if self.desaturation == "rp_thrust_yaw" else 1.0
+        return a
+
+
+@dataclass(frozen=True, kw_only=True)
+class MismatchSettings:
+    """Multiplicative errors of the true plant against the nominal model the controller keeps.
+
+    Parameters
+    ----------
+    mass, arm_length, thrust_coefficient, motor_time_constant, yaw_moment_coefficient : float
+        Factors (1 = nominal).
+    inertia, translational_damping, rotational_damping : tuple of 3 floats
+        Factors per axis.
+    """
+
+    mass: float = 1.0
+    inertia: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    translational_damping: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    rotational_damping: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    arm_length: float = 1.0
+    yaw_moment_coefficient: float = 1.0
+    thrust_coefficient: float = 1.0
+    motor_time_constant: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "arm_length", "yaw_moment_coefficient", "thrust_coefficient",
+                     "motor_time_constant"):
+            object.__setattr__(self, name, v.positive(name, getattr(self, name)))
+        for name in ("inertia", "translational_damping", "rotational_damping"):
+            object.__setattr__(self, name, v.vector(name, getattr(self, name), 3, v.positive))
+
+    @property
+    def nominal(self) -> bool:
+        """No mismatch at all."""
+        return self == MismatchSettings()
+
+    def apply(self, vehicle: VehicleParams) -> VehicleParams:
+        """The true plant's parameters."""
+        if self.nominal:
+            return vehicle
+        mul = lambda a, b: tuple(x * y for x, y in zip(a, b, strict=True))  # noqa: E731
+        return replace(
+            vehicle, mass=vehicle.mass * self.mass, inertia=mul(vehicle.inertia, self.inertia),
+            translational_damping=mul(vehicle.translational_damping, self.translational_damping),
+            rotational_damping=mul(vehicle.rotational_damping, self.rotational_damping),
+            arm_length=vehicle.arm_length * self.arm_length,
+            yaw_moment_coefficient=vehicle.yaw_moment_coefficient * self.yaw_moment_coefficient)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControlLimits:
+    """Limits the flight software adds to the paper's law.
+
+    Parameters
+    ----------
+    max_tilt_deg : float or None
+        Largest tilt the desired thrust direction of (35) may have; a larger demand is projected
+        onto the cone and the difference counted in ``dF`` (so ``zeta1`` sees it). ``None``: the
+        paper's law, unlimited.
+    """
+
+    max_tilt_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.max_tilt_deg is not None:
+            t = v.positive("max_tilt_deg", self.max_tilt_deg)
+            if t >= 90:
+                raise InputError("max_tilt_deg", t, "must be below 90")
+            object.__setattr__(self, "max_tilt_deg", t)
