@@ -5,7 +5,8 @@ Each sensor samples the true state at its own rate, ``latency`` seconds late (ro
 periods), adds white Gaussian noise and a constant bias, and holds the sample until the next one.
 Faults: ``dropout`` (no new samples; the held value is flagged invalid and the ESO predicts
 without that channel), ``freeze`` (the output stops changing but is still flagged valid - the
-nasty case), ``bias_jump`` (a step in the bias). Noise comes from ``numpy.random.default_rng(seed)``.
+nasty case), ``bias_jump`` (a step in the bias). Noise comes from
+``numpy.random.default_rng(seed)``.
 
 Default figures (consumer-grade; sources in ``docs/realistic.md``):
 

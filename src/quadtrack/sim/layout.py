@@ -3,10 +3,10 @@
 Units: SI and radians. Frames: world z-up; ``phi, theta, psi`` are ZYX Euler angles; ``*_dot``
 their rates. ``u*_cmd`` is the commanded input, ``u*`` the applied one (after saturation);
 ``dF_*`` is ``sat(F) - F`` [m/s^2], ``dU2_*`` is ``sat(U2) - U2`` [N]; ``X3_*`` and ``X6_*`` are
-the true lumped disturbances the ESO estimates as ``est_X3_*`` and ``est_X6_*``; ``F1..F4`` are the
-rotor forces (the actual rotor thrusts ``k_f Omega^2`` with rotor actuation, otherwise the inverse of
-eq. (1) of the applied input); ``meas_*`` is what the sensors delivered; ``tilt`` the angle of the
-body z-axis from the vertical.
+the true lumped disturbances the ESO estimates as ``est_X3_*`` and ``est_X6_*``; ``F1..F4`` are
+the rotor forces (the actual rotor thrusts ``k_f Omega^2`` with rotor actuation, otherwise the
+inverse of eq. (1) of the applied input); ``meas_*`` is what the sensors delivered; ``tilt`` the
+angle of the body z-axis from the vertical.
 """
 
 from __future__ import annotations
