@@ -15,9 +15,44 @@
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 from numba import njit
 
 __all__ = ["kernel"]
+
+
+def _drop_stale_cache() -> None:
+    """Delete cached kernels compiled from other sources than these.
+
+    numba checks only the source file of the cached function itself, so a kernel that calls a
+    changed kernel in another file would load stale machine code. The package's sources are
+    hashed at import; when the hash differs from the one the cache was built from, the cache is
+    cleared (a fresh install or an edit triggers one recompilation).
+    """
+    pkg = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for p in sorted(pkg.rglob("*.py")):
+        h.update(p.relative_to(pkg).as_posix().encode())
+        h.update(p.read_bytes())
+    digest = h.hexdigest()
+    stamp = pkg / "__pycache__" / "kernels.sha256"
+    try:
+        if stamp.read_text() == digest:
+            return
+    except OSError:
+        pass
+    try:
+        for f in list(pkg.rglob("*.nbi")) + list(pkg.rglob("*.nbc")):
+            f.unlink(missing_ok=True)
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # read-only install: numba uses its user-wide cache directory instead
+        pass
+
+
+_drop_stale_cache()
 
 _OPTIONS = {"cache": True, "error_model": "numpy"}
 

@@ -1,4 +1,4 @@
-"""Command-line interface: ``quadtrack reproduce``, ``quadtrack stability``.
+"""Command-line interface: ``quadtrack reproduce``, ``run``, ``stability``.
 
 Every user error is one line on stderr (``quadtrack: error: FIELD = VALUE: reason``) and exit
 status 2; nothing is written.
@@ -44,6 +44,23 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cmd_run(args) -> int:
+    from quadtrack.scenario.builtin import load_scenario
+    from quadtrack.study.run import run_scenario
+
+    t0 = time.perf_counter()
+    scenario = load_scenario(args.scenario)
+    if args.set:
+        scenario = scenario.with_overrides(_overrides(args.set))
+    controllers = None
+    if args.controllers:
+        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        scenario = scenario.with_overrides({"controllers": controllers}, source="--controllers")
+    run_scenario(scenario, args.out, fmt=args.format, figures=not args.no_figures)
+    print(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def _cmd_stability(args) -> int:
     from quadtrack.analysis.stability import check_stability
     from quadtrack.scenario.paper import Scenario
@@ -76,6 +93,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario field, e.g. --set vehicle.mass=2.2 "
                         "--set gains.k1=[1,1,0.3] (TOML values; repeatable)")
     r.set_defaults(func=_cmd_reproduce)
+
+    u = sub.add_parser("run", help="fly any scenario (built-in name or TOML file)",
+                       description="Fly a scenario with its controllers, print the metrics of "
+                                   "every controller, write figures, time series and "
+                                   "metrics.json. Built-in scenarios: paper, f450-realistic.")
+    u.add_argument("scenario", help="built-in scenario name or path of a .toml file")
+    u.add_argument("--controllers", default=None,
+                   help="comma-separated subset, e.g. RAS-BSC,BSC (default: the scenario's)")
+    u.add_argument("--out", default=None, help="output folder (default: quadtrack-results/run-NAME)")
+    u.add_argument("--format", default="parquet", help="time-series format: parquet or csv")
+    u.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    u.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field (TOML value; repeatable)")
+    u.set_defaults(func=_cmd_run)
 
     s = sub.add_parser("stability", help="check the conditions of Theorems 1 and 2",
                        description="Solve A'P + PA = -I, compute alpha (Theorem 1) and "

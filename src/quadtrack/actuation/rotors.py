@@ -43,7 +43,19 @@ DESAT_CLIP = 1
 
 @kernel(inline=True)
 def allocate_into(u, f_max, mode, F):
-    """Rotor forces ``F`` in ``[0, f_max]`` for the commanded ``u`` (see the module docstring)."""
+    """Rotor forces ``F`` in ``[0, f_max]`` for the commanded ``u`` (see the module docstring).
+
+    Returns True when ``u`` was feasible (then ``F`` is exactly the inverse of eq. (1))."""
+    F[0] = 0.25 * u[0] - 0.5 * u[2] - 0.25 * u[3]
+    F[1] = 0.25 * u[0] + 0.5 * u[1] + 0.25 * u[3]
+    F[2] = 0.25 * u[0] + 0.5 * u[2] - 0.25 * u[3]
+    F[3] = 0.25 * u[0] - 0.5 * u[1] + 0.25 * u[3]
+    feasible = True
+    for i in range(4):
+        if F[i] < 0.0 or F[i] > f_max:
+            feasible = False
+    if feasible:
+        return True
     if mode == DESAT_CLIP:
         F[0] = 0.25 * u[0] - 0.5 * u[2] - 0.25 * u[3]
         F[1] = 0.25 * u[0] + 0.5 * u[1] + 0.25 * u[3]
@@ -51,7 +63,7 @@ def allocate_into(u, f_max, mode, F):
         F[3] = 0.25 * u[0] - 0.5 * u[1] + 0.25 * u[3]
         for i in range(4):
             F[i] = min(f_max, max(0.0, F[i]))
-        return
+        return False
     r0, r1, r2, r3 = -0.5 * u[2], 0.5 * u[1], 0.5 * u[2], -0.5 * u[1]
     rmax = max(max(r0, r1), max(r2, r3))
     rmin = min(min(r0, r1), min(r2, r3))
@@ -74,6 +86,7 @@ def allocate_into(u, f_max, mode, F):
     sy = max(sy, 0.0)
     for i in range(4):
         F[i] = min(f_max, max(0.0, base[i] + sy * ys[i]))
+    return False
 
 
 @kernel(inline=True)

@@ -14,7 +14,7 @@ from quadtrack._jit import kernel
 from quadtrack.control.options import PaperOptions
 from quadtrack.vehicle.params import VehicleParams
 
-__all__ = ["Actuation", "input_limits", "saturate"]
+__all__ = ["Actuation", "input_limits", "rotor_input_box", "saturate"]
 
 
 def input_limits(vehicle: VehicleParams, options: PaperOptions) -> np.ndarray:
@@ -34,6 +34,21 @@ def input_limits(vehicle: VehicleParams, options: PaperOptions) -> np.ndarray:
     if options.u_max_units == "moment":
         lim[1:] = lim[1:] / vehicle.B2
     return lim
+
+
+def rotor_input_box(f_max: float) -> np.ndarray:
+    """Per-channel box of ``u1..u4`` that rotor forces in ``[0, f_max]`` allow.
+
+    ``u1 <= 4 f_max``, ``|u2|, |u3| <= f_max``, ``|u4| <= 2 f_max``. With rotor-level actuation
+    this is the controller's model of the input limits (it solves the algebraic loops of (33)
+    and (46) with it); what is actually feasible is decided by the allocation.
+
+    Parameters
+    ----------
+    f_max : float
+        Largest rotor force [N].
+    """
+    return np.array([4 * f_max, f_max, f_max, 2 * f_max])
 
 
 @kernel(inline=True)

@@ -37,9 +37,11 @@ from quadtrack.control.gains import (
     G_K4,
     G_K5,
     G_K6,
+    G_POS_ESTIMATE,
     G_TAU2,
     G_TAU4,
     G_TAU5,
+    G_THRUST_PROJECTED,
     G_TILT_TAN,
 )
 from quadtrack.control.options import (
@@ -53,7 +55,7 @@ from quadtrack.control.options import (
     O_FILTER_INIT_MEASURED,
     O_LOOP_DELAY,
 )
-from quadtrack.observer.eso import H_X2, H_X3, H_X4, H_X5, H_X6
+from quadtrack.observer.eso import H_X1, H_X2, H_X3, H_X4, H_X5, H_X6
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
@@ -87,7 +89,8 @@ AUX_X5FDOT = 18  # X5f' (40) (3)
 AUX_U = 21  # commanded [u1, u2, u3, u4] (4)
 AUX_THRUST_DIR = 25  # commanded thrust direction (F + g e3)/|F + g e3| (3)
 AUX_B1_MEASURED = 28  # B1 of the measured attitude, scratch for option delta_f = realized (3)
-AUX_SIZE = 31
+AUX_WNORM = 31  # |F + g e3| of the commanded thrust vector (after the tilt limit)
+AUX_SIZE = 32
 
 _TINY = 1e-12
 
@@ -120,15 +123,18 @@ def _solve_realized_loop(c0, c1, c2, b0, b1, b2, a):
 
 @kernel(inline=True)
 def _cone_scale(w0, w1, w2, a):
-    """Euclidean projection of ``w`` onto the cone ``|w_h| <= a w_z``: ``(s_h, w_z')`` so that
-    the projection is ``(s_h w0, s_h w1, w_z')``."""
-    h = math.sqrt(w0 * w0 + w1 * w1)
-    if h <= a * w2:
-        return 1.0, w2
-    if a * h <= -w2:
+    """Tilt limit with vertical priority: keep ``w_z`` (>= 0) and shorten the horizontal part to
+    ``|w_h| <= a w_z``. Returns ``(s_h, w_z')``; the limited vector is ``(s_h w0, s_h w1, w_z')``.
+
+    (The Euclidean projection onto the cone would raise ``w_z`` when the demand is mostly
+    horizontal, so the vehicle would climb whenever it is asked to move sideways hard.)"""
+    if w2 <= 0.0:
         return 0.0, 0.0
-    t = (a * h + w2) / (1.0 + a * a)
-    return a * t / h, t
+    h = math.sqrt(w0 * w0 + w1 * w1)
+    r = a * w2
+    if h <= r:
+        return 1.0, w2
+    return r / h, w2
 
 
 @kernel(inline=True)
@@ -179,8 +185,10 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     bsc = kind == KIND_BSC
 
     # (23)-(26): virtual velocity and its filtered derivative.
+    pos_est = gp[G_POS_ESTIMATE] != 0.0 and not bsc
     for i in range(3):
-        x2bar = -gp[G_K1 + i] * (y[i] - ref[REF_P + i]) + ref[REF_V + i]
+        pos = xh[H_X1 + i] if pos_est else y[i]
+        x2bar = -gp[G_K1 + i] * (pos - ref[REF_P + i]) + ref[REF_V + i]
         aux[AUX_X2BAR + i] = x2bar
         x2f = cs[CS_X2F + i]
         if not started:
@@ -215,8 +223,8 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
             w1 += cs[CS_DF + 1]
             w2 += cs[CS_DF + 2]
         elif opts[O_DF_THRUST] != 0 and tilt >= 0.0:
-            # 2 w - S(w) = c with S = ball(cone(.)) non-expansive: w = (c + S(w)) / 2 contracts
-            # by 1/2 per iteration.
+            # 2 w - S(w) = c with S = ball(tilt(.)) Lipschitz <= sqrt(2 + tan^2) < 2 for tilt
+            # limits below 54.7 deg: w = (c + S(w)) / 2 is a contraction.
             c0, c1, c2 = w0, w1, w2
             for _ in range(60):
                 s0, s1, s2 = _saturate_thrust_vector(w0, w1, w2, tilt, umax[0] / m)
@@ -249,7 +257,16 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
 
     # (35): thrust and desired roll / pitch.
     nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    aux[AUX_WNORM] = nw
     u1 = m * nw
+    if gp[G_THRUST_PROJECTED] != 0.0:
+        # thrust along the body z-axis the vehicle has now: u1 = m w . B1(Theta)
+        att0 = y[3] if bsc else xh[H_X4]
+        att1 = y[4] if bsc else xh[H_X4 + 1]
+        att2 = y[5] if bsc else xh[H_X4 + 2]
+        thrust_direction_into(att0, att1, att2, opts[O_B1_PRINTED] != 0, aux, AUX_B1_MEASURED)
+        u1 = m * max(0.0, w0 * aux[AUX_B1_MEASURED] + w1 * aux[AUX_B1_MEASURED + 1]
+                     + w2 * aux[AUX_B1_MEASURED + 2])
     psi_d = ref[REF_PSI]
     sp = math.sin(psi_d)
     cp = math.cos(psi_d)
@@ -342,8 +359,9 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
     g = cvp[V_G]
     ras = kind == KIND_RAS_BSC
     if opts[O_DF_THRUST] != 0:
-        # sat(F) = (applied thrust / m) along the commanded direction - G/m
-        a = u_app[0] / m
+        # dF = (sat(u1) - u1)/m b + (w_cmd - w): the thrust lost to saturation along the
+        # commanded direction b, plus what the tilt limit removed (zero without one).
+        a = (u_app[0] - aux[AUX_U]) / m + aux[AUX_WNORM]
         for i in range(3):
             cs[CS_DF + i] = a * aux[AUX_THRUST_DIR + i] - aux[AUX_F + i]
         cs[CS_DF + 2] -= g

@@ -36,7 +36,7 @@ from quadtrack.control.backstepping import (
     controller_commit,
     controller_compute,
 )
-from quadtrack.control.gains import BacksteppingGains, ESOParams
+from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
 from quadtrack.control.options import PaperOptions
 from quadtrack.errors import InputError
 from quadtrack.observer.eso import ESO_NAMES, H_SIZE, eso_init_into, eso_step
@@ -98,8 +98,8 @@ class FlightController:
     timing : {"fixed", "measured"}
         ``"fixed"`` integrates every period with ``dt`` (the paper's discrete controller; times
         must increase); ``"measured"`` uses the time between consecutive :meth:`step` calls.
-    max_tilt_deg : float, optional
-        Tilt limit of the desired thrust direction (:class:`~quadtrack.scenario.ControlLimits`).
+    control : ControlSettings, optional
+        Extensions of the paper's law (tilt limit, position feedback); none by default.
 
     Examples
     --------
@@ -112,7 +112,7 @@ class FlightController:
     def __init__(self, controller: str = "RAS-BSC", *, vehicle: VehicleParams | None = None,
                  gains: BacksteppingGains | None = None, eso: ESOParams | None = None,
                  options: PaperOptions | None = None, dt: float = 0.0025,
-                 timing: str = "fixed", max_tilt_deg: float | None = None) -> None:
+                 timing: str = "fixed", control: ControlSettings | None = None) -> None:
         v.choice("controller", controller, CONTROLLER_NAMES)
         self.controller = controller
         self.vehicle = vehicle or VehicleParams()
@@ -123,7 +123,7 @@ class FlightController:
         self.timing = v.choice("timing", timing, ("fixed", "measured"))
         self._kind = CONTROLLER_NAMES.index(controller)
         self._vp = self.vehicle.pack()
-        self._gp = self.gains.pack(max_tilt_deg)
+        self._gp = self.gains.pack(control)
         self._ep = self.eso.pack()
         self._opts = self.options.pack()
         self._limits = input_limits(self.vehicle, self.options)

@@ -8,8 +8,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from quadtrack import _validate as v
+from quadtrack.errors import InputError
 
-__all__ = ["PAPER_ESO", "PAPER_GAINS", "BacksteppingGains", "ESOParams"]
+__all__ = ["PAPER_ESO", "PAPER_GAINS", "BacksteppingGains", "ControlSettings", "ESOParams"]
 
 G_K1 = 0
 G_K2 = 3
@@ -21,7 +22,9 @@ G_TAU2 = 18
 G_TAU4 = 19
 G_TAU5 = 20
 G_TILT_TAN = 21  # tan(max tilt) of the desired thrust direction, < 0: unlimited
-G_SIZE = 22
+G_POS_ESTIMATE = 22  # 1: position feedback of (23)-(25) from the ESO estimate
+G_THRUST_PROJECTED = 23  # 1: u1 = m w . B1(Theta) instead of m |w|
+G_SIZE = 24
 
 E_OMEGA1 = 0
 E_OMEGA2 = 1
@@ -77,19 +80,23 @@ class BacksteppingGains:
         """Copy with some gains changed (validated again)."""
         return replace(self, **changes)
 
-    def pack(self, max_tilt_deg: float | None = None) -> np.ndarray:
+    def pack(self, control: ControlSettings | None = None) -> np.ndarray:
         """Flat float64 array read by the compiled kernels (layout ``G_*``).
 
         Parameters
         ----------
-        max_tilt_deg : float, optional
-            Tilt limit of the desired thrust direction (``ControlLimits``); none by default.
+        control : ControlSettings, optional
+            Extensions of the paper's law (none by default).
         """
+        control = control or ControlSettings()
+        max_tilt_deg = control.max_tilt_deg
         a = np.empty(G_SIZE)
         for i, name in enumerate(("k1", "k2", "k3", "k4", "k5", "k6")):
             a[3 * i:3 * i + 3] = getattr(self, name)
         a[G_TAU2], a[G_TAU4], a[G_TAU5] = self.tau2, self.tau4, self.tau5
         a[G_TILT_TAN] = -1.0 if max_tilt_deg is None else math.tan(math.radians(max_tilt_deg))
+        a[G_POS_ESTIMATE] = 1.0 if control.position_feedback == "estimate" else 0.0
+        a[G_THRUST_PROJECTED] = 1.0 if control.thrust == "projected" else 0.0
         return a
 
 
@@ -115,6 +122,41 @@ class ESOParams:
     def pack(self) -> np.ndarray:
         """Flat float64 array ``[omega1, omega2]``."""
         return np.array([self.omega1, self.omega2])
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControlSettings:
+    """What flight software adds to the paper's law; the defaults are the paper's law.
+
+    Parameters
+    ----------
+    max_tilt_deg : float or None
+        Largest tilt the desired thrust direction of (35) may have (at most 54). A more tilted
+        demand keeps its vertical part and loses horizontal magnitude; the difference is counted
+        in ``dF`` so that ``zeta1`` sees it. ``None``: unlimited, as in the paper.
+    position_feedback : {"measured", "estimate"}
+        The position in (23)-(25): the measurement ``X1`` as printed, or the ESO's ``X1_hat``
+        (ESO-based controllers only). With a GPS held at 10 Hz the measured position makes the
+        dynamic-surface filter (26) differentiate every step of the held signal.
+    thrust : {"norm", "projected"}
+        ``u1`` of (35): ``m |F + g e3|`` as printed, or its projection on the body z-axis the
+        vehicle has now, ``m (F + g e3) . B1(Theta)`` (so a lagging attitude does not turn a
+        noisy horizontal demand into a net climb).
+    """
+
+    max_tilt_deg: float | None = None
+    position_feedback: str = "measured"
+    thrust: str = "norm"
+
+    def __post_init__(self) -> None:
+        if self.max_tilt_deg is not None:
+            t = v.positive("max_tilt_deg", self.max_tilt_deg)
+            if t > 54.0:
+                raise InputError("max_tilt_deg", t, "must be at most 54 (the algebraic loop of "
+                                 "(33) is solved by a contraction only up to 54.7 deg)")
+            object.__setattr__(self, "max_tilt_deg", t)
+        v.choice("position_feedback", self.position_feedback, ("measured", "estimate"))
+        v.choice("thrust", self.thrust, ("norm", "projected"))
 
 
 #: Table 2 gains.

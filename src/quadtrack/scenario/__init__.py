@@ -1,5 +1,6 @@
 """Scenarios: validated data describing a study."""
 
+from quadtrack.scenario.builtin import BUILTIN_SCENARIOS, load_scenario
 from quadtrack.scenario.paper import (
     InitialState,
     MetricSettings,
@@ -8,12 +9,18 @@ from quadtrack.scenario.paper import (
     paper_scenario,
     parse_override,
 )
+from quadtrack.scenario.realism import ActuationSettings, MismatchSettings, PlantSettings
 
 __all__ = [
+    "BUILTIN_SCENARIOS",
+    "ActuationSettings",
     "InitialState",
     "MetricSettings",
+    "MismatchSettings",
+    "PlantSettings",
     "Scenario",
     "SimulationSettings",
+    "load_scenario",
     "paper_scenario",
     "parse_override",
 ]

@@ -18,7 +18,7 @@ from typing import Any
 from quadtrack import _validate as v
 from quadtrack._config import build, set_path, to_dict
 from quadtrack.control.backstepping import CONTROLLER_NAMES
-from quadtrack.control.gains import BacksteppingGains, ESOParams
+from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
 from quadtrack.control.options import PaperOptions, preset
 from quadtrack.disturbance.sinusoid import SinusoidalDisturbance
 from quadtrack.disturbance.wind import WindSettings
@@ -28,7 +28,6 @@ from quadtrack.reference.min_snap import MinSnapTrajectory
 from quadtrack.reference.trajectory import SinusoidalTrajectory
 from quadtrack.scenario.realism import (
     ActuationSettings,
-    ControlLimits,
     MismatchSettings,
     PlantSettings,
 )
@@ -181,8 +180,8 @@ class Scenario:
     eso : ESOParams
     options : PaperOptions
         Readings of the paper's ambiguities (a preset name is accepted when built from data).
-    limits : ControlLimits
-        Limits added to the paper's law (tilt).
+    control : ControlSettings
+        Extensions of the paper's law (tilt limit, position feedback).
     disturbance : SinusoidalDisturbance
     trajectory : SinusoidalTrajectory or MinSnapTrajectory
     initial : InitialState
@@ -202,7 +201,7 @@ class Scenario:
     gains: BacksteppingGains = field(default_factory=BacksteppingGains)
     eso: ESOParams = field(default_factory=ESOParams)
     options: PaperOptions = field(default_factory=PaperOptions)
-    limits: ControlLimits = field(default_factory=ControlLimits)
+    control: ControlSettings = field(default_factory=ControlSettings)
     disturbance: SinusoidalDisturbance = field(default_factory=SinusoidalDisturbance)
     trajectory: SinusoidalTrajectory | MinSnapTrajectory = field(
         default_factory=SinusoidalTrajectory)
@@ -218,7 +217,7 @@ class Scenario:
                     "plant": PlantSettings, "actuation": ActuationSettings,
                     "sensors": SensorSettings, "wind": WindSettings,
                     "gains": BacksteppingGains, "eso": ESOParams, "options": PaperOptions,
-                    "limits": ControlLimits, "disturbance": SinusoidalDisturbance,
+                    "control": ControlSettings, "disturbance": SinusoidalDisturbance,
                     "initial": InitialState, "simulation": SimulationSettings,
                     "metrics": MetricSettings}
         for name, cls in sections.items():

@@ -1,4 +1,4 @@
-"""Scenario sections beyond the paper's model: plant fidelity, actuation, mismatch, limits."""
+"""Scenario sections beyond the paper's model: plant fidelity, actuation, mismatch."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from quadtrack.plant.rigid_body import (
 )
 from quadtrack.vehicle.params import VehicleParams
 
-__all__ = ["ActuationSettings", "ControlLimits", "MismatchSettings", "PlantSettings"]
+__all__ = ["ActuationSettings", "MismatchSettings", "PlantSettings"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -192,25 +192,3 @@ class MismatchSettings:
             rotational_damping=mul(vehicle.rotational_damping, self.rotational_damping),
             arm_length=vehicle.arm_length * self.arm_length,
             yaw_moment_coefficient=vehicle.yaw_moment_coefficient * self.yaw_moment_coefficient)
-
-
-@dataclass(frozen=True, kw_only=True)
-class ControlLimits:
-    """Limits the flight software adds to the paper's law.
-
-    Parameters
-    ----------
-    max_tilt_deg : float or None
-        Largest tilt the desired thrust direction of (35) may have; a larger demand is projected
-        onto the cone and the difference counted in ``dF`` (so ``zeta1`` sees it). ``None``: the
-        paper's law, unlimited.
-    """
-
-    max_tilt_deg: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.max_tilt_deg is not None:
-            t = v.positive("max_tilt_deg", self.max_tilt_deg)
-            if t >= 90:
-                raise InputError("max_tilt_deg", t, "must be below 90")
-            object.__setattr__(self, "max_tilt_deg", t)

@@ -13,12 +13,15 @@ Default figures (consumer-grade; sources in ``docs/realistic.md``):
 =============  ========  ============================  ==========  =========
 sensor         rate      noise (1 sigma)               latency     channels
 =============  ========  ============================  ==========  =========
-gps_position   10 Hz     0.3 m (x, y)                  0.10 s      x, y
+gps_position   10 Hz     0.1 m (x, y)                  0.10 s      x, y
 baro           50 Hz     0.10 m                        0.02 s      z
 ins            250 Hz    0.1 deg roll/pitch, 0.3 yaw   0.005 s     phi, theta, psi
 gps_velocity   10 Hz     0.05 m/s                      0.10 s      vx, vy, vz
-gyro           400 Hz    0.3 deg/s                     0.0025 s    body p, q, r
+gyro           400 Hz    0.1 deg/s                     0.0025 s    body p, q, r
 =============  ========  ============================  ==========  =========
+
+The noise is the sample-to-sample (white) part; a GPS's slowly wandering error (metres, minutes)
+is better modelled as a ``bias``.
 """
 
 from __future__ import annotations
@@ -134,7 +137,7 @@ class SensorSettings:
     enabled: bool = False
     seed: int = 0
     gps_position: SensorSpec = field(default_factory=lambda: SensorSpec(
-        rate_hz=10.0, noise_std=(0.3, 0.3, 0.0), latency_s=0.1))
+        rate_hz=10.0, noise_std=(0.1, 0.1, 0.0), latency_s=0.1))
     baro: SensorSpec = field(default_factory=lambda: SensorSpec(
         rate_hz=50.0, noise_std=(0.1, 0.0, 0.0), latency_s=0.02))
     ins: SensorSpec = field(default_factory=lambda: SensorSpec(
@@ -142,7 +145,7 @@ class SensorSettings:
     gps_velocity: SensorSpec = field(default_factory=lambda: SensorSpec(
         rate_hz=10.0, noise_std=(0.05, 0.05, 0.05), latency_s=0.1))
     gyro: SensorSpec = field(default_factory=lambda: SensorSpec(
-        rate_hz=400.0, noise_std=(_deg(0.3), _deg(0.3), _deg(0.3)), latency_s=0.0025))
+        rate_hz=400.0, noise_std=(_deg(0.1), _deg(0.1), _deg(0.1)), latency_s=0.0025))
     faults: tuple[FaultSpec, ...] = ()
 
     def __post_init__(self) -> None:

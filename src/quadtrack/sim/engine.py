@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadtrack import _validate as v
-from quadtrack.actuation.saturation import input_limits
+from quadtrack.actuation.saturation import input_limits, rotor_input_box
 from quadtrack.control.backstepping import CONTROLLER_NAMES
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario
@@ -17,7 +17,7 @@ from quadtrack.sim.loop import B_SIZE, Workspace, closed_loop
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import STATUS_NAMES, STATUS_TEXT
 
-__all__ = ["PackedRun", "pack", "simulate"]
+__all__ = ["PackedRun", "controller_input_limits", "pack", "simulate"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,21 @@ class PackedRun:
         return Workspace(self.ring_len)
 
 
+def controller_input_limits(scenario: Scenario) -> np.ndarray:
+    """The controller's model of the limits of ``u1..u4`` [N].
+
+    Per-channel actuation: Table 1's limits (option ``u_max_units``). Rotor actuation: the box
+    the rotors allow (:func:`~quadtrack.actuation.saturation.rotor_input_box`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    """
+    if scenario.actuation.model == "rotors":
+        return rotor_input_box(scenario.actuation.f_max)
+    return input_limits(scenario.model, scenario.options)
+
+
 def pack(scenario: Scenario, controller: str) -> PackedRun:
     """Flatten a scenario into the arrays of the compiled loop.
 
@@ -90,11 +105,11 @@ def pack(scenario: Scenario, controller: str) -> PackedRun:
         vehicle=truth.pack(),
         model=scenario.model.pack(),
         umax_plant=input_limits(truth, scenario.options),
-        umax_model=input_limits(scenario.model, scenario.options),
+        umax_model=controller_input_limits(scenario),
         options=scenario.options.pack(),
         disturbance=scenario.disturbance.pack(),
         reference=scenario.trajectory.pack(),
-        gains=scenario.gains.pack(scenario.limits.max_tilt_deg),
+        gains=scenario.gains.pack(scenario.control),
         eso=scenario.eso.pack(),
         bounds=bounds,
         plant=scenario.plant.pack(scenario.actuation, scenario.mismatch),
@@ -130,6 +145,7 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     t0 = time.perf_counter()
     status, n_rec, periods = closed_loop(*run.args(x), rec, every, *run.workspace().args())
     wall = time.perf_counter() - t0
+    n = STATE_SIZE if scenario.plant.model == "rigid_body" else 12
     return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
                      status=STATUS_NAMES[status], message=STATUS_TEXT[status], periods=periods,
-                     wall_time_s=wall)
+                     wall_time_s=wall, final_state=x[:n].copy())

@@ -286,8 +286,11 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
                 u_plant[i] = 0.0
                 F_alloc[i] = 0.0
         elif rotors:
-            allocate_into(u_cmd, ac[AC_FMAX], int(ac[AC_DESAT]), F_alloc)
-            inputs_from_forces_into(F_alloc, u_app)
+            if allocate_into(u_cmd, ac[AC_FMAX], int(ac[AC_DESAT]), F_alloc):
+                for i in range(4):  # feasible: applied is exactly commanded
+                    u_app[i] = u_cmd[i]
+            else:
+                inputs_from_forces_into(F_alloc, u_app)
             if rotor_states:
                 rotor_speed_commands_into(F_alloc, ac[AC_KF], u_plant)
             else:

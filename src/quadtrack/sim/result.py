@@ -37,6 +37,9 @@ class SimResult:
         Control periods completed.
     wall_time_s : float
         Wall-clock time of the compiled loop.
+    final_state : ndarray or None
+        The plant state at the end of the run (12 entries for the paper's plant, 17 for the
+        rigid body: ``[P, P', q, omega, Omega]``).
     columns : tuple of str
         Names of the columns of ``data`` (:data:`quadtrack.sim.COLUMNS`).
     """
@@ -48,6 +51,7 @@ class SimResult:
     message: str
     periods: int
     wall_time_s: float = 0.0
+    final_state: np.ndarray | None = None
     columns: tuple[str, ...] = field(default=COLUMNS)
 
     def __getitem__(self, name: str) -> np.ndarray:

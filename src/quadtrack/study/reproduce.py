@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from quadtrack._config import to_dict
 from quadtrack.analysis.report import run_metrics
 from quadtrack.control.options import preset as get_preset
@@ -17,7 +19,7 @@ from quadtrack.scenario.paper import Scenario
 from quadtrack.sim.engine import simulate
 from quadtrack.sim.result import SimResult
 from quadtrack.study.options_study import score as table_score
-from quadtrack.study.outputs import check_writable, staged_output, write_json
+from quadtrack.study.outputs import check_writable
 from quadtrack.study.paper_values import paper_metrics
 
 __all__ = ["StudyResult", "format_tables", "metrics_document", "reproduce", "run_study"]
@@ -80,6 +82,8 @@ def metrics_document(scenario: Scenario, results: Mapping[str, SimResult],
     """The content of ``metrics.json``."""
     ms = scenario.metrics
     per = {c: run_metrics(r) for c, r in results.items()}
+    for c, r in results.items():
+        per[c]["max_tilt_deg"] = float(np.degrees(r["tilt"].max())) if len(r.t) else math.nan
     doc: dict[str, Any] = {
         "preset": preset_name,
         "scenario": scenario.name,
@@ -175,20 +179,13 @@ def reproduce(preset: str = "matched", out: str | Path | None = None, *, fmt: st
     say(format_tables(doc))
 
     t1 = time.perf_counter()
-    files: list[Path] = []
-    with staged_output(out_dir) as stage:
-        write_json(stage / "metrics.json", doc)
-        write_json(stage / "scenario.json", scenario.to_dict())
-        for c, r in results.items():
-            r.save(stage / f"timeseries_{c}.{fmt}", format=fmt)
-        if figures:
-            from quadtrack.plotting.figures import paper_figures
+    study = StudyResult(scenario=scenario, results=results, metrics=doc, out=out_dir,
+                        timings=timings)
+    from quadtrack.study.run import write_study
 
-            paper_figures(results, stage / "figures")
-        files = [out_dir / p.relative_to(stage) for p in sorted(stage.rglob("*")) if p.is_file()]
+    study.files = write_study(study, out_dir, fmt, figures)
     timings["write_s"] = time.perf_counter() - t1
     say("")
-    say(f"wrote {len(files)} files to {out_dir}/ (metrics.json, timeseries_*.{fmt}"
+    say(f"wrote {len(study.files)} files to {out_dir}/ (metrics.json, timeseries_*.{fmt}"
         + (", figures/*.png" if figures else "") + f") in {timings['write_s']:.1f} s")
-    return StudyResult(scenario=scenario, results=results, metrics=doc, out=out_dir, files=files,
-                       timings=timings)
+    return study

@@ -1,0 +1,107 @@
+"""``quadtrack run``: fly any scenario (built-in or file) with its controllers and write results."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from quadtrack.errors import InputError
+from quadtrack.scenario.paper import Scenario
+from quadtrack.study.outputs import check_writable, staged_output, write_json
+from quadtrack.study.reproduce import StudyResult, metrics_document, run_study
+
+__all__ = ["format_metrics", "run_scenario", "write_study"]
+
+DEFAULT_OUT = Path("quadtrack-results")
+
+
+def _fmt(x: float, digits: int) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def format_metrics(doc: dict[str, Any]) -> str:
+    """The metrics of every controller of a study, one block per metric."""
+    ctrls = doc["controllers"]
+    axes = ("x", "y", "z", "heading")
+    units = ("x_m", "y_m", "z_m", "heading_deg")
+    head = f"{'controller':10s} {'status':>10s} " + " ".join(f"{a:>9s}" for a in axes)
+    d = doc["definitions"]
+    blocks = [
+        (f"convergence time in stage 1 [s] (band +-{d['position_band_m']:g} m, "
+         f"+-{d['heading_band_deg']:g} deg)", "convergence_time_s", axes, 1),
+        ("peak-to-peak error in stage 2 [m, m, m, deg]", "peak_to_peak", units, 3),
+        ("RMSE in stage 2 [m, m, m, deg]", "rmse_stage2", units, 3),
+        ("largest error in stage 2 [m, m, m, deg]", "max_error_stage2", units, 3),
+    ]
+    lines = []
+    for title, key, keys, digits in blocks:
+        lines += [title, head]
+        for c, m in ctrls.items():
+            lines.append(f"{c:10s} {m['status']:>10s} "
+                         + " ".join(f"{_fmt(m[key][k], digits):>9s}" for k in keys))
+        lines.append("")
+    lines.append("saturated fraction of the flight (u1 u2 u3 u4), largest tilt [deg]")
+    for c, m in ctrls.items():
+        f = m["saturated_fraction"]
+        lines.append(f"{c:10s} " + "  ".join(f"{f[k]:7.3%}" for k in ("u1", "u2", "u3", "u4"))
+                     + f"   {_fmt(m.get('max_tilt_deg', math.nan), 1):>6s}")
+    return "\n".join(lines)
+
+
+def write_study(study: StudyResult, out_dir: Path, fmt: str, figures: bool) -> list[Path]:
+    """Write ``metrics.json``, ``scenario.json``, time series and figures, all or nothing."""
+    with staged_output(out_dir) as stage:
+        write_json(stage / "metrics.json", study.metrics)
+        write_json(stage / "scenario.json", study.scenario.to_dict())
+        for c, r in study.results.items():
+            r.save(stage / f"timeseries_{c}.{fmt}", format=fmt)
+        if figures:
+            from quadtrack.plotting.figures import paper_figures
+
+            paper_figures(study.results, stage / "figures")
+        files = [out_dir / p.relative_to(stage) for p in sorted(stage.rglob("*")) if p.is_file()]
+    return files
+
+
+def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
+                 controllers: Sequence[str] | None = None, fmt: str = "parquet",
+                 figures: bool = True, echo: Callable[[str], None] | None = print) -> StudyResult:
+    """Fly ``scenario`` with its (or the given) controllers; print and write the results.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out : path, optional
+        Output folder (default ``quadtrack-results/run-<scenario name>``).
+    controllers : sequence of str, optional
+        Default: ``scenario.controllers``.
+    fmt : {"parquet", "csv"}
+    figures : bool
+    echo : callable or None
+    """
+    say = echo or (lambda s: None)
+    if fmt not in ("parquet", "csv"):
+        raise InputError("--format", fmt, "must be 'parquet' or 'csv'")
+    if controllers:
+        scenario = scenario.replace(controllers=tuple(controllers))
+    out_dir = check_writable(out if out is not None else DEFAULT_OUT / f"run-{scenario.name}")
+    t0 = time.perf_counter()
+    say(f"quadtrack run: scenario '{scenario.name}' ({scenario.plant.model} plant, "
+        f"{scenario.actuation.model} actuation, sensors "
+        f"{'on' if scenario.sensors.enabled else 'perfect'}, "
+        f"wind {'calm' if scenario.wind.calm else 'on'})")
+    results = run_study(scenario, echo=say)
+    doc = metrics_document(scenario, results, None)
+    study = StudyResult(scenario=scenario, results=results, metrics=doc, out=out_dir,
+                        timings={"simulate_s": time.perf_counter() - t0})
+    say("")
+    say(format_metrics(doc))
+    t1 = time.perf_counter()
+    study.files = write_study(study, out_dir, fmt, figures)
+    study.timings["write_s"] = time.perf_counter() - t1
+    say("")
+    say(f"wrote {len(study.files)} files to {out_dir}/ in {study.timings['write_s']:.1f} s")
+    return study
