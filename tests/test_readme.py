@@ -18,3 +18,17 @@ def test_readme_has_examples():
 @pytest.mark.parametrize("index", range(len(BLOCKS)))
 def test_readme_example_runs(index):
     exec(compile(BLOCKS[index], f"README.md[python {index}]", "exec"), {"__name__": "readme"})
+
+
+TOML_BLOCKS = re.findall(r"```toml\n(.*?)```", README.read_text(), flags=re.S)
+
+
+@pytest.mark.parametrize("index", range(len(TOML_BLOCKS)))
+def test_readme_scenario_files_are_valid_and_fly(index):
+    import tomllib
+
+    import quadtrack as q
+
+    sc = q.Scenario.from_dict(tomllib.loads(TOML_BLOCKS[index]), source="README")
+    sc = sc.with_overrides({"simulation.duration": 45.0})
+    assert q.simulate(sc, sc.controllers[0]).ok

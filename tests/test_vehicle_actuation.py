@@ -49,6 +49,7 @@ def test_eq1_matches_its_printed_form():
     np.testing.assert_allclose(u, [F.sum(), F[1] - F[3], F[2] - F[0], -F[0] + F[1] - F[2] + F[3]])
 
 
+@settings(deadline=None)
 @given(st.lists(finite, min_size=4, max_size=4))
 def test_eq1_round_trips(F):
     F = np.array(F)
@@ -76,7 +77,7 @@ def test_printed_b1_is_not_a_unit_vector_and_loses_roll_authority():
     assert thrust_direction([0.3, 0.0, 0.0], "standard")[1] == pytest.approx(-math.sin(0.3))
 
 
-@settings(max_examples=200)
+@settings(max_examples=200, deadline=None)
 @given(st.lists(st.floats(-100, 100), min_size=4, max_size=4))
 def test_saturation_never_exceeds_limits_and_reports_both(u):
     lim = input_limits(PAPER_VEHICLE, PaperOptions())

@@ -101,7 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("scenario", help="built-in scenario name or path of a .toml file")
     u.add_argument("--controllers", default=None,
                    help="comma-separated subset, e.g. RAS-BSC,BSC (default: the scenario's)")
-    u.add_argument("--out", default=None, help="output folder (default: quadtrack-results/run-NAME)")
+    u.add_argument("--out", default=None,
+                   help="output folder (default: quadtrack-results/run-NAME)")
     u.add_argument("--format", default="parquet", help="time-series format: parquet or csv")
     u.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     u.add_argument("--set", action="append", metavar="KEY=VALUE",

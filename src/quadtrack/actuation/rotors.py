@@ -51,10 +51,13 @@ def allocate_into(u, f_max, mode, F):
     F[2] = 0.25 * u[0] + 0.5 * u[2] - 0.25 * u[3]
     F[3] = 0.25 * u[0] - 0.5 * u[1] + 0.25 * u[3]
     feasible = True
+    eps = 1e-12 * max(1.0, f_max)  # rounding of the inverse of eq. (1)
     for i in range(4):
-        if F[i] < 0.0 or F[i] > f_max:
+        if F[i] < -eps or F[i] > f_max + eps:
             feasible = False
     if feasible:
+        for i in range(4):
+            F[i] = min(f_max, max(0.0, F[i]))
         return True
     if mode == DESAT_CLIP:
         F[0] = 0.25 * u[0] - 0.5 * u[2] - 0.25 * u[3]

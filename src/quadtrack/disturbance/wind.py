@@ -4,7 +4,7 @@ Wind acts through drag: the plant sees the air-relative velocity ``P' - wind(t)`
 series is drawn once per run on the control grid (explicit seed) and interpolated linearly at the
 RK4 nodes.
 
-Dryden turbulence (MIL-HDBK-1797 forms) on the world axes, driven by unit white noise, with
+Dryden turbulence (MIL-HDBK-1797 forms) on the world axes, driven by white noise, with
 ``V = max(|constant wind|, min_airspeed)`` as the speed that advects the frozen turbulence::
 
     H_x(s) = sigma_x sqrt(2 L_x / (pi V)) / (1 + L_x s / V)
@@ -156,7 +156,10 @@ def dryden_series(spec: TurbulenceSpec, dt: float, n: int, mean_speed: float) ->
 
     V = max(mean_speed, spec.min_airspeed)
     rng = np.random.default_rng(spec.seed)
-    white = rng.standard_normal((n, 3)) / math.sqrt(dt)  # unit-intensity continuous white noise
+    # The forms above shape a one-sided PSD sigma^2 (2 L / (pi V)) / (1 + (L w / V)^2) whose
+    # integral over w >= 0 is sigma^2; they must be driven by white noise of intensity pi
+    # (autocorrelation pi delta(tau)), i.e. samples of variance pi / dt.
+    white = rng.standard_normal((n, 3)) * math.sqrt(math.pi / dt)
     out = np.empty((n, 3))
     for i in range(3):
         s, L = spec.sigma[i], spec.length_scale[i]

@@ -2,10 +2,11 @@
 
 Per axis, a piecewise polynomial of degree 7 per segment minimises the integral of the squared snap
 subject to: passing every waypoint at its time, starting and ending at rest (velocity,
-acceleration and jerk zero), and continuity of derivatives 1-6 at interior waypoints. With the
-segment times fixed this is an equality-constrained quadratic programme, solved exactly through its
-KKT system. Each segment uses the normalised time ``tau = (t - t_i)/T_i`` in ``[0, 1]`` for
-conditioning. Derivatives for the feed-forward terms are analytic.
+acceleration and jerk zero), and continuity of derivatives 1-4 (up to snap) at interior waypoints.
+With the segment times fixed this is an equality-constrained quadratic programme, solved exactly
+through its KKT system; at the optimum derivatives 5 and 6 are continuous too. Each segment uses
+the normalised time ``tau = (t - t_i)/T_i`` in ``[0, 1]`` for conditioning. Derivatives for the
+feed-forward terms are analytic.
 """
 
 from __future__ import annotations
@@ -45,8 +46,8 @@ def _snap_cost(T: float) -> np.ndarray:
     return Q / T**7
 
 
-def min_snap_coefficients(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
-    """Coefficients ``(n_seg, 8)`` (ascending powers of tau) of one axis.
+def min_snap_qp(points: np.ndarray, durations: np.ndarray):
+    """The quadratic programme of one axis: minimise ``c' H c / 2`` subject to ``A c = b``.
 
     Parameters
     ----------
@@ -54,6 +55,10 @@ def min_snap_coefficients(points: np.ndarray, durations: np.ndarray) -> np.ndarr
         Waypoint coordinates of this axis.
     durations : ndarray, shape (n_seg,)
         Segment durations [s].
+
+    Returns
+    -------
+    (H, A, b)
     """
     n = len(durations)
     N = n * NC
@@ -82,15 +87,29 @@ def min_snap_coefficients(points: np.ndarray, durations: np.ndarray) -> np.ndarr
         r[block(n - 1)] = _deriv_row(d, 1.0) / durations[-1] ** d
         rows.append(r)
         rhs.append(0.0)
-    for s in range(n - 1):  # continuity of derivatives 1..6
-        for d in range(1, 7):
+    for s in range(n - 1):  # continuity of derivatives 1..4; optimality makes 5 and 6 continuous
+        for d in range(1, 5):
             r = np.zeros(N)
             r[block(s)] = _deriv_row(d, 1.0) / durations[s] ** d
             r[block(s + 1)] = -_deriv_row(d, 0.0) / durations[s + 1] ** d
             rows.append(r)
             rhs.append(0.0)
-    A = np.array(rows)
-    b = np.array(rhs)
+    return H, np.array(rows), np.array(rhs)
+
+
+def min_snap_coefficients(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    """Coefficients ``(n_seg, 8)`` (ascending powers of tau) of one axis.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n_seg + 1,)
+        Waypoint coordinates of this axis.
+    durations : ndarray, shape (n_seg,)
+        Segment durations [s].
+    """
+    H, A, b = min_snap_qp(points, durations)
+    N = H.shape[0]
+    n = len(durations)
     m = A.shape[0]
     K = np.block([[H, A.T], [A, np.zeros((m, m))]])
     sol = np.linalg.lstsq(K, np.concatenate([np.zeros(N), b]), rcond=None)[0]
