@@ -27,7 +27,6 @@ import quadtrack as q
 from quadtrack.scenario import PlantSettings, load_scenario
 from quadtrack.sim.engine import pack
 from quadtrack.sim.layout import N_COLUMNS
-from quadtrack.sim.loop import closed_loop
 
 
 def per_step(sc: q.Scenario, repeats: int) -> float:
@@ -38,7 +37,7 @@ def per_step(sc: q.Scenario, repeats: int) -> float:
 
     def once():
         x[:] = run.x0
-        closed_loop(*run.args(x), rec, run.n_steps, *ws.args())
+        run.fly(x, rec, run.n_steps, workspace=ws)
 
     med, _ = median_time(once, repeats)
     return med / run.n_steps

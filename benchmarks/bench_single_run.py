@@ -31,7 +31,6 @@ from _machine import machine, median_time
 import quadtrack as q
 from quadtrack.sim.engine import pack
 from quadtrack.sim.layout import N_COLUMNS
-from quadtrack.sim.loop import closed_loop
 
 HERE = Path(__file__).parent
 
@@ -45,7 +44,7 @@ def quadtrack_loop(controller: str, record: bool, repeats: int) -> tuple[float, 
 
     def once():
         x[:] = run.x0
-        closed_loop(*run.args(x), rec, every, *ws.args())
+        run.fly(x, rec, every, workspace=ws)
 
     med, _ = median_time(once, repeats)
     return med / run.n_steps, x[:12].copy()

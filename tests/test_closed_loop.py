@@ -117,11 +117,10 @@ def test_nonfinite_command_is_never_applied():
     sc = q.Scenario(simulation=q.SimulationSettings(duration=1.0))
     from quadtrack.sim.engine import pack
     from quadtrack.sim.layout import N_COLUMNS
-    from quadtrack.sim.loop import closed_loop
 
     run = pack(sc, "RAS-BSC")
     run.gains[0] = np.nan
     rec = np.empty((run.n_steps + 1, N_COLUMNS))
-    status, n_rec, periods = closed_loop(*run.args(run.x0.copy()), rec, 1, *run.workspace().args())
+    status, n_rec, periods = run.fly(run.x0.copy(), rec, 1)
     assert status == 2 and n_rec == 1 and periods == 0
     np.testing.assert_array_equal(rec[0, 41:45], 0.0)  # applied input stayed zero

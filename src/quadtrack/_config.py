@@ -7,6 +7,7 @@ validation error is re-raised with the full dotted path of the field.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import typing
 from collections.abc import Mapping
 from typing import Any, TypeVar
@@ -31,8 +32,7 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
     data = {} if data is None else data
     if not isinstance(data, Mapping):
         raise InputError(path or cls.__name__, data, "must be a table of key = value pairs")
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    hints = typing.get_type_hints(cls)
+    fields, hints = _schema(cls)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         where = f"{path}.{key}" if path else str(key)
@@ -50,6 +50,11 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
         return cls(**kwargs)
     except InputError as err:
         raise err.within(path) if path else err from None
+
+
+@functools.cache
+def _schema(cls: type) -> tuple[dict[str, Any], dict[str, Any]]:
+    return ({f.name: f for f in dataclasses.fields(cls) if f.init}, typing.get_type_hints(cls))
 
 
 def _is_tuple_of(hint: Any) -> bool:

@@ -1,4 +1,5 @@
-"""Command-line interface: ``quadtrack reproduce``, ``run``, ``stability``.
+"""Command-line interface: ``quadtrack reproduce``, ``run``, ``campaign``, ``replay``,
+``stability``.
 
 Every user error is one line on stderr (``quadtrack: error: FIELD = VALUE: reason``) and exit
 status 2; nothing is written.
@@ -61,6 +62,39 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_campaign(args) -> int:
+    from quadtrack.campaign.runner import run_campaign
+    from quadtrack.campaign.spec import load_campaign_spec
+
+    t0 = time.perf_counter()
+    spec = load_campaign_spec(_campaign_path(args.spec))
+    run_campaign(spec, args.out, scheduler=args.scheduler, figures=not args.no_figures,
+                 runs_per_chunk=args.chunk)
+    print(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _campaign_path(name: str):
+    from importlib import resources
+    from pathlib import Path
+
+    if not Path(name).exists() and name in BUILTIN_CAMPAIGNS:
+        return resources.files("quadtrack").joinpath(f"campaigns/{name}.toml")
+    return name
+
+
+BUILTIN_CAMPAIGNS = ("robustness",)
+
+
+def _cmd_replay(args) -> int:
+    from quadtrack.campaign.runner import replay
+
+    controllers = ([c.strip() for c in args.controllers.split(",")] if args.controllers
+                   else None)
+    replay(args.dir, args.run_index, controllers=controllers, figures=not args.no_figures)
+    return 0
+
+
 def _cmd_stability(args) -> int:
     from quadtrack.analysis.stability import check_stability
     from quadtrack.scenario.paper import Scenario
@@ -108,6 +142,32 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario field (TOML value; repeatable)")
     u.set_defaults(func=_cmd_run)
+
+    cp = sub.add_parser("campaign", help="robustness campaign: many runs on all cores, resumable",
+                       description="Fly a campaign spec (TOML, or the built-in 'robustness'); "
+                                   "results go to an SQLite store that an interrupted run "
+                                   "resumes, then to results.parquet / .csv, summary.json and "
+                                   "figures.")
+    cp.add_argument("spec", help="campaign spec file, or a built-in name: robustness")
+    cp.add_argument("--out", default=None,
+                   help="output folder (default: quadtrack-results/campaign-NAME); resumed if "
+                        "it holds the same campaign")
+    cp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler (tcp://host:port) to send chunks of runs to")
+    cp.add_argument("--chunk", type=int, default=None, metavar="RUNS",
+                   help="runs per chunk (default 8 locally, 16 on Dask)")
+    cp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    cp.set_defaults(func=_cmd_campaign)
+
+    rp = sub.add_parser("replay", help="re-fly one run of a campaign with full traces",
+                       description="Re-fly run RUN_INDEX of the campaign in DIR, write its "
+                                   "traces and figures to DIR/replay-RUN_INDEX/, and check them "
+                                   "against the stored metrics.")
+    rp.add_argument("dir", help="the campaign's output folder")
+    rp.add_argument("run_index", type=int, help="run index (0-based)")
+    rp.add_argument("--controllers", default=None, help="comma-separated subset")
+    rp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    rp.set_defaults(func=_cmd_replay)
 
     s = sub.add_parser("stability", help="check the conditions of Theorems 1 and 2",
                        description="Solve A'P + PA = -I, compute alpha (Theorem 1) and "

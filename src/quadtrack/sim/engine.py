@@ -9,6 +9,7 @@ import numpy as np
 
 from quadtrack import _validate as v
 from quadtrack.actuation.saturation import input_limits, rotor_input_box
+from quadtrack.analysis.streaming import metric_settings_array
 from quadtrack.control.backstepping import CONTROLLER_NAMES
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario
@@ -45,18 +46,27 @@ class PackedRun:
     faults: np.ndarray
     noise: np.ndarray
     wind: np.ndarray
+    metrics: np.ndarray
     ring_len: int
 
     def args(self, x: np.ndarray):
-        """Positional arguments of :func:`~quadtrack.sim.loop.closed_loop` before ``rec``."""
+        """Positional arguments of :func:`~quadtrack.sim.loop.closed_loop` before ``acc``."""
         return (self.kind, x, self.n_steps, self.dt, self.substeps, self.vehicle, self.model,
                 self.umax_plant, self.umax_model, self.options, self.disturbance,
                 self.reference, self.gains, self.eso, self.bounds, self.plant, self.actuation,
-                self.sensors, self.faults, self.noise, self.wind)
+                self.sensors, self.faults, self.noise, self.wind, self.metrics)
 
     def workspace(self) -> Workspace:
         """Fresh buffers sized for this run."""
         return Workspace(self.ring_len)
+
+    def fly(self, x: np.ndarray, rec: np.ndarray, rec_every: int,
+            acc: np.ndarray | None = None, workspace: Workspace | None = None):
+        """Run the compiled loop from state ``x`` (updated in place); returns ``(status,
+        rows_written, periods_completed)``. ``acc`` receives the streamed metrics."""
+        ws = workspace or self.workspace()
+        return closed_loop(*self.args(x), np.empty(0) if acc is None else acc, rec, rec_every,
+                           *ws.args())
 
 
 def controller_input_limits(scenario: Scenario) -> np.ndarray:
@@ -118,6 +128,7 @@ def pack(scenario: Scenario, controller: str) -> PackedRun:
         faults=faults,
         noise=scenario.sensors.noise(n),
         wind=wind,
+        metrics=metric_settings_array(scenario.metrics),
         ring_len=scenario.sensors.max_latency_steps(sim.dt) + 1,
     )
 
@@ -143,7 +154,7 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     rec = np.empty((run.n_steps // every + 1, N_COLUMNS))
     x = run.x0.copy()
     t0 = time.perf_counter()
-    status, n_rec, periods = closed_loop(*run.args(x), rec, every, *run.workspace().args())
+    status, n_rec, periods = run.fly(x, rec, every)
     wall = time.perf_counter() - t0
     n = STATE_SIZE if scenario.plant.model == "rigid_body" else 12
     return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],

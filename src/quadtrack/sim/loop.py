@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from quadtrack._jit import kernel
+from quadtrack._math import wrap_angle
 from quadtrack.actuation.rotors import (
     AC_DESAT,
     AC_FMAX,
@@ -37,6 +38,7 @@ from quadtrack.actuation.rotors import (
     rotor_speed_commands_into,
 )
 from quadtrack.actuation.saturation import saturate_into
+from quadtrack.analysis.streaming import acc_reset, acc_update
 from quadtrack.control.backstepping import (
     AUX_SIZE,
     AUX_U,
@@ -201,15 +203,16 @@ def _crashed(x, pc):
 
 @kernel
 def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, opts, dp, rp, gp,
-                ep, bounds, pc, ac, sc, faults, noise, wind, rec, rec_every, scratch, work_p,
-                work_e, ring):
+                ep, bounds, pc, ac, sc, faults, noise, wind, ms, acc, rec, rec_every, scratch,
+                work_p, work_e, ring):
     """Fly one closed loop for ``n_steps`` control periods (plus the final instant).
 
     ``x`` (``STATE_SIZE``) is the initial plant state and is left holding the last state
     reached. ``vp``/``cvp``: true and nominal vehicle; ``pc``, ``ac``: plant and actuation
     configuration; ``sc``, ``faults``, ``noise``: sensors; ``wind`` (``n_steps + 1`` x 3).
-    Rows are written to ``rec`` every ``rec_every`` periods. ``scratch``, ``work_p``,
-    ``work_e``, ``ring`` are the buffers of a :class:`Workspace`. Returns
+    Metrics of every instant are folded into ``acc`` (``ACC_SIZE``; skipped when empty) with the
+    settings ``ms``. Rows are written to ``rec`` every ``rec_every`` periods. ``scratch``,
+    ``work_p``, ``work_e``, ``ring`` are the buffers of a :class:`Workspace`. Returns
     ``(status, rows_written, periods_completed)``.
     """
     y = scratch[_S_Y:_S_Y + 6]
@@ -235,6 +238,9 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
     for i in range(SCRATCH_SIZE):
         scratch[i] = 0.0
     sensors_init(ss)
+    streaming = acc.shape[0] > 0
+    if streaming:
+        acc_reset(acc)
     ring_len = ring.shape[0]
     eso_applied = opts[O_ESO_APPLIED] != 0
     d2_accel = opts[O_D2_ACCEL] != 0
@@ -310,6 +316,11 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
         controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
 
         # 6. record
+        if streaming:
+            hd = wrap_angle(state[2] - ref[REF_PSI]) * (180.0 / math.pi)
+            acc_update(acc, ms, t, truth[0] - ref[REF_P], truth[1] - ref[REF_P + 1],
+                       truth[2] - ref[REF_P + 2], hd, u_cmd, u_app,
+                       math.acos(min(1.0, max(-1.0, tilt_cosine(x, pc)))))
         if k % rec_every == 0 and n_rec < rec.shape[0]:
             row = rec[n_rec]
             row[C_T] = t

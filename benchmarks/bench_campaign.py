@@ -1,0 +1,85 @@
+"""Campaign throughput on this machine: the compiled batch engine over all cores.
+
+For 1, 100 and 1000 runs of the paper scenario (RAS-BSC, 150 s, 60,000 controller steps each,
+mass drawn in +-20 %), prints controller steps per second and runs per second of
+
+- the batch kernel alone (runs packed beforehand), and
+- ``run_campaign`` end to end (drawing, packing, SQLite store, exports; no figures),
+
+and compares them with the plain C reference on one core, times the number of cores.
+
+Run: python benchmarks/bench_campaign.py [--sizes 1 100 1000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _machine import machine
+
+from quadtrack.campaign import load_campaign_spec, run_campaign
+from quadtrack.campaign.batch import fly_batch
+from quadtrack.sim.engine import pack
+
+HERE = Path(__file__).parent
+STEPS = 60000
+
+
+def spec(n: int):
+    return load_campaign_spec({
+        "name": f"bench-{n}", "scenario": "paper", "controllers": ["RAS-BSC"], "runs": n,
+        "seed": 1,
+        "parameters": [{"field": "mismatch.mass", "distribution": "uniform", "low": 0.8,
+                        "high": 1.2}]})
+
+
+def c_steps_per_second() -> float | None:
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(tmp) / "loop"
+        subprocess.run([cc, "-O2", "-o", str(exe), str(HERE / "c_reference" / "rasbsc_loop.c"),
+                        "-lm"], check=True)
+        out = subprocess.run([str(exe), "5"], check=True, capture_output=True, text=True).stdout
+    return STEPS / float(out.split()[1])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 100, 1000])
+    args = ap.parse_args()
+    cores = os.cpu_count() or 1
+    print(f"machine: {machine()}\n")
+    fly_batch([pack(spec(1).scenario_for(0), "RAS-BSC")])  # compile / load outside the timing
+    for n in args.sizes:
+        s = spec(n)
+        runs = [pack(s.scenario_for(i), "RAS-BSC") for i in range(n)]
+        t0 = time.perf_counter()
+        for k in range(0, n, 16):
+            fly_batch(runs[k:k + 16])
+        kern = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            run_campaign(s, Path(tmp) / "c", figures=False, progress=False, echo=None)
+            e2e = time.perf_counter() - t0
+        print(f"  {n:5d} runs: batch kernel {n * STEPS / kern / 1e6:5.2f} M steps/s "
+              f"({n / kern:6.1f} runs/s);  run_campaign end to end "
+              f"{n * STEPS / e2e / 1e6:5.2f} M steps/s ({n / e2e:6.1f} runs/s, {e2e:6.1f} s)")
+    c = c_steps_per_second()
+    if c:
+        print(f"\n  plain C reference, one core: {c / 1e6:.2f} M steps/s; x {cores} cores = "
+              f"{cores * c / 1e6:.2f} M steps/s (the ideal for this machine)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,172 @@
+"""The metrics of :mod:`quadtrack.analysis.metrics`, accumulated inside the compiled loop.
+
+Campaigns do not keep traces; the loop folds every control instant into a small accumulator and
+:func:`metrics_from_accumulator` turns it into the dict :func:`~quadtrack.analysis.run_metrics`
+returns (same definitions, same samples: every control instant).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quadtrack._jit import kernel
+
+__all__ = ["ACC_SIZE", "MS_SIZE", "metric_settings_array", "metrics_from_accumulator"]
+
+# Metric settings (packed): stage windows and bands.
+MS_S1_T0 = 0
+MS_S1_T1 = 1
+MS_S2_T0 = 2
+MS_S2_T1 = 3
+MS_POS_BAND = 4
+MS_HEAD_BAND_DEG = 5
+MS_SIZE = 6
+
+# Per axis (x, y, z, heading [deg]), stride A_STRIDE:
+A_LASTOUT = 0  # 1 once the error has left the band in stage 1
+A_PREVOUT = 1  # the previous stage-1 sample was outside
+A_TAFTER = 2  # time of the first sample inside after the last outside one
+A_T0 = 3  # first stage-1 sample time (nan until seen)
+A_SS2 = 4  # stage 2: sum of squares, count, min, max, max |e|
+A_N2 = 5
+A_MIN2 = 6
+A_MAX2 = 7
+A_MAXABS2 = 8
+A_SS = 9  # whole run: sum of squares, count, max |e|
+A_N = 10
+A_MAXABS = 11
+A_STRIDE = 12
+# Global block after the four axes.
+G0 = 4 * A_STRIDE
+G_SAT = G0  # 4 counts
+G_NSTEPS = G0 + 4
+G_EFFORT = G0 + 5  # 4
+G_PREVU = G0 + 9  # 4
+G_HASPREV = G0 + 13
+G_PREVT = G0 + 14
+G_MAXTILT = G0 + 15
+G_TEND = G0 + 16
+ACC_SIZE = G0 + 17
+_TOL = 1e-9
+
+
+def metric_settings_array(settings) -> np.ndarray:
+    """Pack a :class:`~quadtrack.scenario.MetricSettings`."""
+    return np.array([settings.stage1[0], settings.stage1[1], settings.stage2[0],
+                     settings.stage2[1], settings.position_band, settings.heading_band_deg])
+
+
+@kernel(inline=True)
+def acc_reset(acc):
+    for i in range(ACC_SIZE):
+        acc[i] = 0.0
+    for a in range(4):
+        o = a * A_STRIDE
+        acc[o + A_T0] = math.nan
+        acc[o + A_MIN2] = math.inf
+        acc[o + A_MAX2] = -math.inf
+
+
+@kernel(inline=True)
+def acc_update(acc, ms, t, e0, e1, e2, e3, u_cmd, u_app, tilt):
+    """Fold one control instant: errors ``e0..e3`` (x, y, z [m], heading [deg])."""
+    in1 = t >= ms[MS_S1_T0] - _TOL and t <= ms[MS_S1_T1] + _TOL
+    in2 = t >= ms[MS_S2_T0] - _TOL and t <= ms[MS_S2_T1] + _TOL
+    es = (e0, e1, e2, e3)
+    for a in range(4):
+        o = a * A_STRIDE
+        e = es[a]
+        ae = abs(e)
+        if in1:
+            if math.isnan(acc[o + A_T0]):
+                acc[o + A_T0] = t
+            band = ms[MS_HEAD_BAND_DEG] if a == 3 else ms[MS_POS_BAND]
+            out = not (ae <= band)
+            if out:
+                acc[o + A_LASTOUT] = 1.0
+                acc[o + A_PREVOUT] = 1.0
+            else:
+                if acc[o + A_PREVOUT] != 0.0:
+                    acc[o + A_TAFTER] = t
+                acc[o + A_PREVOUT] = 0.0
+        if in2:
+            acc[o + A_SS2] += e * e
+            acc[o + A_N2] += 1.0
+            acc[o + A_MIN2] = min(acc[o + A_MIN2], e)
+            acc[o + A_MAX2] = max(acc[o + A_MAX2], e)
+            acc[o + A_MAXABS2] = max(acc[o + A_MAXABS2], ae)
+        acc[o + A_SS] += e * e
+        acc[o + A_N] += 1.0
+        acc[o + A_MAXABS] = max(acc[o + A_MAXABS], ae)
+    if acc[G_HASPREV] != 0.0:
+        dtk = t - acc[G_PREVT]
+        for i in range(4):
+            acc[G_EFFORT + i] += acc[G_PREVU + i] ** 2 * dtk
+    for i in range(4):
+        if u_app[i] != u_cmd[i]:
+            acc[G_SAT + i] += 1.0
+        acc[G_PREVU + i] = u_app[i]
+    acc[G_HASPREV] = 1.0
+    acc[G_PREVT] = t
+    acc[G_NSTEPS] += 1.0
+    acc[G_MAXTILT] = max(acc[G_MAXTILT], tilt)
+    acc[G_TEND] = t
+
+
+def metrics_from_accumulator(acc: np.ndarray, ms: np.ndarray, status: str) -> dict:
+    """The dict of :func:`~quadtrack.analysis.run_metrics` (plus ``max_tilt_deg``).
+
+    Parameters
+    ----------
+    acc : ndarray, shape (ACC_SIZE,)
+        Filled by the compiled loop.
+    ms : ndarray, shape (MS_SIZE,)
+        The metric settings the loop used.
+    status : str
+        The run's status.
+    """
+    t_end = float(acc[G_TEND])
+    reached1 = t_end >= ms[MS_S1_T1] - _TOL
+    reached2 = t_end >= ms[MS_S2_T1] - _TOL
+    names = ("x", "y", "z", "heading")
+
+    def unit(a: str) -> str:
+        return f"{a}_deg" if a == "heading" else f"{a}_m"
+
+    conv, p2p, rms2, rms, max2, maxall = {}, {}, {}, {}, {}, {}
+    for i, a in enumerate(names):
+        o = i * A_STRIDE
+        if not reached1 or math.isnan(acc[o + A_T0]):
+            c = math.nan
+        elif acc[o + A_LASTOUT] == 0.0:
+            c = 0.0
+        elif acc[o + A_PREVOUT] != 0.0:
+            c = math.nan
+        else:
+            c = float(acc[o + A_TAFTER] - acc[o + A_T0])
+        conv[a] = c
+        n2 = acc[o + A_N2]
+        ok2 = reached2 and n2 > 0
+        p2p[unit(a)] = float(acc[o + A_MAX2] - acc[o + A_MIN2]) if ok2 else math.nan
+        rms2[unit(a)] = math.sqrt(acc[o + A_SS2] / n2) if ok2 else math.nan
+        max2[unit(a)] = float(acc[o + A_MAXABS2]) if ok2 else math.nan
+        n = acc[o + A_N]
+        rms[unit(a)] = math.sqrt(acc[o + A_SS] / n) if n > 0 else math.nan
+        maxall[unit(a)] = float(acc[o + A_MAXABS]) if n > 0 else math.nan
+    n = acc[G_NSTEPS]
+    return {
+        "status": status,
+        "t_end_s": t_end,
+        "convergence_time_s": conv,
+        "peak_to_peak": p2p,
+        "rmse_stage2": rms2,
+        "rmse": rms,
+        "max_error_stage2": max2,
+        "max_error": maxall,
+        "saturated_fraction": {f"u{i + 1}": (float(acc[G_SAT + i] / n) if n else math.nan)
+                               for i in range(4)},
+        "control_effort_N2s": {f"u{i + 1}": float(acc[G_EFFORT + i]) for i in range(4)},
+        "max_tilt_deg": math.degrees(acc[G_MAXTILT]),
+    }

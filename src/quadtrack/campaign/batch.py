@@ -1,0 +1,128 @@
+"""The batch engine: many closed loops at once, compiled and parallel over runs.
+
+A chunk of (run, controller) pairs is packed into stacked arrays (padded to the chunk's largest
+run) and flown by one ``prange`` loop that calls the same compiled closed loop as
+:func:`quadtrack.simulate`, folding each run's metrics into an accumulator instead of recording
+a trace.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import prange
+
+from quadtrack._jit import kernel
+from quadtrack.analysis.streaming import ACC_SIZE, metrics_from_accumulator
+from quadtrack.sim.engine import PackedRun, pack
+from quadtrack.sim.layout import N_COLUMNS
+from quadtrack.sim.loop import SCRATCH_SIZE, closed_loop
+from quadtrack.sim.status import STATUS_NAMES
+
+__all__ = ["RunResult", "fly_batch", "run_chunk"]
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What one (run, controller) pair produced."""
+
+    run: int
+    controller: str
+    seed: str
+    params: dict[str, Any]
+    status: str
+    metrics: dict[str, Any]
+    wall_time_s: float
+
+
+@kernel(parallel=True)
+def _batch(kinds, x0s, n_steps, dts, n_subs, vps, cvps, umaxp, umaxm, opts, dps, rps, gps, eps,
+           bounds, pcs, acs, scs, faults, noise, wind, ms, accs, recs, scratch, work_p, work_e,
+           rings, ring_lens, status, periods):
+    for r in prange(kinds.shape[0]):
+        st, _, per = closed_loop(kinds[r], x0s[r], n_steps[r], dts[r], n_subs[r], vps[r], cvps[r],
+                                 umaxp[r], umaxm[r], opts[r], dps[r], rps[r], gps[r], eps[r],
+                                 bounds[r], pcs[r], acs[r], scs[r], faults[r], noise[r], wind[r],
+                                 ms[r], accs[r], recs[r], n_steps[r] + 1, scratch[r], work_p[r],
+                                 work_e[r], rings[r, :ring_lens[r]])
+        status[r] = st
+        periods[r] = per
+
+
+def _stack(arrays: Sequence[np.ndarray], fill: float = 0.0) -> np.ndarray:
+    shape = tuple(max(a.shape[i] for a in arrays) for i in range(arrays[0].ndim))
+    out = np.full((len(arrays), *shape), fill, dtype=arrays[0].dtype)
+    for k, a in enumerate(arrays):
+        out[(k, *tuple(slice(0, s) for s in a.shape))] = a
+    return out
+
+
+def fly_batch(runs: Sequence[PackedRun]) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Fly packed runs in parallel; returns ``(status, periods, accumulators, seconds)``."""
+    R = len(runs)
+    if R == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, ACC_SIZE)), 0.0
+    faults = _stack([r.faults for r in runs], fill=-1.0)
+    noise = _stack([r.noise for r in runs])
+    wind = _stack([r.wind for r in runs])
+    ring_lens = np.array([r.ring_len for r in runs], dtype=np.int64)
+    args = (
+        np.array([r.kind for r in runs], dtype=np.int64),
+        np.stack([r.x0 for r in runs]),
+        np.array([r.n_steps for r in runs], dtype=np.int64),
+        np.array([r.dt for r in runs]),
+        np.array([r.substeps for r in runs], dtype=np.int64),
+        np.stack([r.vehicle for r in runs]),
+        np.stack([r.model for r in runs]),
+        np.stack([r.umax_plant for r in runs]),
+        np.stack([r.umax_model for r in runs]),
+        np.stack([r.options for r in runs]),
+        np.stack([r.disturbance for r in runs]),
+        _stack([r.reference for r in runs]),
+        np.stack([r.gains for r in runs]),
+        np.stack([r.eso for r in runs]),
+        np.stack([r.bounds for r in runs]),
+        np.stack([r.plant for r in runs]),
+        np.stack([r.actuation for r in runs]),
+        np.stack([r.sensors for r in runs]),
+        faults, noise, wind,
+        np.stack([r.metrics for r in runs]),
+    )
+    accs = np.zeros((R, ACC_SIZE))
+    recs = np.zeros((R, 1, N_COLUMNS))
+    scratch = np.zeros((R, SCRATCH_SIZE))
+    work_p = np.zeros((R, 8, runs[0].x0.shape[0]))
+    work_e = np.zeros((R, 5, 18))
+    rings = np.zeros((R, int(ring_lens.max()), 12))
+    status = np.zeros(R, dtype=np.int64)
+    periods = np.zeros(R, dtype=np.int64)
+    t0 = time.perf_counter()
+    _batch(*args, accs, recs, scratch, work_p, work_e, rings, ring_lens, status, periods)
+    return status, periods, accs, time.perf_counter() - t0
+
+
+def run_chunk(spec, pairs: Sequence[tuple[int, str]]) -> list[RunResult]:
+    """Fly the (run index, controller) ``pairs`` of ``spec`` and return their results."""
+    scenarios: dict[int, Any] = {}
+    draws: dict[int, dict] = {}
+    packed = []
+    for i, c in pairs:
+        if i not in scenarios:
+            draws[i] = spec.draws(i)
+            scenarios[i] = spec.scenario_for(i, draws[i])
+        packed.append(pack(scenarios[i], c))
+    status, periods, accs, wall = fly_batch(packed)
+    out = []
+    per_run = wall / max(1, len(pairs))
+    for k, (i, c) in enumerate(pairs):
+        st = STATUS_NAMES[int(status[k])]
+        m = metrics_from_accumulator(accs[k], packed[k].metrics, st)
+        m["periods"] = int(periods[k])
+        out.append(RunResult(run=i, controller=c,
+                             seed=f"SeedSequence({spec.seed}, spawn_key=({i},))",
+                             params=draws[i], status=st, metrics=m, wall_time_s=per_run))
+    return out

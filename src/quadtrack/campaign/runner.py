@@ -1,0 +1,272 @@
+"""``quadtrack campaign``: run a campaign on all cores (or on a Dask cluster), resumably."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from quadtrack.campaign.batch import run_chunk
+from quadtrack.campaign.spec import CampaignSpec, load_campaign_spec
+from quadtrack.campaign.store import ResultStore, load_results
+from quadtrack.errors import InputError
+from quadtrack.study.outputs import check_writable
+
+__all__ = ["CampaignResult", "connect_scheduler", "replay", "run_campaign"]
+
+DEFAULT_OUT = Path("quadtrack-results")
+
+
+@dataclass
+class CampaignResult:
+    """What a campaign produced.
+
+    Attributes
+    ----------
+    out : Path
+        Its folder.
+    results : pandas.DataFrame
+        One row per (run, controller) (:func:`~quadtrack.campaign.load_results`).
+    summary : dict
+        Per-controller statistics (:func:`~quadtrack.campaign.summary.summarize`).
+    flown : int
+        Closed loops flown by this call (0 when everything was already stored).
+    timings : dict of str to float
+    """
+
+    out: Path
+    results: Any
+    summary: dict
+    flown: int
+    timings: dict = field(default_factory=dict)
+
+
+def connect_scheduler(address):
+    """A Dask client for ``address`` (a ``tcp://host:port`` string, a cluster or a client).
+
+    Raises :class:`InputError` if dask is missing or the scheduler cannot be reached.
+    """
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise InputError("--scheduler", str(address), "needs the dask extra: "
+                         "pip install 'quadtrack[dask]'") from None
+    if isinstance(address, Client):
+        return address
+    try:
+        return Client(address, timeout="5s")
+    except (OSError, TimeoutError, ValueError) as err:
+        raise InputError("--scheduler", str(address),
+                         f"cannot be reached ({type(err).__name__}: {err})") from None
+
+
+def _remote_chunk(payload: dict, pairs: list[tuple[int, str]]):
+    spec = load_campaign_spec(payload["source"], base_data=payload["base"])
+    return run_chunk(spec, pairs)
+
+
+def _chunks(pairs: Sequence[tuple[int, str]], runs_per_chunk: int) -> list[list[tuple[int, str]]]:
+    by_run: dict[int, list] = {}
+    for i, c in pairs:
+        by_run.setdefault(i, []).append((i, c))
+    runs = sorted(by_run)
+    return [[p for i in runs[k:k + runs_per_chunk] for p in by_run[i]]
+            for k in range(0, len(runs), runs_per_chunk)]
+
+
+class _Progress:
+    """tqdm on a terminal; otherwise a line every tenth of the work."""
+
+    def __init__(self, total: int, desc: str, enabled: bool | None):
+        self.total, self.done, self.t0 = total, 0, time.perf_counter()
+        tty = sys.stderr.isatty()
+        self.bar = None
+        self.quiet = enabled is False
+        if not self.quiet and (tty or enabled):
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="run", file=sys.stderr,
+                            dynamic_ncols=True, smoothing=0.1)
+        self.next_line = total / 10
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if self.bar is not None:
+            self.bar.update(n)
+        elif not self.quiet and self.total and self.done >= self.next_line:
+            el = time.perf_counter() - self.t0
+            rate = self.done / el if el else float("inf")
+            eta = (self.total - self.done) / rate if rate else float("inf")
+            print(f"  {self.done}/{self.total} runs, {rate:.1f} runs/s, ETA {eta:.0f} s",
+                  file=sys.stderr, flush=True)
+            self.next_line += self.total / 10
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None, *,
+                 scheduler=None, runs_per_chunk: int | None = None, figures: bool = True,
+                 progress: bool | None = None,
+                 echo: Callable[[str], None] | None = print) -> CampaignResult:
+    """Run (or resume) a campaign and write its results.
+
+    Parameters
+    ----------
+    spec : CampaignSpec or path
+        The campaign (a spec file is read with :func:`load_campaign_spec`).
+    out : path, optional
+        Output folder (default ``quadtrack-results/campaign-<name>``); an interrupted campaign in
+        it is resumed.
+    scheduler : str or dask client, optional
+        Send chunks of runs to this Dask scheduler instead of the local engine.
+    runs_per_chunk : int, optional
+        Runs per chunk (default 8 locally, 16 on Dask).
+    figures : bool
+    progress : bool, optional
+        Force the progress bar on or off (default: on when stderr is a terminal).
+    echo : callable or None
+    """
+    say = echo or (lambda s: None)
+    if not isinstance(spec, CampaignSpec):
+        spec = load_campaign_spec(spec)
+    out_dir = check_writable(out if out is not None else DEFAULT_OUT / f"campaign-{spec.name}")
+    client = connect_scheduler(scheduler) if scheduler is not None else None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    store = ResultStore(out_dir / "campaign.sqlite", spec)
+    t0 = time.perf_counter()
+    try:
+        done = store.done()
+        pending = [(i, c) for i in range(spec.runs) for c in spec.controllers
+                   if (i, c) not in done]
+        where = f"Dask at {client.scheduler.address}" if client else \
+            f"{os.cpu_count()} local cores"
+        say(f"quadtrack campaign '{spec.name}': {spec.runs} runs x {len(spec.controllers)} "
+            f"controllers on {where}; {len(done)} stored, {len(pending)} to fly")
+        bar = _Progress(len(pending), spec.name, progress)
+        chunks = _chunks(pending, runs_per_chunk or (16 if client else 8))
+        if client is None:
+            for pairs in chunks:
+                store.add(run_chunk(spec, pairs))
+                bar.update(len(pairs))
+        else:
+            from dask.distributed import as_completed
+
+            payload = {"source": spec.to_dict(), "base": spec.base.to_dict()}
+            futures = [client.submit(_remote_chunk, payload, pairs, pure=False)
+                       for pairs in chunks]
+            for fut in as_completed(futures):
+                res = fut.result()
+                store.add(res)
+                bar.update(len(res))
+        bar.close()
+    finally:
+        store.close()
+    fly_s = time.perf_counter() - t0
+    if pending:
+        say(f"flew {len(pending)} closed loops in {fly_s:.1f} s "
+            f"({len(pending) / fly_s:.1f} runs/s)")
+    return _finish(spec, out_dir, len(pending), figures, say, {"fly_s": fly_s})
+
+
+def _finish(spec, out_dir: Path, flown: int, figures: bool, say, timings) -> CampaignResult:
+    from quadtrack.campaign.summary import campaign_figures, format_summary, summarize
+    from quadtrack.study.outputs import write_json
+
+    t1 = time.perf_counter()
+    _write_traces(spec, out_dir)
+    df = load_results(out_dir)
+    for name, writer in (("results.parquet", lambda p: df.to_parquet(p, index=False)),
+                         ("results.csv", lambda p: df.to_csv(p, index=False))):
+        tmp = out_dir / f".{name}.tmp"
+        writer(tmp)
+        os.replace(tmp, out_dir / name)
+    summary = summarize(df, spec.controllers)
+    write_json(out_dir / "summary.json", summary)
+    say("")
+    say(format_summary(summary))
+    if figures:
+        campaign_figures(spec, df, out_dir / "figures")
+    timings["write_s"] = time.perf_counter() - t1
+    say("")
+    say(f"results in {out_dir}/: campaign.sqlite, results.parquet, results.csv, summary.json"
+        + (", figures/" if figures else ""))
+    return CampaignResult(out=out_dir, results=df, summary=summary, flown=flown,
+                          timings=timings)
+
+
+def _write_traces(spec, out_dir: Path) -> None:
+    from quadtrack.sim.engine import simulate
+
+    for i in spec.traces:
+        for c in spec.controllers:
+            path = out_dir / "traces" / f"run_{i:05d}_{c}.parquet"
+            if not path.exists():
+                path.parent.mkdir(exist_ok=True)
+                tmp = path.with_suffix(".tmp")
+                simulate(spec.scenario_for(i), c).save(tmp, format="parquet")
+                os.replace(tmp, path)
+
+
+def replay(out: str | Path, index: int, *, controllers: Sequence[str] | None = None,
+           figures: bool = True, echo: Callable[[str], None] | None = print):
+    """Re-fly run ``index`` of the campaign in ``out`` with full traces and figures.
+
+    Writes to ``out/replay-<index>/`` and checks the replay against the stored metrics.
+
+    Parameters
+    ----------
+    out : path
+        The campaign's folder.
+    index : int
+        Run index.
+    controllers : sequence of str, optional
+        Default: the campaign's.
+    figures : bool
+    echo : callable or None
+    """
+    import math
+
+    from quadtrack.campaign.store import flatten_metrics
+    from quadtrack.study.run import run_scenario
+
+    say = echo or (lambda s: None)
+    out = Path(out)
+    db_path = out / "campaign.sqlite"
+    if not db_path.exists():
+        raise InputError("DIR", str(out), "holds no campaign (no campaign.sqlite)")
+    import json
+    import sqlite3
+
+    db = sqlite3.connect(db_path)
+    try:
+        meta = dict(db.execute("SELECT key, value FROM meta"))
+        stored = {c: json.loads(m) for c, m in db.execute(
+            "SELECT controller, metrics FROM runs WHERE run = ?", (int(index),))}
+    finally:
+        db.close()
+    spec = load_campaign_spec(json.loads(meta["spec"]), base_data=json.loads(meta["base"]))
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < spec.runs:
+        raise InputError("RUN_INDEX", index, f"must be a run index in 0..{spec.runs - 1}")
+    sc = spec.scenario_for(index)
+    study = run_scenario(sc.replace(name=f"{spec.name}-run-{index}"),
+                         out / f"replay-{index:05d}", controllers=controllers or spec.controllers,
+                         figures=figures, echo=say)
+    for c, m in study.metrics["controllers"].items():
+        if c not in stored:
+            say(f"{c}: not stored yet (run {index} did not finish in the campaign)")
+            continue
+        a, b = flatten_metrics(stored[c]), flatten_metrics(m)
+        worst = max((abs(a[k] - b[k]) / max(1e-12, abs(b[k])) for k in a
+                     if a[k] is not None and b[k] is not None), default=0.0)
+        same = all((a[k] is None) == (b[k] is None) for k in a) and worst < 1e-9
+        say(f"{c}: replay {'matches' if same else 'DIFFERS FROM'} the stored metrics "
+            f"(largest relative difference {worst:.1e})" + ("" if same else "!"))
+        if not same and not math.isfinite(worst):
+            say("  (a metric is defined in one and not in the other)")
+    return study

@@ -1,0 +1,148 @@
+"""The campaign's result store: one SQLite file that survives interruption.
+
+Each finished chunk of runs is committed in one transaction, so a killed campaign loses at most
+the chunk in flight; resuming skips every (run, controller) already stored, and the primary key
+makes a duplicate impossible. The spec and its digest are stored too: resuming a folder with a
+different spec is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from quadtrack.errors import InputError
+
+__all__ = ["METRIC_COLUMNS", "ResultStore", "flatten_metrics", "load_results"]
+
+_AXES = ("x", "y", "z", "heading")
+_UNITS = ("x_m", "y_m", "z_m", "heading_deg")
+#: Metric columns of the ``runs`` table, with where they come from in a metrics dict.
+METRIC_COLUMNS: dict[str, tuple[str, str]] = {
+    **{f"conv_{a}_s": ("convergence_time_s", a) for a in _AXES},
+    **{f"p2p_{u}": ("peak_to_peak", u) for u in _UNITS},
+    **{f"rmse2_{u}": ("rmse_stage2", u) for u in _UNITS},
+    **{f"rmse_{u}": ("rmse", u) for u in _UNITS},
+    **{f"max2_{u}": ("max_error_stage2", u) for u in _UNITS},
+    **{f"max_{u}": ("max_error", u) for u in _UNITS},
+    **{f"sat_u{i}": ("saturated_fraction", f"u{i}") for i in range(1, 5)},
+    **{f"effort_u{i}_N2s": ("control_effort_N2s", f"u{i}") for i in range(1, 5)},
+    "max_tilt_deg": ("max_tilt_deg", ""),
+    "t_end_s": ("t_end_s", ""),
+}
+
+
+def flatten_metrics(m: dict[str, Any]) -> dict[str, float | None]:
+    """The metric columns of one run (``None`` for nan)."""
+    out = {}
+    for col, (group, key) in METRIC_COLUMNS.items():
+        val = m[group] if not key else m[group][key]
+        out[col] = None if val is None or not math.isfinite(val) else float(val)
+    return out
+
+
+class ResultStore:
+    """Open (or create) the store of a campaign.
+
+    Parameters
+    ----------
+    path : path
+        The SQLite file.
+    spec : CampaignSpec
+        The campaign; a store holding another spec is refused.
+    """
+
+    def __init__(self, path: str | Path, spec) -> None:
+        self.path = Path(path)
+        fresh = not self.path.exists()
+        self.db = sqlite3.connect(self.path, timeout=60)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=FULL")
+        cols = ", ".join(f'"{c}" REAL' for c in METRIC_COLUMNS)
+        self.db.executescript(f"""
+            CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+            CREATE TABLE IF NOT EXISTS runs (
+                run INTEGER NOT NULL, controller TEXT NOT NULL, seed TEXT NOT NULL,
+                params TEXT NOT NULL, status TEXT NOT NULL, metrics TEXT NOT NULL,
+                wall_time_s REAL, {cols},
+                PRIMARY KEY (run, controller));
+        """)
+        digest = spec.digest
+        row = self.db.execute("SELECT value FROM meta WHERE key = 'digest'").fetchone()
+        if row is None:
+            with self.db:
+                self.db.executemany("INSERT INTO meta VALUES (?, ?)", [
+                    ("digest", digest), ("spec", json.dumps(spec.to_dict())),
+                    ("base", json.dumps(spec.base.to_dict())), ("name", spec.name)])
+        elif row[0] != digest:
+            self.db.close()
+            raise InputError("--out", str(self.path.parent),
+                             "holds a different campaign (its spec or base scenario changed); "
+                             "choose another folder")
+        self.fresh = fresh
+
+    def done(self) -> set[tuple[int, str]]:
+        """The (run, controller) pairs already stored."""
+        return set(self.db.execute("SELECT run, controller FROM runs"))
+
+    def add(self, results: Iterable) -> None:
+        """Store finished runs, all in one transaction."""
+        rows = []
+        for r in results:
+            flat = flatten_metrics(r.metrics)
+            rows.append((r.run, r.controller, r.seed, json.dumps(r.params, sort_keys=True),
+                         r.status, json.dumps(r.metrics, allow_nan=True), r.wall_time_s,
+                         *flat.values()))
+        q = ", ".join("?" * (7 + len(METRIC_COLUMNS)))
+        with self.db:
+            self.db.executemany(f"INSERT INTO runs VALUES ({q})", rows)
+
+    def meta(self, key: str) -> Any:
+        """A stored meta value (``spec``, ``base`` decoded from JSON)."""
+        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else (json.loads(row[0]) if key in ("spec", "base")
+                                         else row[0])
+
+    def close(self) -> None:
+        """Close the database."""
+        self.db.close()
+
+
+def load_results(out: str | Path):
+    """The results of the campaign in folder ``out`` as a pandas DataFrame.
+
+    One row per (run, controller): ``run``, ``controller``, ``seed``, ``status``, every metric
+    column of :data:`METRIC_COLUMNS` (nan where undefined), the derived ``rmse2_pos_m`` (3-D
+    position RMSE in stage 2) and ``max2_pos_m`` (largest per-axis error in stage 2), and one
+    ``param:<field>`` column per sampled field.
+
+    Parameters
+    ----------
+    out : path
+        The campaign's output folder (holding ``campaign.sqlite``).
+    """
+    import numpy as np
+    import pandas as pd
+
+    path = Path(out) / "campaign.sqlite"
+    if not path.exists():
+        raise InputError("DIR", str(out), "holds no campaign (no campaign.sqlite)")
+    db = sqlite3.connect(path)
+    try:
+        df = pd.read_sql_query("SELECT * FROM runs ORDER BY run, controller", db)
+    finally:
+        db.close()
+    df = df.drop(columns=["metrics"])
+    for c in METRIC_COLUMNS:
+        df[c] = pd.to_numeric(df[c], errors="coerce")
+    params = df.pop("params").map(json.loads)
+    if len(df):
+        for key in params.iloc[0]:
+            df[f"param:{key}"] = params.map(lambda p, k=key: p.get(k))
+    df["rmse2_pos_m"] = np.sqrt(df["rmse2_x_m"] ** 2 + df["rmse2_y_m"] ** 2 + df["rmse2_z_m"] ** 2)
+    df["max2_pos_m"] = df[["max2_x_m", "max2_y_m", "max2_z_m"]].max(axis=1, skipna=False)
+    return df
