@@ -29,6 +29,16 @@ def test_readme_scenario_files_are_valid_and_fly(index):
 
     import quadtrack as q
 
-    sc = q.Scenario.from_dict(tomllib.loads(TOML_BLOCKS[index]), source="README")
+    data = tomllib.loads(TOML_BLOCKS[index])
+    if "runs" in data:  # a campaign spec: validated, and two shortened runs flown
+        from quadtrack.campaign import load_campaign_spec
+
+        data.update(runs=2, overrides={**data.get("overrides", {}),
+                                       "simulation.duration": 30.0})
+        spec = load_campaign_spec(data)
+        assert spec.scenario_for(1).simulation.duration == 30.0
+        assert q.simulate(spec.scenario_for(1), spec.controllers[0]).ok
+        return
+    sc = q.Scenario.from_dict(data, source="README")
     sc = sc.with_overrides({"simulation.duration": 45.0})
     assert q.simulate(sc, sc.controllers[0]).ok
