@@ -25,6 +25,7 @@ import math
 import numpy as np
 
 from quadtrack._jit import kernel
+from quadtrack.vehicle.mixer import rotor_forces_into
 
 __all__ = ["allocate"]
 
@@ -46,10 +47,7 @@ def allocate_into(u, f_max, mode, F):
     """Rotor forces ``F`` in ``[0, f_max]`` for the commanded ``u`` (see the module docstring).
 
     Returns True when ``u`` was feasible (then ``F`` is exactly the inverse of eq. (1))."""
-    F[0] = 0.25 * u[0] - 0.5 * u[2] - 0.25 * u[3]
-    F[1] = 0.25 * u[0] + 0.5 * u[1] + 0.25 * u[3]
-    F[2] = 0.25 * u[0] + 0.5 * u[2] - 0.25 * u[3]
-    F[3] = 0.25 * u[0] - 0.5 * u[1] + 0.25 * u[3]
+    rotor_forces_into(u, F, 0)
     feasible = True
     eps = 1e-12 * max(1.0, f_max)  # rounding of the inverse of eq. (1)
     for i in range(4):
@@ -60,10 +58,6 @@ def allocate_into(u, f_max, mode, F):
             F[i] = min(f_max, max(0.0, F[i]))
         return True
     if mode == DESAT_CLIP:
-        F[0] = 0.25 * u[0] - 0.5 * u[2] - 0.25 * u[3]
-        F[1] = 0.25 * u[0] + 0.5 * u[1] + 0.25 * u[3]
-        F[2] = 0.25 * u[0] + 0.5 * u[2] - 0.25 * u[3]
-        F[3] = 0.25 * u[0] - 0.5 * u[1] + 0.25 * u[3]
         for i in range(4):
             F[i] = min(f_max, max(0.0, F[i]))
         return False

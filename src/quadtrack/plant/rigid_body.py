@@ -31,6 +31,7 @@ import numpy as np
 
 from quadtrack._jit import kernel
 from quadtrack.control.options import O_D2_ACCEL
+from quadtrack.vehicle.mixer import rotor_forces_into
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 
 __all__ = ["euler_from_quaternion", "quaternion_from_euler"]
@@ -77,10 +78,7 @@ def rotor_forces_from_state(x, pc, u, F):
             w = x[RB_ROTOR + i]
             F[i] = kf * w * w
     else:
-        F[0] = 0.25 * u[0] - 0.5 * u[2] - 0.25 * u[3]
-        F[1] = 0.25 * u[0] + 0.5 * u[1] + 0.25 * u[3]
-        F[2] = 0.25 * u[0] + 0.5 * u[2] - 0.25 * u[3]
-        F[3] = 0.25 * u[0] - 0.5 * u[1] + 0.25 * u[3]
+        rotor_forces_into(u, F, 0)
 
 
 @kernel(inline=True)

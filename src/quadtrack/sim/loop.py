@@ -93,6 +93,7 @@ from quadtrack.sim.layout import (
     C_ZETA2,
 )
 from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK
+from quadtrack.vehicle.mixer import rotor_forces_into
 from quadtrack.vehicle.params import V_J, V_MASS
 
 # Bounds beyond which a run is declared diverged (layout of the ``bounds`` argument).
@@ -353,10 +354,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
                     row[C_ROTOR + i] = pc[PC_KF] * w * w
                     row[C_OMEGA + i] = w
             else:
-                row[C_ROTOR] = 0.25 * u_app[0] - 0.5 * u_app[2] - 0.25 * u_app[3]
-                row[C_ROTOR + 1] = 0.25 * u_app[0] + 0.5 * u_app[1] + 0.25 * u_app[3]
-                row[C_ROTOR + 2] = 0.25 * u_app[0] + 0.5 * u_app[2] - 0.25 * u_app[3]
-                row[C_ROTOR + 3] = 0.25 * u_app[0] - 0.5 * u_app[1] + 0.25 * u_app[3]
+                rotor_forces_into(u_app, row, C_ROTOR)
                 for i in range(4):
                     row[C_OMEGA + i] = 0.0
             for i in range(6):
