@@ -78,9 +78,12 @@ def _campaign_path(name: str):
     from importlib import resources
     from pathlib import Path
 
-    if not Path(name).exists() and name in BUILTIN_CAMPAIGNS:
+    if Path(name).exists():
+        return name
+    if name in BUILTIN_CAMPAIGNS:
         return resources.files("quadtrack").joinpath(f"campaigns/{name}.toml")
-    return name
+    raise InputError("spec", name, "is neither a built-in campaign ("
+                     + ", ".join(BUILTIN_CAMPAIGNS) + ") nor an existing file")
 
 
 BUILTIN_CAMPAIGNS = ("robustness",)
