@@ -136,6 +136,7 @@ def campaign_figures(spec, df, outdir: str | Path) -> list[Path]:
         paths.append(p)
 
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+        r = None
         for c in ctrls:
             g = df[df.controller == c]
             failed = g[g.status != "ok"]
@@ -149,8 +150,8 @@ def campaign_figures(spec, df, outdir: str | Path) -> list[Path]:
             axes[0].plot(r["x"], r["y"], color=COLORS.get(c), lw=1.3, label=lab)
             axes[1].plot(r.t, np.linalg.norm(r.position_error(), axis=1), color=COLORS.get(c),
                          lw=1.2, label=lab)
-        ref = simulate(spec.scenario_for(0), ctrls[0])
-        axes[0].plot(ref["x_ref"], ref["y_ref"], "k--", lw=1.0, label="reference")
+        if r is not None:
+            axes[0].plot(r["x_ref"], r["y_ref"], "k--", lw=1.0, label="reference")
         axes[0].set_xlabel("x [m]")
         axes[0].set_ylabel("y [m]")
         axes[0].set_title("worst run of each controller: top view", loc="left")

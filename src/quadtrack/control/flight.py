@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from quadtrack import _validate as v
-from quadtrack.actuation.saturation import input_limits
+from quadtrack.actuation.saturation import input_limits as table1_limits
 from quadtrack.control.backstepping import (
     AUX_SIZE,
     AUX_U,
@@ -100,6 +100,11 @@ class FlightController:
         must increase); ``"measured"`` uses the time between consecutive :meth:`step` calls.
     control : ControlSettings, optional
         Extensions of the paper's law (tilt limit, position feedback); none by default.
+    input_limits : array_like (4,), optional
+        The controller's model of the limits of ``u1..u4`` [N], with which it solves the
+        algebraic loops of (33) and (46); default: Table 1's (``options.u_max_units``). With
+        rotor-level actuation pass
+        :func:`~quadtrack.actuation.saturation.rotor_input_box`.
 
     Examples
     --------
@@ -112,7 +117,8 @@ class FlightController:
     def __init__(self, controller: str = "RAS-BSC", *, vehicle: VehicleParams | None = None,
                  gains: BacksteppingGains | None = None, eso: ESOParams | None = None,
                  options: PaperOptions | None = None, dt: float = 0.0025,
-                 timing: str = "fixed", control: ControlSettings | None = None) -> None:
+                 timing: str = "fixed", control: ControlSettings | None = None,
+                 input_limits=None) -> None:
         v.choice("controller", controller, CONTROLLER_NAMES)
         self.controller = controller
         self.vehicle = vehicle or VehicleParams()
@@ -126,7 +132,8 @@ class FlightController:
         self._gp = self.gains.pack(control)
         self._ep = self.eso.pack()
         self._opts = self.options.pack()
-        self._limits = input_limits(self.vehicle, self.options)
+        self._limits = (table1_limits(self.vehicle, self.options) if input_limits is None
+                        else _vec("input_limits", input_limits, 4))
         self._eso_applied = self.options.eso_input == "applied"
         self._work = np.empty((5, H_SIZE))
         self.reset()

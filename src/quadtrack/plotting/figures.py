@@ -197,9 +197,9 @@ def _attitude(results, angle, num):
 
 def _input(results, i, num):
     r0 = _first_ref(results)
-    from quadtrack.actuation.saturation import input_limits
+    from quadtrack.sim.engine import controller_input_limits
 
-    lim = float(input_limits(r0.scenario.vehicle, r0.scenario.options)[i - 1])
+    lim = float(controller_input_limits(r0.scenario)[i - 1])
     limits = (lim,) if i == 1 else (-lim, lim)
     return _series(results, f"Fig. {num} - control signal u{i} (applied; dotted: limits)",
                    f"u{i} [N]", lambda r: r[f"u{i}"], detail=(0, 1),
