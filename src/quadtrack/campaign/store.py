@@ -117,7 +117,8 @@ def load_results(out: str | Path):
 
     One row per (run, controller): ``run``, ``controller``, ``seed``, ``status``, every metric
     column of :data:`METRIC_COLUMNS` (nan where undefined), the derived ``rmse2_pos_m`` (3-D
-    position RMSE in stage 2) and ``max2_pos_m`` (largest per-axis error in stage 2), and one
+    position RMSE in stage 2), ``rmse_pos_m`` (the same over the whole flight) and
+    ``max2_pos_m`` (largest per-axis error in stage 2), and one
     ``param:<field>`` column per sampled field.
 
     Parameters
@@ -144,5 +145,6 @@ def load_results(out: str | Path):
         for key in params.iloc[0]:
             df[f"param:{key}"] = params.map(lambda p, k=key: p.get(k))
     df["rmse2_pos_m"] = np.sqrt(df["rmse2_x_m"] ** 2 + df["rmse2_y_m"] ** 2 + df["rmse2_z_m"] ** 2)
+    df["rmse_pos_m"] = np.sqrt(df["rmse_x_m"] ** 2 + df["rmse_y_m"] ** 2 + df["rmse_z_m"] ** 2)
     df["max2_pos_m"] = df[["max2_x_m", "max2_y_m", "max2_z_m"]].max(axis=1, skipna=False)
     return df

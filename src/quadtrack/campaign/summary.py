@@ -140,8 +140,10 @@ def campaign_figures(spec, df, outdir: str | Path) -> list[Path]:
         for c in ctrls:
             g = df[df.controller == c]
             failed = g[g.status != "ok"]
+            # the worst by the stage-2 RMSE, or by the whole flight's if stage 2 was not flown
+            key = "rmse2_pos_m" if g["rmse2_pos_m"].notna().any() else "rmse_pos_m"
             row = failed.iloc[0] if len(failed) else (
-                g.loc[g["rmse2_pos_m"].idxmax()] if g["rmse2_pos_m"].notna().any() else None)
+                g.loc[g[key].idxmax()] if g[key].notna().any() else None)
             if row is None:
                 continue
             i = int(row["run"])
@@ -160,7 +162,8 @@ def campaign_figures(spec, df, outdir: str | Path) -> list[Path]:
         axes[1].set_xlabel("t [s]")
         axes[1].set_ylabel("|P - P_d| [m]")
         axes[1].set_title("its position error", loc="left")
-        axes[0].legend(fontsize=8)
+        if r is not None:
+            axes[0].legend(fontsize=8)
         fig.tight_layout()
         p = outdir / "campaign_worst_runs.png"
         fig.savefig(p)
