@@ -124,3 +124,14 @@ def test_nonfinite_command_is_never_applied():
     status, n_rec, periods = run.fly(run.x0.copy(), rec, 1)
     assert status == 2 and n_rec == 1 and periods == 0
     np.testing.assert_array_equal(rec[0, 41:45], 0.0)  # applied input stayed zero
+
+
+def test_result_overview_plot(matched_runs):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    fig = matched_runs["RAS-BSC"].plot()
+    assert len(fig.axes) == 3 and len(fig.axes[0].lines) == 6
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

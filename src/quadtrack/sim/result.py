@@ -115,6 +115,35 @@ class SimResult:
             raise ValueError(f"format must be 'parquet' or 'csv', got {fmt!r}")
         return path
 
+    def plot(self):
+        """Overview figure (matplotlib): position against reference, attitude, inputs.
+
+        Returns the :class:`matplotlib.figure.Figure`.
+        """
+        import matplotlib.pyplot as plt
+
+        from quadtrack.plotting.style import RC
+
+        with plt.rc_context(RC):
+            fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+            for ax_name, color in zip("xyz", ("#0072B2", "#D55E00", "#009E73"), strict=True):
+                axes[0].plot(self.t, self[ax_name], color=color, lw=1.3, label=ax_name)
+                axes[0].plot(self.t, self[f"{ax_name}_ref"], color=color, lw=0.9, ls="--")
+            axes[0].set_ylabel("position [m] (dashed: reference)")
+            for name in ("phi", "theta", "psi"):
+                axes[1].plot(self.t, np.degrees(self[name]), lw=1.1, label=name)
+            axes[1].set_ylabel("attitude [deg]")
+            for k in range(1, 5):
+                axes[2].plot(self.t, self[f"u{k}"], lw=1.0, label=f"u{k} applied")
+            axes[2].set_ylabel("input [N]")
+            axes[2].set_xlabel("t [s]")
+            for a in axes:
+                a.legend(loc="upper right", ncol=4)
+            axes[0].set_title(f"{self.controller} on '{self.scenario.name}' ({self.status})",
+                              loc="left")
+            fig.tight_layout()
+        return fig
+
     def summary(self) -> dict[str, Any]:
         """Status and size, for reports."""
         return {"controller": self.controller, "status": self.status, "message": self.message,
