@@ -15,15 +15,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import machine
+from _machine import c_reference, machine
 
 from quadtrack.campaign import load_campaign_spec, run_campaign
 from quadtrack.campaign.batch import fly_batch
@@ -42,15 +40,8 @@ def spec(n: int):
 
 
 def c_steps_per_second() -> float | None:
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        return None
-    with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp) / "loop"
-        subprocess.run([cc, "-O2", "-o", str(exe), str(HERE / "c_reference" / "rasbsc_loop.c"),
-                        "-lm"], check=True)
-        out = subprocess.run([str(exe), "5"], check=True, capture_output=True, text=True).stdout
-    return STEPS / float(out.split()[1])
+    ref = c_reference(5)
+    return None if ref is None else STEPS / ref[0]
 
 
 def main() -> int:

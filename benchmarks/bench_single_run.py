@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -26,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import machine, median_time
+from _machine import c_reference, machine, median_time
 
 import quadtrack as q
 from quadtrack.sim.engine import pack
@@ -48,21 +47,6 @@ def quadtrack_loop(controller: str, record: bool, repeats: int) -> tuple[float, 
 
     med, _ = median_time(once, repeats)
     return med / run.n_steps, x[:12].copy()
-
-
-def c_reference(repeats: int) -> tuple[float, np.ndarray] | None:
-    cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-    if cc is None:
-        return None
-    with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp) / "rasbsc_loop"
-        subprocess.run([cc, "-O2", "-o", str(exe), str(HERE / "c_reference" / "rasbsc_loop.c"),
-                        "-lm"], check=True)
-        out = subprocess.run([str(exe), str(repeats)], check=True, capture_output=True,
-                             text=True).stdout.split("\n")
-    med = float(out[0].split()[1])
-    state = np.array([float(v) for v in out[2].split()[1:]])
-    return med / 60000, state
 
 
 PROBE = """
@@ -108,7 +92,7 @@ def main() -> int:
     if ref is None:
         print("  C reference: skipped (no C compiler found)")
     else:
-        c_per, c_state = ref
+        c_per, c_state = ref[0] / 60000, ref[1]
         nb_per, nb_state = results[("RAS-BSC", False)]
         diff = np.max(np.abs(c_state - nb_state) / np.maximum(1.0, np.abs(c_state)))
         print(f"  plain C   RAS-BSC  no recording: median {c_per * 1e6:6.3f} us/step  "

@@ -35,6 +35,11 @@ def _overrides(items: Sequence[str] | None) -> dict:
     return out
 
 
+def _names(text: str) -> list[str]:
+    """``"RAS-BSC, BSC"`` -> ``["RAS-BSC", "BSC"]``."""
+    return [c.strip() for c in text.split(",") if c.strip()]
+
+
 def _cmd_reproduce(args) -> int:
     from quadtrack.study.reproduce import reproduce
 
@@ -53,10 +58,9 @@ def _cmd_run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.set:
         scenario = scenario.with_overrides(_overrides(args.set))
-    controllers = None
     if args.controllers:
-        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-        scenario = scenario.with_overrides({"controllers": controllers}, source="--controllers")
+        scenario = scenario.with_overrides({"controllers": _names(args.controllers)},
+                                           source="--controllers")
     run_scenario(scenario, args.out, fmt=args.format, figures=not args.no_figures)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -92,8 +96,7 @@ BUILTIN_CAMPAIGNS = ("robustness",)
 def _cmd_replay(args) -> int:
     from quadtrack.campaign.runner import replay
 
-    controllers = ([c.strip() for c in args.controllers.split(",")] if args.controllers
-                   else None)
+    controllers = _names(args.controllers) if args.controllers else None
     replay(args.dir, args.run_index, controllers=controllers, figures=not args.no_figures)
     return 0
 
