@@ -78,9 +78,10 @@ def rk4_step(t, h, x, u, vp, dp, rot, ph, wa, wb, pc, opts, work):
 @kernel(inline=True)
 def plant_advance(t, dt, n_sub, x, u, vp, dp, wind0, wind1, pc, opts, work, ph, rot, wa, wb):
     """Advance the plant over one held control period ``[t, t + dt]`` in ``n_sub`` RK4 steps;
-    ``wind0``, ``wind1`` are the wind at its ends; ``wa``, ``wb`` (3) are scratch."""
+    ``wind0``, ``wind1`` are the wind at its ends; ``rot`` must hold
+    ``phasor_rotation(dp, dt / (2 n_sub))`` (computed once per run); ``wa``, ``wb`` (3) are
+    scratch."""
     h = dt / n_sub
-    phasor_rotation(dp, 0.5 * h, rot)
     if t + dt >= dp[D_ONSET]:
         phasor_anchor(t, dp, ph)
     for j in range(n_sub):
@@ -94,6 +95,7 @@ def plant_advance(t, dt, n_sub, x, u, vp, dp, wind0, wind1, pc, opts, work, ph, 
 
 @kernel
 def _plant_advance(t, dt, n_sub, x, u, vp, dp, wind0, wind1, pc, opts, work, ph, rot, wa, wb):
+    phasor_rotation(dp, 0.5 * dt / n_sub, rot)
     plant_advance(t, dt, n_sub, x, u, vp, dp, wind0, wind1, pc, opts, work, ph, rot, wa, wb)
 
 

@@ -53,7 +53,7 @@ from quadtrack.control.backstepping import (
     controller_compute,
 )
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
-from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into
+from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
 from quadtrack.observer.eso import H_SIZE, H_X1, H_X4, eso_init_into, eso_step
 from quadtrack.plant.integrate import STATE_SIZE, plant_advance
 from quadtrack.plant.rigid_body import (
@@ -251,13 +251,14 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
     m = vp[V_MASS]
     valid_y = valid[0:6]
 
+    phasor_rotation(dp, 0.5 * dt / n_sub, rot)  # constant over the run
+    truth_into(x, pc, truth, state)  # afterwards kept current by the end of every period
     status = OK
     n_rec = 0
     k = 0
     for k in range(n_steps + 1):
         t = k * dt
         # 1. sensors
-        truth_into(x, pc, truth, state)
         row_now = k % ring_len
         for i in range(TRUTH_SIZE):
             ring[row_now, i] = truth[i]
