@@ -206,6 +206,11 @@ class CampaignSpec:
                 raise InputError(f"overrides.{err.field}", err.value, err.reason) from None
         return sc
 
+    @cached_property
+    def base_dict(self) -> dict[str, Any]:
+        """The base scenario as plain data (computed once; copy before changing it)."""
+        return self.base.to_dict()
+
     def _load_base(self) -> Scenario:
         name = self.scenario
         if name not in BUILTIN_SCENARIOS and not Path(name).is_absolute():
@@ -229,7 +234,7 @@ class CampaignSpec:
             np.random.SeedSequence(self.seed, spawn_key=(2**31,)))).random(self.runs)
 
     def _width(self, p: ParameterSpec) -> int:
-        base = _get(self.base.to_dict(), p.path, p.field)
+        base = _get(self.base_dict, p.path, p.field)
         return len(base) if (isinstance(base, list) and p.per_component and p.index is None) else 1
 
     def run_seed(self, index: int) -> np.random.SeedSequence:
@@ -241,7 +246,7 @@ class CampaignSpec:
         if not 0 <= index < self.runs:
             raise InputError("run", index, f"must be in 0..{self.runs - 1}")
         rng = np.random.default_rng(self.run_seed(index))
-        base = self.base.to_dict()
+        base = self.base_dict
         out: dict[str, Any] = {}
         lhs_col = 0
         grid = [p for p in self.parameters if p.distribution == "grid"]
@@ -273,7 +278,7 @@ class CampaignSpec:
     def scenario_for(self, index: int, draws: dict[str, Any] | None = None) -> Scenario:
         """The scenario run ``index`` flies (``draws``: its :meth:`draws`, if already known)."""
         draws = self.draws(index) if draws is None else draws
-        data = self.base.to_dict()
+        data = copy.deepcopy(self.base_dict)
         for key, value in draws.items():
             p = next(q for q in self.parameters if q.field == key)
             if p.index is not None:
@@ -291,7 +296,7 @@ class CampaignSpec:
     def digest(self) -> str:
         """Hash of everything that determines the results."""
         body = {k: v for k, v in self._source.items() if k != "traces"}
-        body["base"] = self.base.to_dict()
+        body["base"] = self.base_dict
         return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()
 
     def to_dict(self) -> dict[str, Any]:
@@ -427,7 +432,7 @@ def _build(data: dict, base_dir: str, base_data: dict | None = None) -> Campaign
     spec.base  # noqa: B018 - validates the base scenario now
     for i, p in enumerate(spec.parameters):
         try:
-            _get(spec.base.to_dict(), p.path, p.field)
+            _get(spec.base_dict, p.path, p.field)
         except InputError as err:
             raise InputError(f"parameters[{i}].field", p.field, err.reason) from None
     spec.scenario_for(0)
