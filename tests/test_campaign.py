@@ -57,6 +57,7 @@ def test_streamed_metrics_equal_trace_metrics(name, controller):
             a = streamed[group][k]
             assert (np.isnan(a) and np.isnan(b)) or a == pytest.approx(b, rel=1e-9, abs=1e-12), \
                 (group, k, a, b)
+    assert streamed["max_tilt_deg"] == pytest.approx(traced["max_tilt_deg"], rel=1e-12)
 
 
 def test_draws_are_replayable_from_the_index_alone():

@@ -34,8 +34,8 @@ def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> di
 
     Returns a dict with ``convergence_time_s`` (stage 1, per axis), ``peak_to_peak`` (stage 2,
     ``x_m, y_m, z_m, heading_deg``), ``rmse`` and ``max_error`` (stage 2 and whole run),
-    ``saturated_fraction`` (whole run, per input), ``control_effort`` (whole run, N^2 s) and the
-    run status. Metrics of a window the run did not reach are ``nan``.
+    ``saturated_fraction`` (whole run, per input), ``control_effort`` (whole run, N^2 s),
+    ``max_tilt_deg`` and the run status. Metrics of a window the run did not reach are ``nan``.
     """
     ms = settings or result.scenario.metrics
     t = result.t
@@ -71,4 +71,5 @@ def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> di
         "max_error": max_all,
         "saturated_fraction": {f"u{i + 1}": float(sat[i]) for i in range(4)},
         "control_effort_N2s": {f"u{i + 1}": float(effort[i]) for i in range(4)},
+        "max_tilt_deg": float(np.degrees(result["tilt"].max())) if len(t) else math.nan,
     }

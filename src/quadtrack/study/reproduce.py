@@ -9,8 +9,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from quadtrack._config import to_dict
 from quadtrack.analysis.report import run_metrics
 from quadtrack.control.options import preset as get_preset
@@ -82,8 +80,6 @@ def metrics_document(scenario: Scenario, results: Mapping[str, SimResult],
     """The content of ``metrics.json``."""
     ms = scenario.metrics
     per = {c: run_metrics(r) for c, r in results.items()}
-    for c, r in results.items():
-        per[c]["max_tilt_deg"] = float(np.degrees(r["tilt"].max())) if len(r.t) else math.nan
     doc: dict[str, Any] = {
         "preset": preset_name,
         "scenario": scenario.name,
