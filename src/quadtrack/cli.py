@@ -114,6 +114,17 @@ def _cmd_stability(args) -> int:
     return 0
 
 
+def _output_arguments(p: argparse.ArgumentParser, default_folder: str) -> None:
+    """The options ``reproduce`` and ``run`` share."""
+    p.add_argument("--out", default=None,
+                   help=f"output folder (default: quadtrack-results/{default_folder})")
+    p.add_argument("--format", default="parquet", help="time-series format: parquet or csv")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set vehicle.mass=2.2 "
+                        "--set gains.k1=[1,1,0.3] (TOML values; repeatable)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="quadtrack", description="Robust quadrotor trajectory tracking (RAS-BSC).")
     p.add_argument("--version", action="version", version=f"quadtrack {__version__}")
@@ -125,13 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "time series and metrics.json.")
     r.add_argument("--preset", default="matched",
                    help="readings of the paper's ambiguities: matched (default) or literal")
-    r.add_argument("--out", default=None,
-                   help="output folder (default: quadtrack-results/reproduce-PRESET)")
-    r.add_argument("--format", default="parquet", help="time-series format: parquet or csv")
-    r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    r.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. --set vehicle.mass=2.2 "
-                        "--set gains.k1=[1,1,0.3] (TOML values; repeatable)")
+    _output_arguments(r, "reproduce-PRESET")
     r.set_defaults(func=_cmd_reproduce)
 
     u = sub.add_parser("run", help="fly any scenario (built-in name or TOML file)",
@@ -141,12 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("scenario", help="built-in scenario name or path of a .toml file")
     u.add_argument("--controllers", default=None,
                    help="comma-separated subset, e.g. RAS-BSC,BSC (default: the scenario's)")
-    u.add_argument("--out", default=None,
-                   help="output folder (default: quadtrack-results/run-NAME)")
-    u.add_argument("--format", default="parquet", help="time-series format: parquet or csv")
-    u.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    u.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario field (TOML value; repeatable)")
+    _output_arguments(u, "run-NAME")
     u.set_defaults(func=_cmd_run)
 
     cp = sub.add_parser("campaign", help="robustness campaign: many runs on all cores, resumable",

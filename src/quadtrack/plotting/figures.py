@@ -124,25 +124,30 @@ def _first_ref(results):
     return r
 
 
+def _draw_paths(ax, results, axes: str) -> None:
+    """Reference (dashed), every controller's path and the start, in the coordinates ``axes``
+    (``"xyz"`` or ``"xy"``)."""
+    r0 = _first_ref(results)
+    s = _stride(r0)
+    ax.plot(*(r0[f"{a}_ref"][::s] for a in axes), color="k", ls="--", lw=1.0,
+            label="reference")
+    for c, r in _ordered(results):
+        s = _stride(r)
+        ax.plot(*(r[a][::s] for a in axes), color=COLORS.get(c), lw=LINEWIDTH.get(c, 1.2),
+                label=c)
+    ax.scatter(*r0.scenario.initial.position[:len(axes)], color="k", s=18, zorder=5,
+               label="start")
+    for a in axes:
+        getattr(ax, f"set_{a}label")(f"{a} [m]")
+
+
 def fig02(results):
     """3D view of the trajectories."""
     plt = _plt()
     with plt.rc_context(RC):
         fig = plt.figure(figsize=(7.5, 6.0))
         ax = fig.add_subplot(projection="3d")
-        r0 = _first_ref(results)
-        s = _stride(r0)
-        ax.plot(r0["x_ref"][::s], r0["y_ref"][::s], r0["z_ref"][::s], color="k", ls="--",
-                lw=1.0, label="reference")
-        for c, r in _ordered(results):
-            s = _stride(r)
-            ax.plot(r["x"][::s], r["y"][::s], r["z"][::s], color=COLORS.get(c),
-                    lw=LINEWIDTH.get(c, 1.2), label=c)
-        p0 = r0.scenario.initial.position
-        ax.scatter(*p0, color="k", s=18, label="start")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m]")
+        _draw_paths(ax, results, "xyz")
         ax.set_title("Fig. 2 - 3D trajectory tracking", loc="left")
         ax.legend(loc="upper left")
         fig.tight_layout()
@@ -154,18 +159,8 @@ def fig03(results):
     plt = _plt()
     with plt.rc_context(RC):
         fig, ax = plt.subplots(figsize=(7.0, 5.0))
-        r0 = _first_ref(results)
-        s = _stride(r0)
-        ax.plot(r0["x_ref"][::s], r0["y_ref"][::s], color="k", ls="--", lw=1.0,
-                label="reference")
-        for c, r in _ordered(results):
-            s = _stride(r)
-            ax.plot(r["x"][::s], r["y"][::s], color=COLORS.get(c), lw=LINEWIDTH.get(c, 1.2),
-                    label=c)
-        ax.scatter(*r0.scenario.initial.position[:2], color="k", s=18, zorder=5, label="start")
+        _draw_paths(ax, results, "xy")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
         ax.set_title("Fig. 3 - trajectory tracking, top view", loc="left")
         ax.legend(loc="best")
         fig.tight_layout()
