@@ -1,9 +1,9 @@
 """Closed-loop facts of the paper's study (Section 6), with tolerances taken from measurement.
 
-Measured on the `matched` preset (quadtrack 0.1.0, numpy 2.4, numba 0.68, x86-64):
-Table 3 [s]  BSC 18.25/13.49/22.49/5.38, RA-BSC 19.89/16.67/26.37/10.04,
-             RAS-BSC 17.91/14.87/25.30/9.34;
-Table 4      BSC 3.712/3.787/1.039 m 23.57 deg, RA-BSC and RAS-BSC 0.1925/0.1227/0.0637 m
+Measured on the `matched` preset (quadtrack 0.2, numpy 2.4, numba 0.68, x86-64; 2 % settling
+time): Table 3 [s]  BSC 11.55/13.63/23.19/5.14, RA-BSC 15.27/15.88/25.37/8.38,
+             RAS-BSC 13.60/14.24/22.87/5.57;
+Table 4      BSC 3.551/3.652/1.026 m 23.57 deg, RA-BSC and RAS-BSC 0.1101/0.1052/0.0637 m
              0.632 deg.
 """
 
@@ -34,7 +34,7 @@ def test_all_runs_complete(matched_runs):
 def test_all_three_converge_in_stage1(matched_runs, metrics):
     for c, r in matched_runs.items():
         conv = metrics[c]["convergence_time_s"]
-        # measured: slowest is RA-BSC z at 26.4 s
+        # measured: slowest is RA-BSC z at 25.4 s
         assert all(np.isfinite(conv[a]) and conv[a] < 30.0 for a in AXES), (c, conv)
         i = np.searchsorted(r.t, 50.0)
         assert np.all(np.abs(r.position_error()[i]) < 0.01)  # measured <= 0.0046 m
@@ -45,7 +45,7 @@ def test_eso_controllers_keep_stage2_error_far_below_bsc(metrics):
     bsc = metrics["BSC"]
     for c in ("RA-BSC", "RAS-BSC"):
         for k in P2P:
-            # measured ratios 0.027 (heading) to 0.061 (z)
+            # measured ratios 0.027 (heading) to 0.062 (z)
             assert metrics[c]["peak_to_peak"][k] < 0.1 * bsc["peak_to_peak"][k], (c, k)
             assert metrics[c]["rmse_stage2"][k] < 0.1 * bsc["rmse_stage2"][k], (c, k)
 
@@ -56,7 +56,7 @@ def test_ras_bsc_converges_no_slower_than_ra_bsc_while_inputs_saturate(metrics):
     assert ras["saturated_fraction"]["u1"] > 0 and ra["saturated_fraction"]["u1"] > 0
     for a in AXES:
         assert ras["convergence_time_s"][a] <= ra["convergence_time_s"][a], a
-    # and strictly faster in x, y, z (measured gains 2.0, 1.8, 1.1 s)
+    # and strictly faster in x, y, z (measured gains 1.7, 1.6, 2.5 s)
     for a in ("x", "y", "z"):
         assert ras["convergence_time_s"][a] < ra["convergence_time_s"][a] - 0.5, a
 
@@ -88,12 +88,12 @@ def test_applied_input_never_exceeds_its_limits(preset, matched_runs, literal_ru
 def test_matched_tables_are_reproduced_as_documented(metrics):
     """Regression pins for the README's Table 3/4 rows (deterministic; tolerance covers libm
     differences between platforms)."""
-    table3 = {"BSC": (18.2525, 13.4925, 22.485, 5.3775),
-              "RA-BSC": (19.8875, 16.6675, 26.365, 10.0425),
-              "RAS-BSC": (17.9075, 14.8725, 25.295, 9.3425)}
-    table4 = {"BSC": (3.7124, 3.7872, 1.0391, 23.5686),
-              "RA-BSC": (0.19250, 0.12270, 0.06366, 0.63176),
-              "RAS-BSC": (0.19250, 0.12270, 0.06367, 0.63176)}
+    table3 = {"BSC": (11.55, 13.625, 23.185, 5.135),
+              "RA-BSC": (15.265, 15.8825, 25.3675, 8.3775),
+              "RAS-BSC": (13.6, 14.235, 22.87, 5.57)}
+    table4 = {"BSC": (3.55063, 3.65234, 1.02577, 23.56859),
+              "RA-BSC": (0.11007, 0.10520, 0.06373, 0.63176),
+              "RAS-BSC": (0.11007, 0.10520, 0.06374, 0.63176)}
     for c in table3:
         got3 = [metrics[c]["convergence_time_s"][a] for a in AXES]
         np.testing.assert_allclose(got3, table3[c], atol=0.05)

@@ -203,7 +203,7 @@ def test_bad_scenario_files_give_one_line_naming_file_key_value(text, message, t
 
 
 def test_builtin_scenarios_load_and_paper_toml_is_the_default():
-    assert load_scenario("paper") == q.Scenario()
+    assert load_scenario("paper") == q.paper_scenario()
     sc = load_scenario("f450-realistic")
     assert sc.plant.model == "rigid_body" and sc.actuation.model == "rotors"
     assert sc.sensors.enabled and sc.wind.turbulence is not None

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import quadtrack as q
 from quadtrack.actuation.rotors import allocate
 from quadtrack.analysis import run_metrics
-from quadtrack.plant import euler_from_quaternion, plant_step, quaternion_from_euler
+from quadtrack.plant import euler_from_quaternion_wxyz, plant_step, quaternion_wxyz_from_euler
 from quadtrack.reference import SinusoidalTrajectory
 from quadtrack.scenario import ActuationSettings, PlantSettings, load_scenario
 from quadtrack.vehicle import inputs_from_rotor_forces
@@ -22,16 +22,18 @@ def realistic():
     return sc, {c: q.simulate(sc, c) for c in ("RAS-BSC", "RA-BSC", "BSC")}
 
 
-def test_reduced_rigid_body_agrees_with_the_paper_model(matched_runs):
+def test_reduced_rigid_body_agrees_with_the_paper_model():
     """No gyroscopic terms, per-channel saturation, perfect sensors: the rigid body flies the
-    paper's study like eq. (2). Measured: max |dP| 0.090 m (RA-BSC, tilts up to 39 deg),
-    convergence times within 0.11 s, peak-to-peak within 0.4 %."""
-    sc = q.Scenario(plant=PlantSettings(model="rigid_body", gyroscopic=False,
+    paper's study like eq. (2) (``flight`` preset: the paper's zero start-up tilts RA-BSC past
+    90 deg, where Euler angles and the rigid body part ways). Measured: max |dP| 0.038 m (BSC),
+    convergence times within 0.13 s, peak-to-peak within 0.4 %."""
+    sc = q.Scenario()
+    rb = sc.replace(plant=PlantSettings(model="rigid_body", gyroscopic=False,
                                         rotor_gyroscopic=False))
-    for c, ref in matched_runs.items():
-        r = q.simulate(sc, c)
-        assert r.ok
-        assert np.max(np.abs(r.data[:, 1:4] - ref.data[:, 1:4])) < 0.15, c
+    for c in ("BSC", "RA-BSC", "RAS-BSC"):
+        ref, r = q.simulate(sc, c), q.simulate(rb, c)
+        assert r.ok and ref.ok
+        assert np.max(np.abs(r.data[:, 1:4] - ref.data[:, 1:4])) < 0.1, c
         ma, mb = run_metrics(ref), run_metrics(r)
         for k in ("x", "y", "z", "heading"):
             assert abs(ma["convergence_time_s"][k] - mb["convergence_time_s"][k]) < 0.2, (c, k)
@@ -42,9 +44,9 @@ def test_reduced_rigid_body_agrees_with_the_paper_model(matched_runs):
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.floats(-1.4, 1.4), min_size=3, max_size=3))
 def test_euler_quaternion_round_trip(att):
-    q4 = quaternion_from_euler(*att)
+    q4 = quaternion_wxyz_from_euler(*att)
     assert np.linalg.norm(q4) == pytest.approx(1.0)
-    np.testing.assert_allclose(euler_from_quaternion(q4), att, atol=1e-9)
+    np.testing.assert_allclose(euler_from_quaternion_wxyz(q4), att, atol=1e-9)
 
 
 def test_attitude_stays_a_valid_rotation():

@@ -22,7 +22,8 @@ def test_default_scenario_is_table2():
     assert sc.eso.omega1 == 5.0 and sc.eso.omega2 == 35.0
     assert sc.gains.k1 == (0.8, 0.8, 0.27) and sc.gains.k6 == (4.0, 4.0, 5.0)
     assert sc.simulation.n_steps == 60000 and sc.simulation.substeps == 4
-    assert sc.options == q.preset("matched")
+    assert sc.options == q.preset("flight")  # the law's flight defaults (observer at the
+    assert q.paper_scenario().options == q.preset("matched")  # measurement); reproduce: matched
 
 
 def test_from_dict_rejects_unknown_keys_by_name():
@@ -66,7 +67,7 @@ BAD = [
     (["--set", "vehicle.mass=-1"], "vehicle.mass = -1: must be > 0"),
     (["--set", "eso.omega1=0"], "eso.omega1 = 0: must be > 0"),
     (["--set", "gains.k1=[0.8, nan, 0.27]"], "gains.k1[1] = nan: must be finite"),
-    (["--preset", "exact"], "preset = 'exact': must be one of 'literal', 'matched'"),
+    (["--preset", "exact"], "preset = 'exact': must be one of 'flight', 'matched', 'literal'"),
     (["--format", "xlsx"], "--format = 'xlsx': must be 'parquet' or 'csv'"),
 ]
 

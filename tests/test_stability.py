@@ -72,3 +72,29 @@ def test_lipschitz_constants_scale_with_bandwidth():
     G1, G2, G5 = lipschitz_constants(v, q.ESOParams())
     assert g1 == pytest.approx(G1 / 4) and g2 == pytest.approx(G2 / 2)
     assert g5 == pytest.approx(G5 / 2)
+
+
+def test_weighted_certificate_for_table2_gains():
+    """With block weights in the Lyapunov function Theorem 2 can be certified for Table 2's
+    gains, whose unit-weight Pi is indefinite; the certificate is re-checked from scratch."""
+    from quadtrack.analysis.stability import theorem2_weighted
+
+    rep = check_stability()
+    t1 = rep.theorem1
+    _, g2, g5 = rep.gamma
+    g = q.BacksteppingGains()
+    # unit weights reproduce the paper's Pi
+    unit = theorem2_weighted(g, 5.0, 35.0, g2, g5, t1.alpha, c=(1.0,) * 5)
+    np.testing.assert_allclose(unit.Pi, rep.theorem2.Pi, atol=1e-14)
+    # the example weights: e1 by 0.08, e4 by 0.02, c_j = 1e-3
+    ex = theorem2_weighted(g, 5.0, 35.0, g2, g5, t1.alpha,
+                           weights=(0.08, 1, 1, 0.02, 1, 1), c=(1e-3,) * 5)
+    assert ex.holds and np.all(np.linalg.eigvalsh(ex.Pi) > 0)
+    cert = rep.certificate
+    assert cert is not None and cert.holds and cert.margin >= ex.margin
+    again = theorem2_weighted(g, 5.0, 35.0, g2, g5, t1.alpha, weights=cert.weights, c=cert.c)
+    assert np.linalg.eigvalsh(again.Pi)[0] > 0
+    assert "CERTIFIED" in rep.text()
+    # gains no weighting can rescue: k2 below c4/2 (c_j >= 1e-3) is a negative diagonal
+    rb = check_stability(g.replace(k2=(1e-4,) * 3))
+    assert not rb.certificate.holds and "no certificate found" in rb.text()

@@ -10,6 +10,7 @@ as ZYX Euler angles ``(phi, theta, psi)`` in radians (degrees only in reports); 
 
 from quadtrack.analysis import run_metrics
 from quadtrack.analysis.stability import check_stability
+from quadtrack.attitude import euler_from_quaternion, quaternion_from_euler
 from quadtrack.control import (
     BacksteppingGains,
     Command,
@@ -19,7 +20,7 @@ from quadtrack.control import (
     preset,
 )
 from quadtrack.disturbance import SinusoidalDisturbance
-from quadtrack.errors import InputError, QuadtrackError
+from quadtrack.errors import InputError, NonFiniteCommand, QuadtrackError
 from quadtrack.plant import plant_step
 from quadtrack.reference import SinusoidalTrajectory
 from quadtrack.scenario import (
@@ -43,6 +44,7 @@ __all__ = [
     "InitialState",
     "InputError",
     "MetricSettings",
+    "NonFiniteCommand",
     "PaperOptions",
     "QuadtrackError",
     "Scenario",
@@ -53,9 +55,11 @@ __all__ = [
     "VehicleParams",
     "__version__",
     "check_stability",
+    "euler_from_quaternion",
     "paper_scenario",
     "plant_step",
     "preset",
+    "quaternion_from_euler",
     "run_metrics",
     "simulate",
 ]

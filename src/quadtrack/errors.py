@@ -9,11 +9,16 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["InputError", "QuadtrackError"]
+__all__ = ["InputError", "NonFiniteCommand", "QuadtrackError"]
 
 
 class QuadtrackError(Exception):
     """Base class of every exception quadtrack raises on purpose."""
+
+
+class NonFiniteCommand(QuadtrackError, ArithmeticError):  # noqa: N818 (names the event)
+    """A controller would produce a non-finite command from finite inputs (it is never
+    returned; the controller's state is left as it was)."""
 
 
 class InputError(QuadtrackError, ValueError):

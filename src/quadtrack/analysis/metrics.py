@@ -9,6 +9,11 @@ convergence time (Table 3)
     The first time ``t*`` in the window ``[t0, t1]`` after which ``|e(t)| <= band`` for every
     sample up to ``t1``. ``t0`` if the error never leaves the band; ``nan`` if it is outside the
     band at ``t1`` (never converged). Measured from ``t0``.
+settling time (the default convergence criterion)
+    The convergence time with a band relative to the error itself, as control engineers define
+    settling time: ``band = fraction * |e(t0)|`` (2 % by default). An axis whose error grows
+    past twice its initial value in the window (such as an axis that starts on the reference)
+    uses ``fraction * max |e|`` over the window instead.
 peak-to-peak (Table 4)
     ``max e - min e`` over the window.
 RMSE, maximum error
@@ -35,6 +40,8 @@ __all__ = [
     "peak_to_peak",
     "rmse",
     "saturated_fraction",
+    "settling_band",
+    "settling_time",
     "window_mask",
 ]
 
@@ -73,6 +80,11 @@ def convergence_time(t, e, band: float, window: tuple[float, float] | None = Non
     ew = np.abs(np.asarray(e, dtype=float)[m])
     if tw.size == 0:
         return math.nan
+    return _settled_after(tw, ew, band)
+
+
+def _settled_after(tw: np.ndarray, ew: np.ndarray, band: float) -> float:
+    """Seconds from ``tw[0]`` to the first sample after the last one outside ``|e| <= band``."""
     outside = np.flatnonzero(~(ew <= band))  # nan counts as outside
     if outside.size == 0:
         return 0.0
@@ -80,6 +92,50 @@ def convergence_time(t, e, band: float, window: tuple[float, float] | None = Non
     if last == tw.size - 1:
         return math.nan
     return float(tw[last + 1] - tw[0])
+
+
+def settling_band(e0: float, peak: float, fraction: float) -> float:
+    """Band of :func:`settling_time`: ``fraction |e0|``, or ``fraction peak`` if ``peak > 2 |e0|``.
+
+    Parameters
+    ----------
+    e0 : float
+        ``|e|`` at the first sample of the window.
+    peak : float
+        ``max |e|`` over the window.
+    fraction : float
+        Relative band, e.g. 0.02.
+    """
+    scale = abs(e0) if not peak > 2.0 * abs(e0) else peak
+    return fraction * scale
+
+
+def settling_time(t, e, fraction: float = 0.02, window: tuple[float, float] | None = None
+                  ) -> float:
+    """Settling time: :func:`convergence_time` with the band of :func:`settling_band`.
+
+    Parameters
+    ----------
+    t, e : array_like
+        Time [s] and error samples.
+    fraction : float
+        Band relative to the initial error (or to the peak, see :func:`settling_band`).
+    window : (t0, t1), optional
+
+    Returns
+    -------
+    float
+        Seconds from ``t0``; ``0`` if ``e`` never leaves the band (an error that is zero
+        throughout); ``nan`` if it is outside the band at the end of the window.
+    """
+    if not 0 < fraction < 1:
+        raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
+    m = window_mask(t, window)
+    ew = np.abs(np.asarray(e, dtype=float)[m])
+    if ew.size == 0:
+        return math.nan
+    band = settling_band(float(ew[0]), float(np.max(ew)), fraction)
+    return _settled_after(np.asarray(t, dtype=float)[m], ew, band)
 
 
 def peak_to_peak(t, e, window: tuple[float, float] | None = None) -> float:

@@ -14,6 +14,7 @@ from quadtrack.analysis.metrics import (
     peak_to_peak,
     rmse,
     saturated_fraction,
+    settling_time,
 )
 from quadtrack.scenario.paper import MetricSettings
 from quadtrack.sim.result import SimResult
@@ -51,8 +52,14 @@ def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> di
     def unit(axis: str) -> str:
         return f"{axis}_deg" if axis == "heading" else f"{axis}_m"
 
-    conv = {a: (convergence_time(t, errors[a], bands[a], s1) if reached1 else math.nan)
-            for a in AXES}
+    def conv_time(a: str) -> float:
+        if not reached1:
+            return math.nan
+        if ms.convergence == "settling":
+            return settling_time(t, errors[a], ms.settling_fraction, s1)
+        return convergence_time(t, errors[a], bands[a], s1)
+
+    conv = {a: conv_time(a) for a in AXES}
     p2p = {unit(a): (peak_to_peak(t, errors[a], s2) if reached2 else math.nan) for a in AXES}
     rms2 = {unit(a): (rmse(t, errors[a], s2) if reached2 else math.nan) for a in AXES}
     rms_all = {unit(a): rmse(t, errors[a]) for a in AXES}

@@ -15,9 +15,29 @@ the bound that keeps the proof valid: the smallest diagonal entry where a gain m
 negative-definite term (``k1..k6`` on the diagonal of ``Pi1``) and the largest where it multiplies
 a cross term (``k2/omega1``, ``k4/omega2^2``, ``k5/omega2`` in ``Pi2``).
 
-Two misprints are corrected and named: (54) writes ``k4/omega2`` where (49) and (52) have
-``k4/omega2^2`` (the latter follows from the definition (9) of ``theta4``), and (58) defines the
-decay rate ``a`` with a minus sign; ``a = 2 lambda_min(Pi) min(1, 1/lambda_max(P))`` is used.
+Weighted certificate. The proof's Lyapunov function (53) gives every error block unit weight.
+With weights, ``V_w = sum_i w_i/2 |z_i|^2 + 1/2 theta^T P theta`` over the blocks ``z = (e1, e2 -
+zeta1, zeta1, e4, e5 - zeta2, zeta2)``, the same steps give ``Pi_w``: row ``i`` of ``Pi1``,
+``Pi2`` multiplied by ``w_i`` and symmetrised (each cross term of (56) comes from one block's
+derivative only). :func:`theorem2_weighted` evaluates it; :func:`best_certificate` searches the
+weights and the ``c_j`` for the largest ``lambda_min(W^-1/2 Pi_w W^-1/2)`` (scale-free), so
+Theorem 2 can be certified for gains whose unit-weight ``Pi`` is indefinite (Table 2's).
+
+Gaps of the proof a reviewer would flag (the certificate inherits them): (48) drops the
+attitude-coupling term, ``F(X4)`` is written as the commanded ``F`` although the vehicle flies the
+measured attitude, not ``X4_bar`` (the difference is of order ``|e4|`` and couples the two
+subsystems; it is absent from ``Pi``); ``|dF| <= v1`` is assumed, but ``dF`` depends on the very
+errors whose boundedness is being proved (circular unless the saturation is known to be inactive
+after a finite time); the filter errors ``|eps2| <= E2``, ``|eps5| <= E5`` are likewise assumed,
+not shown.
+
+Misprints corrected and named: (54) writes ``k4/omega2`` where (49) and (52) have
+``k4/omega2^2`` (the latter follows from the definition (9) of ``theta4``), and ``mu5 ||theta||
+||h_theta||`` where ``h_theta`` enters through ``delta6`` and the factor is ``mu6`` (as ``beta =
+H1 mu3 + H2 mu6`` of Theorem 1 has it); (56) lists the cross terms ``||e1|| ||zeta1||`` and
+``||e4|| ||zeta2||`` but not ``||e1|| ||e2 - zeta1||`` and ``||e4|| ||e5 - zeta2||``, which (54)
+has and ``Pi1`` keeps; (58) drops a ``+`` between two squares and defines the decay rate ``a``
+with a minus sign; ``a = 2 lambda_min(Pi) min(1, 1/lambda_max(P))`` is used.
 
 Lipschitz constants ``gamma1, gamma2, gamma5`` are those of Assumption 1 *with respect to the
 scaled errors* (``||F(X4) - F(X4_hat)|| <= gamma1 ||theta4||``); :func:`lipschitz_constants`
@@ -38,14 +58,17 @@ from quadtrack.vehicle.params import VehicleParams
 
 __all__ = [
     "B1_LIPSCHITZ",
+    "Certificate",
     "StabilityReport",
     "Theorem1",
     "Theorem2",
+    "best_certificate",
     "check_stability",
     "eso_error_matrix",
     "lipschitz_constants",
     "theorem1",
     "theorem2",
+    "theorem2_weighted",
 ]
 
 #: Supremum over all attitudes of the spectral norm of dB1/dTheta (standard B1), i.e. the global
@@ -103,6 +126,23 @@ class Theorem2:
 
 
 @dataclass(frozen=True)
+class Certificate:
+    """A weighted Theorem 2 certificate: ``holds`` is ``lambda_min(Pi_w) > 0``.
+
+    ``weights`` are ``w1..w6`` of the blocks ``(e1, e2 - zeta1, zeta1, e4, e5 - zeta2, zeta2)``
+    (the ESO block has weight 1), ``c`` the constants ``c1..c5``; ``margin`` is
+    ``lambda_min(W^-1/2 Pi_w W^-1/2)``, the scale-free figure the search maximises.
+    """
+
+    weights: tuple[float, ...]
+    c: tuple[float, ...]
+    Pi: np.ndarray
+    lambda_min_Pi: float
+    margin: float
+    holds: bool
+
+
+@dataclass(frozen=True)
 class StabilityReport:
     """Both theorems for one set of gains, bandwidths and constants."""
 
@@ -110,6 +150,7 @@ class StabilityReport:
     theorem1: Theorem1
     theorem2: Theorem2
     theorem2_best_c: Theorem2
+    certificate: Certificate | None = None
 
     @property
     def holds(self) -> bool:
@@ -144,6 +185,15 @@ class StabilityReport:
                          f"{b.lambda_min_Pi:.4g} -> "
                          + ("Pi can be made positive definite by smaller c_j" if b.holds else
                             "no choice of c_j makes Pi positive definite for these gains"))
+        cert = self.certificate
+        if cert is not None:
+            lines.append(
+                "Weighted Theorem 2 (searched block weights w and c_j): "
+                + (f"CERTIFIED, Pi_w positive definite (scale-free margin {cert.margin:.3g}) "
+                   "with w = ["
+                   + ", ".join(f"{w:.3g}" for w in cert.weights) + "], c = ["
+                   + ", ".join(f"{c:.3g}" for c in cert.c) + "]" if cert.holds else
+                   f"no certificate found (best scale-free margin {cert.margin:.3g})"))
         return "\n".join(lines)
 
 
@@ -276,11 +326,119 @@ def theorem2(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: flo
                     holds=holds, failing=failing)
 
 
+def _pi_blocks(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: float,
+               gamma5: float, alpha: float, c) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Pi1, Pi2, Pi3)`` of (52) with unit weights (diagonal gains reduced as documented)."""
+    c1, c2, c3, c4, c5 = c
+    kmin = {i: min(getattr(gains, f"k{i}")) for i in range(1, 7)}
+    kmax = {i: max(getattr(gains, f"k{i}")) for i in range(1, 7)}
+    h = -0.5
+    Pi1 = np.array([
+        [kmin[1], h, h, 0, 0, 0],
+        [h, kmin[2] - c4 / 2, 0, 0, 0, 0],
+        [h, 0, kmin[3] - c1 / 2, 0, 0, 0],
+        [0, 0, 0, kmin[4], h, h],
+        [0, 0, 0, h, kmin[5] - c5 / 2, 0],
+        [0, 0, 0, h, 0, kmin[6] - c2 / 2],
+    ])
+    Pi2 = np.zeros((6, 6))
+    Pi2[1, 1] = -0.5 * (gamma2 + kmax[2] / omega1)
+    Pi2[1, 2] = -0.5
+    Pi2[3, 3] = -kmax[4] / (2 * omega2**2)
+    Pi2[4, 4] = -0.5 * (gamma5 + kmax[5] / omega2)
+    Pi2[4, 5] = -0.5
+    Pi3 = (alpha / 2 - c3 / 4) * np.eye(6)
+    return Pi1, Pi2, Pi3
+
+
+def _weighted_pi(Pi1: np.ndarray, Pi2: np.ndarray, Pi3: np.ndarray, w) -> np.ndarray:
+    """``Pi_w``: each block's row scaled by its weight, symmetrised.
+
+    In (56) every cross term of ``Pi1`` (the ``-1/2`` between ``e1`` and ``e2 - zeta1``,
+    ``zeta1``; likewise for ``e4``) comes from the derivative of the first block of the pair, and
+    every entry of ``Pi2`` from the tracking block of its row.
+    """
+    w = np.asarray(w, dtype=float)
+    upper = np.triu(Pi1, 1) * 2.0  # the whole cross term, attributed to the row's block
+    P1 = np.diag(np.diag(Pi1) * w) + 0.5 * (w[:, None] * upper + (w[:, None] * upper).T)
+    P2 = w[:, None] * Pi2
+    return np.block([[P1, P2], [P2.T, Pi3]])
+
+
+def theorem2_weighted(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: float,
+                      gamma5: float, alpha: float,
+                      weights: tuple[float, ...] = (1.0,) * 6,
+                      c: tuple[float, ...] = (1.0,) * 5) -> Certificate:
+    """Theorem 2 with block weights ``w1..w6`` in the Lyapunov function (module docstring).
+
+    Parameters
+    ----------
+    gains : BacksteppingGains
+    omega1, omega2, gamma2, gamma5, alpha : float
+        As for :func:`theorem2`.
+    weights : 6 floats
+        ``w1..w6`` (> 0); unit weights give :func:`theorem2`'s ``Pi``.
+    c : 5 floats
+        ``c1..c5`` (> 0).
+    """
+    w = v.vector("weights", weights, 6, v.positive)
+    c = v.vector("c", c, 5, v.positive)
+    Pi = _weighted_pi(*_pi_blocks(gains, omega1, omega2, gamma2, gamma5, alpha, c), w)
+    lam = float(np.linalg.eigvalsh(Pi)[0])
+    s = 1.0 / np.sqrt(np.concatenate([np.asarray(w), np.ones(6)]))
+    margin = float(np.linalg.eigvalsh(Pi * s[:, None] * s[None, :])[0])
+    return Certificate(weights=tuple(w), c=tuple(c), Pi=Pi, lambda_min_Pi=lam, margin=margin,
+                       holds=lam > 0)
+
+
+def best_certificate(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: float,
+                     gamma5: float, alpha: float, *, c_min: float = 1e-3,
+                     seed: int = 0, starts: int = 8) -> Certificate:
+    """Search the block weights (``1e-4 .. 1e4``) and ``c_j`` (``c_min .. 10``) for the largest
+    scale-free margin of :func:`theorem2_weighted` (Nelder-Mead in log space, several starts).
+
+    Smaller ``c_j`` only help ``Pi`` but enlarge the ultimate bound ``sigma`` of (59), hence
+    the floor ``c_min``. Deterministic for a given ``seed``.
+    """
+    from scipy.optimize import minimize
+
+    blocks = _pi_blocks(gains, omega1, omega2, gamma2, gamma5, alpha, (1.0,) * 5)
+    lo_w, hi_w = math.log(1e-4), math.log(1e4)
+    lo_c, hi_c = math.log(c_min), math.log(10.0)
+
+    def unpack(z):
+        w = np.exp(np.clip(z[:6], lo_w, hi_w))
+        c = np.exp(np.clip(z[6:], lo_c, hi_c))
+        return w, c
+
+    def margin(z) -> float:
+        w, c = unpack(z)
+        b = _pi_blocks(gains, omega1, omega2, gamma2, gamma5, alpha, c)
+        Pi = _weighted_pi(*b, w)
+        s = 1.0 / np.sqrt(np.concatenate([w, np.ones(6)]))
+        return float(np.linalg.eigvalsh(Pi * s[:, None] * s[None, :])[0])
+
+    del blocks
+    rng = np.random.default_rng(seed)
+    best_z, best = None, -math.inf
+    for i in range(starts):
+        z0 = np.concatenate([np.zeros(6) if i == 0 else rng.uniform(-4, 2, 6),
+                             np.full(5, lo_c) if i == 0 else rng.uniform(lo_c, 0.0, 5)])
+        r = minimize(lambda z: -margin(z), z0, method="Nelder-Mead",
+                     options={"maxiter": 4000, "xatol": 1e-6, "fatol": 1e-10})
+        if -r.fun > best:
+            best, best_z = -r.fun, r.x
+    w, c = unpack(best_z)
+    return theorem2_weighted(gains, omega1, omega2, gamma2, gamma5, alpha,
+                             weights=tuple(float(x) for x in w), c=tuple(float(x) for x in c))
+
+
 def check_stability(gains: BacksteppingGains | None = None, eso: ESOParams | None = None,
                     vehicle: VehicleParams | None = None,
                     c: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 1.0, 1.0),
                     gamma: tuple[float, float, float] | None = None,
-                    H1: float | None = None, H2: float | None = None) -> StabilityReport:
+                    H1: float | None = None, H2: float | None = None,
+                    search: bool = True) -> StabilityReport:
     """Theorems 1 and 2 for the given gains, bandwidths and vehicle (default: Tables 1-2).
 
     Parameters
@@ -295,6 +453,8 @@ def check_stability(gains: BacksteppingGains | None = None, eso: ESOParams | Non
         ``(gamma1, gamma2, gamma5)``; overrides :func:`lipschitz_constants`.
     H1, H2 : float, optional
         Bounds on ``||h_p||``, ``||h_theta||`` for the ultimate bounds (20)-(21).
+    search : bool
+        Also search a weighted Theorem 2 certificate (:func:`best_certificate`).
 
     Returns
     -------
@@ -312,4 +472,7 @@ def check_stability(gains: BacksteppingGains | None = None, eso: ESOParams | Non
     t2 = theorem2(*args, c=c)
     # Every c_j only subtracts from a diagonal of Pi, so c -> 0 is the most favourable choice.
     t2_best = theorem2(*args, c=(1e-12,) * 5)
-    return StabilityReport(gamma=tuple(gamma), theorem1=t1, theorem2=t2, theorem2_best_c=t2_best)
+    cert = (best_certificate(gains, eso.omega1, eso.omega2, gamma[1], gamma[2], t1.alpha)
+            if search else None)
+    return StabilityReport(gamma=tuple(gamma), theorem1=t1, theorem2=t2, theorem2_best_c=t2_best,
+                           certificate=cert)

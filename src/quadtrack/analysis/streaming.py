@@ -22,22 +22,34 @@ MS_S2_T0 = 2
 MS_S2_T1 = 3
 MS_POS_BAND = 4
 MS_HEAD_BAND_DEG = 5
-MS_SIZE = 6
+MS_SETTLING = 6  # 1: settling time relative to the error, 0: fixed bands
+MS_FRACTION = 7  # relative band of the settling time
+MS_SIZE = 8
 
-# Per axis (x, y, z, heading [deg]), stride A_STRIDE:
-A_LASTOUT = 0  # 1 once the error has left the band in stage 1
-A_PREVOUT = 1  # the previous stage-1 sample was outside
-A_TAFTER = 2  # time of the first sample inside after the last outside one
-A_T0 = 3  # first stage-1 sample time (nan until seen)
-A_SS2 = 4  # stage 2: sum of squares, count, min, max, max |e|
-A_N2 = 5
-A_MIN2 = 6
-A_MAX2 = 7
-A_MAXABS2 = 8
-A_SS = 9  # whole run: sum of squares, count, max |e|
-A_N = 10
-A_MAXABS = 11
-A_STRIDE = 12
+# Per axis (x, y, z, heading [deg]), stride A_STRIDE. Stage-1 convergence is tracked against
+# three bands at once (T_* trackers: the fixed band, fraction |e0|, fraction * running peak);
+# a tracker holds: 1 once the error has left its band, the previous sample was outside, time of
+# the first sample inside after the last outside one. The peak band only grows, and the sample
+# that raises it is outside, so its tracker's last-outside time is exact in one pass.
+T_LASTOUT = 0
+T_PREVOUT = 1
+T_TAFTER = 2
+T_SIZE = 3
+A_FIXED = 0  # tracker of the fixed band
+A_REL0 = 3  # tracker of fraction |e0|
+A_RELPEAK = 6  # tracker of fraction * peak
+A_T0 = 9  # first stage-1 sample time (nan until seen)
+A_E0 = 10  # |e| at that sample
+A_PEAK1 = 11  # max |e| in stage 1
+A_SS2 = 12  # stage 2: sum of squares, count, min, max, max |e|
+A_N2 = 13
+A_MIN2 = 14
+A_MAX2 = 15
+A_MAXABS2 = 16
+A_SS = 17  # whole run: sum of squares, count, max |e|
+A_N = 18
+A_MAXABS = 19
+A_STRIDE = 20
 # Global block after the four axes.
 G0 = 4 * A_STRIDE
 G_SAT = G0  # 4 counts
@@ -55,7 +67,8 @@ _TOL = 1e-9
 def metric_settings_array(settings) -> np.ndarray:
     """Pack a :class:`~quadtrack.scenario.MetricSettings`."""
     return np.array([settings.stage1[0], settings.stage1[1], settings.stage2[0],
-                     settings.stage2[1], settings.position_band, settings.heading_band_deg])
+                     settings.stage2[1], settings.position_band, settings.heading_band_deg,
+                     float(settings.convergence == "settling"), settings.settling_fraction])
 
 
 @kernel(inline=True)
@@ -67,6 +80,18 @@ def acc_reset(acc):
         acc[o + A_T0] = math.nan
         acc[o + A_MIN2] = math.inf
         acc[o + A_MAX2] = -math.inf
+
+
+@kernel(inline=True)
+def _track(acc, o, t, ae, band):
+    """One stage-1 sample against one band (tracker at offset ``o``)."""
+    if not (ae <= band) or (band <= 0.0 and ae > 0.0):
+        acc[o + T_LASTOUT] = 1.0
+        acc[o + T_PREVOUT] = 1.0
+    else:
+        if acc[o + T_PREVOUT] != 0.0:
+            acc[o + T_TAFTER] = t
+        acc[o + T_PREVOUT] = 0.0
 
 
 @kernel(inline=True)
@@ -82,15 +107,13 @@ def acc_update(acc, ms, t, e0, e1, e2, e3, u_cmd, u_app, tilt):
         if in1:
             if math.isnan(acc[o + A_T0]):
                 acc[o + A_T0] = t
-            band = ms[MS_HEAD_BAND_DEG] if a == 3 else ms[MS_POS_BAND]
-            out = not (ae <= band)
-            if out:
-                acc[o + A_LASTOUT] = 1.0
-                acc[o + A_PREVOUT] = 1.0
-            else:
-                if acc[o + A_PREVOUT] != 0.0:
-                    acc[o + A_TAFTER] = t
-                acc[o + A_PREVOUT] = 0.0
+                acc[o + A_E0] = ae
+            if not (ae <= acc[o + A_PEAK1]):  # nan raises it too (and counts as outside)
+                acc[o + A_PEAK1] = ae
+            frac = ms[MS_FRACTION]
+            _track(acc, o + A_FIXED, t, ae, ms[MS_HEAD_BAND_DEG] if a == 3 else ms[MS_POS_BAND])
+            _track(acc, o + A_REL0, t, ae, frac * acc[o + A_E0])
+            _track(acc, o + A_RELPEAK, t, ae, frac * acc[o + A_PEAK1])
         if in2:
             acc[o + A_SS2] += e * e
             acc[o + A_N2] += 1.0
@@ -138,14 +161,17 @@ def metrics_from_accumulator(acc: np.ndarray, ms: np.ndarray, status: str) -> di
     conv, p2p, rms2, rms, max2, maxall = {}, {}, {}, {}, {}, {}
     for i, a in enumerate(names):
         o = i * A_STRIDE
+        tr = A_FIXED
+        if ms[MS_SETTLING] != 0.0:
+            tr = A_RELPEAK if acc[o + A_PEAK1] > 2.0 * acc[o + A_E0] else A_REL0
         if not reached1 or math.isnan(acc[o + A_T0]):
             c = math.nan
-        elif acc[o + A_LASTOUT] == 0.0:
+        elif acc[o + tr + T_LASTOUT] == 0.0:
             c = 0.0
-        elif acc[o + A_PREVOUT] != 0.0:
+        elif acc[o + tr + T_PREVOUT] != 0.0:
             c = math.nan
         else:
-            c = float(acc[o + A_TAFTER] - acc[o + A_T0])
+            c = float(acc[o + tr + T_TAFTER] - acc[o + A_T0])
         conv[a] = c
         n2 = acc[o + A_N2]
         ok2 = reached2 and n2 > 0

@@ -1,4 +1,7 @@
-"""The backstepping laws: RAS-BSC (eqs. (23)-(46)) and the baselines RA-BSC and BSC.
+"""The backstepping laws: RAS-BSC (eqs. (23)-(46)) and its ablations RA-BSC and BSC.
+
+Source: Xuan-Mung, N.; Hong, S.K. Robust Backstepping Trajectory Tracking Control of a Quadrotor
+with Input Saturation via Extended State Observer. Appl. Sci. 2019, 9 (published 29 Nov 2019).
 
 One control period is split in two pure steps so that the applied input can be fed back:
 
@@ -16,10 +19,16 @@ One control period is split in two pure steps so that the applied input can be f
     (46)       zeta2' = -k6 zeta2 + dU2,   dU2 = sat(U2) - U2
     and the filter states advance by one period (forward Euler).
 
-RA-BSC is the same law with ``zeta1 = zeta2 = 0`` (no saturation compensation). BSC has no ESO: it
-uses the measured velocity and angular rate (as a full-state design assumes) and no disturbance
-estimates (``X3_hat = X6_hat = 0``). Both baselines are re-implementations from this paper's
-description, not the code of the cited authors.
+RA-BSC and BSC are **ablations of this paper's law**, not the cited authors' controllers:
+RA-BSC is the same law with ``zeta1 = zeta2 = 0`` (no saturation compensation); BSC has no ESO
+terms: it uses the measured velocity and angular rate (as a full-state design assumes) and no
+disturbance estimates (``X3_hat = X6_hat = 0``). The paper compares against BSC of Zuo (2010,
+IET Control Theory Appl. 4, 2343-2355; ref. [8]) and RA-BSC of Shao, Liu & Wang (2018, Mech.
+Syst. Signal Process. 104, 631-647; ref. [34]). Zuo's design is a command-filtered backstepping
+with compensating signals for the filter errors; the BSC here has neither the compensation nor
+any adaptation, only (25)-(46) without ESO terms. Shao et al. estimate with an ESO but shape the
+virtual-control derivatives with a sigmoid tracking differentiator; RA-BSC here uses the ESO (8)
+and the first-order filters (26), (40) of this paper. Neither is the cited authors' code.
 
 Each ambiguity of the printed law is an option of :class:`~quadtrack.control.options.PaperOptions`.
 """
@@ -47,17 +56,20 @@ from quadtrack.control.gains import (
 from quadtrack.control.options import (
     ATT_RATE_DIFFERENCE,
     ATT_RATE_FILTER,
+    LOOP_DELAY,
+    LOOP_EXCLUDE,
     O_ATAN2,
     O_ATT_RATE,
     O_B1_PRINTED,
     O_DF_THRUST,
     O_DU2_RATE,
+    O_FF_REFERENCE,
     O_FILTER_INIT_MEASURED,
-    O_LOOP_DELAY,
+    O_LOOP,
 )
 from quadtrack.observer.eso import H_X1, H_X2, H_X3, H_X4, H_X5, H_X6
 from quadtrack.plant.thrust import thrust_direction_into
-from quadtrack.reference.trajectory import REF_P, REF_PSI, REF_V
+from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_PSIDOT, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 
 KIND_BSC = 0
@@ -184,16 +196,22 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     ras = kind == KIND_RAS_BSC
     bsc = kind == KIND_BSC
 
-    # (23)-(26): virtual velocity and its filtered derivative.
+    # (23)-(26): virtual velocity and its filtered derivative. With feedforward = "reference"
+    # the derivative is taken analytically instead, X2_bar' = -k1 (X2_hat - P_d') + P_d''.
     pos_est = gp[G_POS_ESTIMATE] != 0.0 and not bsc
+    ff_ref = opts[O_FF_REFERENCE] != 0
     for i in range(3):
         pos = xh[H_X1 + i] if pos_est else y[i]
         x2bar = -gp[G_K1 + i] * (pos - ref[REF_P + i]) + ref[REF_V + i]
         aux[AUX_X2BAR + i] = x2bar
-        x2f = cs[CS_X2F + i]
-        if not started:
-            x2f = x2bar if init_measured else 0.0
-        aux[AUX_X2FDOT + i] = (x2bar - x2f) / gp[G_TAU2]
+        if ff_ref:
+            vel = rates[i] if bsc else xh[H_X2 + i]
+            aux[AUX_X2FDOT + i] = -gp[G_K1 + i] * (vel - ref[REF_V + i]) + ref[REF_A + i]
+        else:
+            x2f = cs[CS_X2F + i]
+            if not started:
+                x2f = x2bar if init_measured else 0.0
+            aux[AUX_X2FDOT + i] = (x2bar - x2f) / gp[G_TAU2]
 
     # (33) without zeta1': R = -f2(v) - k2 (v - X2_bar - zeta1) - X3_hat + X2f' - k3 zeta1.
     R0 = 0.0
@@ -212,13 +230,15 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
         else:
             R2 = r
 
-    # F = R + dF (RAS-BSC), with the algebraic loop of (33) solved or delayed.
+    # F = R + dF (RAS-BSC), with the algebraic loop of (33) solved or delayed; "exclude" keeps
+    # F = R (zeta1' taken as -k3 zeta1), the reading under which (48) holds exactly.
     tilt = gp[G_TILT_TAN]
+    loop = opts[O_LOOP]
     w0 = R0
     w1 = R1
     w2 = R2 + g  # w = F + g e3
-    if ras:
-        if opts[O_LOOP_DELAY] != 0:
+    if ras and loop != LOOP_EXCLUDE:
+        if loop == LOOP_DELAY:
             w0 += cs[CS_DF]
             w1 += cs[CS_DF + 1]
             w2 += cs[CS_DF + 2]
@@ -292,11 +312,14 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     aux[AUX_X4BAR + 1] = theta_d
     aux[AUX_X4BAR + 2] = psi_d
 
-    # Derivative of the desired attitude for (38).
+    # Derivative of the desired attitude for (38); psi_d' from the reference with
+    # feedforward = "reference".
     mode = opts[O_ATT_RATE]
     for i in range(3):
         xb = aux[AUX_X4BAR + i]
-        if mode == ATT_RATE_FILTER:
+        if i == 2 and ff_ref:
+            aux[AUX_X4BARDOT + i] = ref[REF_PSIDOT]
+        elif mode == ATT_RATE_FILTER:
             xf = cs[CS_X4F + i]
             if not started:
                 xf = xb if init_measured else 0.0
@@ -335,9 +358,9 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
         z2 = cs[CS_ZETA2 + i] if ras else 0.0
         q = (cvp[V_LAMBDA2 + i] * w / J - gp[G_K5 + i] * (w - aux[AUX_X5BAR + i] - z2) - dist
              + aux[AUX_X5FDOT + i] - (gp[G_K6 + i] * z2 if ras else 0.0))
-        if ras:
+        if ras and loop != LOOP_EXCLUDE:
             kappa = b5 if du2_rate else 1.0
-            if opts[O_LOOP_DELAY] != 0:
+            if loop == LOOP_DELAY:
                 u = (q + kappa * cs[CS_DU2 + i]) / b5
             elif abs(q) <= b5 * umax[1 + i]:
                 u = q / b5

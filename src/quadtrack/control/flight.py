@@ -2,25 +2,44 @@
 
 :class:`FlightController` is a thin stateful wrapper around the same pure compiled functions the
 engine uses (``controller_compute``, ``controller_commit``, ``eso_step``): give it the time, the
-measured position and attitude and the reference; get the commanded ``u1..u4`` and rotor forces;
-tell it what the actuators actually applied. A loop closed by hand with it reproduces
-:func:`quadtrack.simulate` exactly.
+measured position and attitude and the reference; get the commanded ``u1..u4`` (also as collective
+thrust and body moments, and as rotor forces); tell it what the actuators did. A loop closed by
+hand with it reproduces :func:`quadtrack.simulate` exactly.
 
 Each :meth:`FlightController.step` first finishes the previous period (auxiliary systems and
-filters advance with the applied input, the ESO propagates to the new time), then computes the
-new command. If :meth:`FlightController.apply` was not called for a period, the controller's own
-saturation model is assumed to have been applied.
+filters advance with the applied input, the ESO propagates to the new time), then computes the new
+command, all in one compiled call. What the previous period's input was is said with
+:meth:`FlightController.apply`:
+
+``u_applied``
+    The input after the controller's own limits: what the auxiliary systems ``zeta1``,
+    ``zeta2`` of (33), (46) see as the saturation deficit. Default: the controller's own model of
+    the limits applied to its command.
+``u_delivered``
+    What the rotors really delivered (motor lag, rotor clipping): what the ESO (8) is driven
+    with. Default: ``u_applied``. Feeding the rotor-delivered input to the observer alone, and
+    not to ``zeta``, is what a vehicle with motor lag wants: ``zeta`` then compensates only the
+    saturation the controller can plan around, while the ESO sees the truth (measured in
+    ``tests/test_flight_api.py``).
+
+Geometry of eq. (1), which the rotor forces follow (world z up, body x forward, ``l`` the arm):
+rotor 1 on the body's -x arm, 2 on +y, 3 on +x, 4 on -y; ``u2 = F2 - F4`` rolls, ``u3 = F3 - F1``
+pitches, and ``u4 = -F1 + F2 - F3 + F4`` yaws (rotors 2 and 4 make the positive yaw moment
+``c_d u4``, i.e. they spin opposite to 1 and 3). Moments: ``(l u2, l u3, c_d u4)`` [N m] (``B2``
+of eq. (2)).
 """
 
 from __future__ import annotations
 
+import math
+import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from quadtrack import _validate as v
+from quadtrack._jit import kernel
 from quadtrack.actuation.saturation import input_limits as table1_limits
 from quadtrack.control.backstepping import (
     AUX_SIZE,
@@ -37,18 +56,171 @@ from quadtrack.control.backstepping import (
     controller_compute,
 )
 from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
-from quadtrack.control.options import PaperOptions
-from quadtrack.errors import InputError
-from quadtrack.observer.eso import ESO_NAMES, H_SIZE, eso_init_into, eso_step
+from quadtrack.control.options import O_ESO_APPLIED, PaperOptions
+from quadtrack.errors import InputError, NonFiniteCommand
+from quadtrack.observer.eso import (
+    ESO_NAMES,
+    H_SIZE,
+    H_X1,
+    H_X2,
+    H_X3,
+    H_X4,
+    H_X5,
+    H_X6,
+    eso_init_into,
+    eso_step,
+)
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_PSIDOT, REF_SIZE, REF_V
-from quadtrack.vehicle.mixer import rotor_forces_from_inputs
-from quadtrack.vehicle.params import VehicleParams
+from quadtrack.vehicle.params import V_ARM, V_CD, VehicleParams
 
 __all__ = ["Command", "FlightController"]
 
 
-@dataclass(frozen=True)
-class Command:
+def _layout(*blocks: tuple[str, int]) -> tuple[dict[str, int], int]:
+    """Offsets of consecutive named blocks, and the total size."""
+    out, o = {}, 0
+    for name, n in blocks:
+        out[name] = o
+        o += n
+    return out, o
+
+
+# The one float buffer a FlightController keeps (inputs, persistent state, outputs).
+_L, B_SIZE = _layout(
+    ("meas", 6), ("valid", 6), ("rates", 6), ("ref", REF_SIZE),  # inputs of this step
+    ("u_app", 4), ("u_del", 4),  # what the last period applied / delivered
+    ("xh", H_SIZE), ("cs", CS_SIZE), ("aux", AUX_SIZE), ("y", 6), ("vy", 6),  # state
+    ("xh_bak", H_SIZE), ("cs_bak", CS_SIZE), ("aux_bak", AUX_SIZE), ("y_bak", 6),
+    ("out", 15),  # u (4), sat(u) (4), rotor forces (4), moments (3)
+)
+B_MEAS = _L["meas"]
+B_VALID = _L["valid"]
+B_RATES = _L["rates"]
+B_REF = _L["ref"]
+B_UAPP = _L["u_app"]
+B_UDEL = _L["u_del"]
+B_XH = _L["xh"]
+B_CS = _L["cs"]
+B_AUX = _L["aux"]
+B_Y = _L["y"]
+B_VY = _L["vy"]
+B_XH_BAK = _L["xh_bak"]
+B_CS_BAK = _L["cs_bak"]
+B_AUX_BAK = _L["aux_bak"]
+B_Y_BAK = _L["y_bak"]
+B_OUT = _L["out"]
+# Flags of a step (int array).
+F_FIRST = 0  # 1: first step of a flight
+F_INIT_ESO = 1  # 1: initialise the ESO from the measurement (no explicit estimate given)
+F_SIZE = 2
+# Step results (a negative code -(o + 1) names the non-finite input at buf[o]).
+STEP_OK = 0
+STEP_NONFINITE_COMMAND = 1
+_OUT_U, _OUT_SAT, _OUT_F, _OUT_M = 0, 4, 8, 12
+
+
+@kernel
+def _store_checked(buf, o, a, bound):
+    """``buf[o:o+4] = a``; False if an entry is not finite or exceeds ``bound``."""
+    ok = True
+    for i in range(4):
+        x = a[i]
+        buf[o + i] = x
+        ok = ok and abs(x) <= bound[i]
+    return ok
+
+
+@kernel
+def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
+    """One period of :class:`FlightController` on its buffer ``buf`` (layout ``B_*``).
+
+    Finishes the previous period (unless first) with ``u_app`` / ``u_del``, then computes the
+    command for the measurement in ``meas`` (channels with ``valid == 0`` are replaced by the
+    ESO's prediction; BSC keeps its last value). On a non-finite result the state is restored
+    and a non-zero code returned.
+    """
+    meas = buf[B_MEAS:B_MEAS + 6]
+    valid = buf[B_VALID:B_VALID + 6]
+    rates = buf[B_RATES:B_RATES + 6]
+    ref = buf[B_REF:B_REF + REF_SIZE]
+    u_app = buf[B_UAPP:B_UAPP + 4]
+    u_del = buf[B_UDEL:B_UDEL + 4]
+    xh = buf[B_XH:B_XH + H_SIZE]
+    cs = buf[B_CS:B_CS + CS_SIZE]
+    aux = buf[B_AUX:B_AUX + AUX_SIZE]
+    y = buf[B_Y:B_Y + 6]
+    vy = buf[B_VY:B_VY + 6]
+    out = buf[B_OUT:B_OUT + 15]
+    for i in range(6):
+        if valid[i] != 0.0 and not math.isfinite(meas[i]):
+            return -(B_MEAS + i) - 1
+    for i in range(REF_SIZE):
+        if not math.isfinite(ref[i]):
+            return -(B_REF + i) - 1
+    for i in range(6):
+        if not math.isfinite(rates[i]):
+            return -(B_RATES + i) - 1
+    for i in range(H_SIZE):
+        buf[B_XH_BAK + i] = xh[i]
+    for i in range(CS_SIZE):
+        buf[B_CS_BAK + i] = cs[i]
+    for i in range(AUX_SIZE):
+        buf[B_AUX_BAK + i] = aux[i]
+    for i in range(6):
+        buf[B_Y_BAK + i] = y[i]
+    first = flags[F_FIRST] != 0
+    bsc = kind == KIND_BSC
+    if first:
+        if flags[F_INIT_ESO] != 0:
+            eso_init_into(meas, opts, xh)
+    else:
+        # finish the previous period: zeta and filters with u_app, the ESO with u_del
+        controller_commit(kind, y, u_app, cs, gp, vp, opts, period, aux)
+        u_eso = u_del if opts[O_ESO_APPLIED] != 0 else aux[AUX_U:AUX_U + 4]
+        eso_step(xh, y, vy, u_eso, vp, ep, opts, period, work)
+    for i in range(6):
+        if valid[i] != 0.0:
+            y[i] = meas[i]
+        elif not bsc:
+            y[i] = xh[H_X1 + i] if i < 3 else xh[H_X4 + i - 3]
+        vy[i] = valid[i]
+    controller_compute(kind, y, rates, xh, ref, cs, gp, vp, limits, opts, period, aux)
+    ok = True
+    for i in range(4):
+        u = aux[AUX_U + i]
+        out[_OUT_U + i] = u
+        out[_OUT_SAT + i] = min(limits[i], max(-limits[i], u))
+        ok = ok and math.isfinite(u)
+    for i in range(H_SIZE):
+        ok = ok and math.isfinite(xh[i])
+    for i in range(CS_SIZE):
+        ok = ok and math.isfinite(cs[i])
+    if not ok:
+        for i in range(H_SIZE):
+            xh[i] = buf[B_XH_BAK + i]
+        for i in range(CS_SIZE):
+            cs[i] = buf[B_CS_BAK + i]
+        for i in range(AUX_SIZE):
+            aux[i] = buf[B_AUX_BAK + i]
+        for i in range(6):
+            y[i] = buf[B_Y_BAK + i]
+        return STEP_NONFINITE_COMMAND
+    u1, u2, u3, u4 = out[0], out[1], out[2], out[3]
+    # inverse of eq. (1)
+    out[_OUT_F] = 0.25 * u1 - 0.5 * u3 - 0.25 * u4
+    out[_OUT_F + 1] = 0.25 * u1 + 0.5 * u2 + 0.25 * u4
+    out[_OUT_F + 2] = 0.25 * u1 + 0.5 * u3 - 0.25 * u4
+    out[_OUT_F + 3] = 0.25 * u1 - 0.5 * u2 + 0.25 * u4
+    out[_OUT_M] = vp[V_ARM] * u2  # B2 of eq. (2)
+    out[_OUT_M + 1] = vp[V_ARM] * u3
+    out[_OUT_M + 2] = vp[V_CD] * u4
+    for i in range(4):  # default for the period: the controller's own saturation model
+        u_app[i] = out[_OUT_SAT + i]
+        u_del[i] = out[_OUT_SAT + i]
+    return STEP_OK
+
+
+class Command(NamedTuple):
     """What the controller asks for in one period.
 
     Attributes
@@ -63,6 +235,10 @@ class Command:
         ``sat(u)`` under the controller's model of the limits (eq. (4)).
     desired_attitude : ndarray (3,)
         ``[phi_d, theta_d, psi_d]`` [rad] of eq. (35).
+    thrust : float
+        Collective thrust ``u1`` [N] along the body z-axis.
+    moments : ndarray (3,)
+        Body moments ``(l u2, l u3, c_d u4)`` [N m] about body x, y, z (``B2`` of eq. (2)).
     """
 
     t: float
@@ -70,6 +246,8 @@ class Command:
     rotor_forces: np.ndarray
     u_saturated: np.ndarray
     desired_attitude: np.ndarray
+    thrust: float
+    moments: np.ndarray
 
 
 def _vec(name: str, value: Any, n: int) -> np.ndarray:
@@ -82,17 +260,23 @@ def _vec(name: str, value: Any, n: int) -> np.ndarray:
     return a
 
 
+_ESTIMATE_KEYS = {"position": H_X1, "velocity": H_X2, "force_disturbance": H_X3,
+                  "attitude": H_X4, "angular_rate": H_X5, "moment_disturbance": H_X6}
+
+
 class FlightController:
     """RAS-BSC, RA-BSC or BSC with its ESO, stepped one control period at a time.
 
     Parameters
     ----------
     controller : {"RAS-BSC", "RA-BSC", "BSC"}
+        RA-BSC and BSC are ablations of this paper's law (no ``zeta``; no ESO terms).
     vehicle : VehicleParams, optional
         The controller's model of the vehicle (Table 1 by default).
     gains : BacksteppingGains, optional
     eso : ESOParams, optional
     options : PaperOptions, optional
+        Default: the ``flight`` preset (observer and filters start at the first measurement).
     dt : float
         Control period [s].
     timing : {"fixed", "measured"}
@@ -102,8 +286,8 @@ class FlightController:
         Extensions of the paper's law (tilt limit, position feedback); none by default.
     input_limits : array_like (4,), optional
         The controller's model of the limits of ``u1..u4`` [N], with which it solves the
-        algebraic loops of (33) and (46); default: Table 1's (``options.u_max_units``). With
-        rotor-level actuation pass
+        algebraic loops of (33) and (46) and computes ``u_saturated``; default: Table 1's
+        (``options.u_max_units``). With rotor-level actuation pass
         :func:`~quadtrack.actuation.saturation.rotor_input_box`.
 
     Examples
@@ -134,25 +318,56 @@ class FlightController:
         self._opts = self.options.pack()
         self._limits = (table1_limits(self.vehicle, self.options) if input_limits is None
                         else _vec("input_limits", input_limits, 4))
-        self._eso_applied = self.options.eso_input == "applied"
-        self._work = np.empty((5, H_SIZE))
+        self._ff_reference = self.options.feedforward == "reference"
+        self._warned_unused = False
+        self._input_bound = 100.0 * np.maximum(self._limits, 1.0)
+        self._names = {B_MEAS + i: f"position[{i}]" if i < 3 else f"attitude[{i - 3}]"
+                       for i in range(6)}
+        self._names.update({B_RATES + i: f"velocity[{i}]" if i < 3 else f"angular_rate[{i - 3}]"
+                            for i in range(6)})
+        for key, o, n in (("position", REF_P, 3), ("velocity", REF_V, 3),
+                          ("acceleration", REF_A, 3), ("heading", REF_PSI, 1),
+                          ("heading_rate", REF_PSIDOT, 1)):
+            for i in range(n):
+                self._names[B_REF + o + i] = f"reference.{key}" + (f"[{i}]" if n > 1 else "")
+        self._work = np.zeros((5, H_SIZE))
+        self._buf = np.zeros(B_SIZE)
+        self._flags = np.zeros(F_SIZE, dtype=np.int64)
+        self._ref_cache: tuple[Any, ...] | None = None
         self.reset()
 
-    def reset(self) -> None:
-        """Forget everything: the next :meth:`step` starts a new flight."""
-        self._xh = np.zeros(H_SIZE)
-        self._cs = np.zeros(CS_SIZE)
-        self._aux = np.zeros(AUX_SIZE)
-        self._y = np.zeros(6)
-        self._valid = np.ones(6)
-        self._rates = np.zeros(6)
-        self._ref = np.zeros(REF_SIZE)
+    def reset(self, estimate: Mapping[str, Any] | None = None) -> None:
+        """Forget everything: the next :meth:`step` starts a new flight.
+
+        Parameters
+        ----------
+        estimate : mapping, optional
+            An explicit initial ESO estimate, for taking over mid-flight: any of ``position``
+            [m], ``velocity`` [m/s], ``force_disturbance`` (``X3``, [m/s^2]), ``attitude``
+            [rad], ``angular_rate`` (Euler-angle rates, [rad/s]) and ``moment_disturbance``
+            (``X6``, [rad/s^2]), each 3 entries; missing ones are zero. Without it the ESO
+            starts as ``options.eso_init`` says.
+        """
+        self._buf[:] = 0.0
+        self._flags[F_FIRST] = 1
+        self._flags[F_INIT_ESO] = 1
+        if estimate is not None:
+            if not isinstance(estimate, Mapping):
+                raise InputError("estimate", type(estimate).__name__,
+                                 "must be a mapping such as {'position': [...], ...}")
+            for key, value in estimate.items():
+                if key not in _ESTIMATE_KEYS:
+                    raise InputError(f"estimate.{key}", value,
+                                     "unknown; expected one of " + ", ".join(_ESTIMATE_KEYS))
+                o = B_XH + _ESTIMATE_KEYS[key]
+                self._buf[o:o + 3] = _vec(f"estimate.{key}", value, 3)
+            self._flags[F_INIT_ESO] = 0
         self._t: float | None = None
-        self._applied: np.ndarray | None = None
+        self._have_cmd = False
 
     # -- the loop -----------------------------------------------------------------------------
 
-    def step(self, t: float, position, attitude, reference: Mapping[str, Any], *,
+    def step(self, t: float, position, attitude, reference: Mapping[str, Any] | np.ndarray, *,
              velocity=None, angular_rate=None) -> Command:
         """Answer one measurement with a command.
 
@@ -164,99 +379,163 @@ class FlightController:
             Measured ``X1 = P`` [m], world frame z-up; ``None`` when no measurement arrived
             (the ESO then predicts it).
         attitude : array_like (3,) or None
-            Measured ``X4 = (phi, theta, psi)`` [rad]; ``None`` when missing.
+            Measured ``X4 = (phi, theta, psi)`` [rad] (ZYX Euler angles; from a quaternion use
+            :func:`quadtrack.euler_from_quaternion` with its ``order``); ``None`` when missing.
         reference : mapping
-            ``position`` (3) [m], ``velocity`` (3) [m/s], ``heading`` [rad]; optional
-            ``acceleration`` and ``heading_rate``. A trajectory's ``__call__(t)`` output fits.
+            ``position`` (3) [m], ``velocity`` (3) [m/s], ``heading`` [rad]; ``acceleration``
+            (3) [m/s^2] and ``heading_rate`` [rad/s] are used with ``options.feedforward =
+            "reference"`` (a warning says so once if given otherwise). A trajectory's
+            ``__call__(t)`` output fits.
         velocity, angular_rate : array_like (3,), optional
             Measured ``P'`` and ``Theta'``; required by BSC, ignored by the ESO-based
             controllers.
+
+        Raises
+        ------
+        InputError
+            A malformed or non-finite input (named).
+        NonFiniteCommand
+            The inputs were finite but the command would not be (e.g. values near 1e154 whose
+            squares overflow); the controller's state is left as it was before the call.
         """
-        t = v.real("t", t)
-        if self._t is None and (position is None or attitude is None):
+        buf = self._buf
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise InputError("t", t, "must be a number") from None
+        if not math.isfinite(t):
+            raise InputError("t", t, "must be finite")
+        first = self._t is None
+        if first and (position is None or attitude is None):
             raise InputError("position" if position is None else "attitude", None,
                              "the first step needs a measurement")
-        if self._t is not None and not t > self._t:
+        if not first and not t > self._t:
             raise InputError("t", t, f"must be later than the previous step ({self._t})")
-        pos = None if position is None else _vec("position", position, 3)
-        att = None if attitude is None else _vec("attitude", attitude, 3)
-        rates = np.zeros(6)
+        self._put3("position", position, B_MEAS, B_VALID)
+        self._put3("attitude", attitude, B_MEAS + 3, B_VALID + 3)
         if self._kind == KIND_BSC:
             if velocity is None or angular_rate is None:
                 raise InputError("velocity", velocity,
                                  "BSC needs measured velocity and angular_rate")
-            rates[:3] = _vec("velocity", velocity, 3)
-            rates[3:] = _vec("angular_rate", angular_rate, 3)
-        ref = self._reference(reference)
-        if self._t is None:
-            period = self.dt
-            eso_init_into(np.concatenate([pos, att]), self._opts, self._xh)
-        else:
-            period = self.dt if self.timing == "fixed" else t - self._t
-            self._finish_period(period)  # the ESO now predicts time t
-        valid = np.ones(6)
-        if pos is None:  # no measurement: the ESO's prediction stands in (BSC: the last one)
-            valid[:3] = 0.0
-            pos = self._y[:3] if self._kind == KIND_BSC else self._xh[0:3].copy()
-        if att is None:
-            valid[3:] = 0.0
-            att = self._y[3:] if self._kind == KIND_BSC else self._xh[9:12].copy()
-        y = np.concatenate([pos, att])
-        controller_compute(self._kind, y, rates, self._xh, ref, self._cs, self._gp, self._vp,
-                           self._limits, self._opts, period, self._aux)
-        self._y, self._valid, self._rates, self._ref, self._t = y, valid, rates, ref, t
-        self._applied = None
-        u = self._aux[AUX_U:AUX_U + 4].copy()
-        sat = np.clip(u, -self._limits, self._limits)
-        return Command(t=t, u=u, rotor_forces=rotor_forces_from_inputs(u), u_saturated=sat,
-                       desired_attitude=self._aux[AUX_X4BAR:AUX_X4BAR + 3].copy())
+            self._put3("velocity", velocity, B_RATES, -1)
+            self._put3("angular_rate", angular_rate, B_RATES + 3, -1)
+        self._put_reference(reference)
+        period = self.dt if (first or self.timing == "fixed") else t - self._t
+        self._flags[F_FIRST] = 1 if first else 0
+        code = flight_step(self._kind, buf, self._flags, period, self._gp, self._vp, self._ep,
+                           self._opts, self._limits, self._work)
+        if code != STEP_OK:
+            if code < 0:
+                o = -code - 1
+                raise InputError(self._names.get(o, "step"), float(buf[o]), "must be finite")
+            raise NonFiniteCommand(
+                "the command is not finite for these (finite) inputs: their magnitude "
+                "overflows the law (e.g. |position| near 1e154); the controller's state is "
+                "unchanged")
+        self._t = t
+        self._have_cmd = True
+        out = buf[B_OUT:B_OUT + 15].copy()
+        return Command(t, out[0:4], out[8:12], out[4:8],
+                       buf[B_AUX + AUX_X4BAR:B_AUX + AUX_X4BAR + 3].copy(), float(out[0]),
+                       out[12:15])
 
-    def apply(self, u_applied) -> None:
-        """Report the input the actuators actually delivered for the last command [N]."""
-        if self._t is None:
+    def apply(self, u_applied=None, *, u_delivered=None) -> None:
+        """Report what became of the last command [N].
+
+        Parameters
+        ----------
+        u_applied : array_like (4,), optional
+            ``u1..u4`` after the controller's own limits: the saturation deficit ``zeta1``,
+            ``zeta2`` see. Default: the controller's model of its limits applied to the command.
+        u_delivered : array_like (4,), optional
+            ``u1..u4`` the rotors really delivered (eq. (1) of the rotor forces): what the ESO is
+            driven with. Default: ``u_applied``.
+        """
+        if not self._have_cmd:
             raise InputError("apply", None, "call step() first")
-        self._applied = _vec("u_applied", u_applied, 4)
+        if u_applied is not None:
+            self._store_input("u_applied", u_applied, B_UAPP)
+            self._buf[B_UDEL:B_UDEL + 4] = self._buf[B_UAPP:B_UAPP + 4]
+        if u_delivered is not None:
+            self._store_input("u_delivered", u_delivered, B_UDEL)
 
-    def _finish_period(self, period: float) -> None:
-        u_cmd = self._aux[AUX_U:AUX_U + 4].copy()
-        u_app = (self._applied if self._applied is not None
-                 else np.clip(u_cmd, -self._limits, self._limits))
-        controller_commit(self._kind, self._y, u_app, self._cs, self._gp, self._vp, self._opts,
-                          period, self._aux)
-        eso_step(self._xh, self._y, self._valid, u_app if self._eso_applied else u_cmd,
-                 self._vp, self._ep, self._opts, period, self._work)
+    # -- helpers ------------------------------------------------------------------------------
 
-    @staticmethod
-    def _reference(reference: Mapping[str, Any]) -> np.ndarray:
+    def _store_input(self, name: str, value, o: int) -> None:
+        a = value
+        if not (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (4,)):
+            a = _vec(name, value, 4)
+        if not _store_checked(self._buf, o, a, self._input_bound):
+            self._buf[o:o + 4] = self._buf[B_OUT + _OUT_SAT:B_OUT + _OUT_SAT + 4]
+            raise InputError(name, a.tolist(), "must be finite and within 100 x the input "
+                             f"limits {self._limits.tolist()} N")
+
+    def _put3(self, name: str, value, o: int, ov: int) -> None:
+        """``buf[o:o+3] = value`` (finiteness is checked by the kernel); ``valid`` at ``ov``."""
+        buf = self._buf
+        if value is None:
+            if ov < 0:
+                raise InputError(name, None, "is required")
+            buf[ov:ov + 3] = 0.0
+            return
+        try:
+            buf[o:o + 3] = value
+        except (TypeError, ValueError):
+            a = np.asarray(value, dtype=object)
+            shown = value if a.size < 8 else f"array{a.shape}"
+            raise InputError(name, shown, "must be 3 numbers") from None
+        if ov >= 0:
+            buf[ov:ov + 3] = 1.0
+
+    def _put_reference(self, reference) -> None:
+        buf = self._buf
         if not isinstance(reference, Mapping):
             raise InputError("reference", type(reference).__name__,
                              "must be a mapping with position, velocity, heading")
-        for key in ("position", "velocity", "heading"):
-            if key not in reference:
-                raise InputError(f"reference.{key}", None, "is required")
-        ref = np.zeros(REF_SIZE)
-        ref[REF_P:REF_P + 3] = _vec("reference.position", reference["position"], 3)
-        ref[REF_V:REF_V + 3] = _vec("reference.velocity", reference["velocity"], 3)
-        if reference.get("acceleration") is not None:
-            ref[REF_A:REF_A + 3] = _vec("reference.acceleration", reference["acceleration"], 3)
-        ref[REF_PSI] = v.real("reference.heading", float(np.asarray(reference["heading"])))
-        ref[REF_PSIDOT] = v.real("reference.heading_rate",
-                                 float(reference.get("heading_rate", 0.0)))
-        return ref
+        try:
+            p, vel, psi = reference["position"], reference["velocity"], reference["heading"]
+        except KeyError as err:
+            raise InputError(f"reference.{err.args[0]}", None, "is required") from None
+        acc = reference.get("acceleration")
+        rate = reference.get("heading_rate")
+        self._put3("reference.position", p, B_REF + REF_P, -1)
+        self._put3("reference.velocity", vel, B_REF + REF_V, -1)
+        if acc is not None:
+            self._put3("reference.acceleration", acc, B_REF + REF_A, -1)
+        else:
+            buf[B_REF + REF_A:B_REF + REF_A + 3] = 0.0
+        try:
+            buf[B_REF + REF_PSI] = psi
+        except (TypeError, ValueError):
+            raise InputError("reference.heading", psi, "must be a number") from None
+        try:
+            buf[B_REF + REF_PSIDOT] = 0.0 if rate is None else rate
+        except (TypeError, ValueError):
+            raise InputError("reference.heading_rate", rate, "must be a number") from None
+        if not self._ff_reference and not self._warned_unused and (
+                rate is not None or (acc is not None and np.any(np.asarray(acc) != 0))):
+            self._warned_unused = True
+            warnings.warn("reference acceleration / heading_rate are not used with "
+                          "options.feedforward = 'filter' (the paper's filters (26), (38)); "
+                          "set feedforward = 'reference' to use them", stacklevel=3)
 
     # -- what it knows --------------------------------------------------------------------------
 
     @property
     def estimate(self) -> dict[str, float]:
         """The ESO estimate at the last step, by name (``est_vx``, ``est_X3_x``, ...)."""
-        return dict(zip(ESO_NAMES, self._xh.tolist(), strict=True))
+        return dict(zip(ESO_NAMES, self._buf[B_XH:B_XH + H_SIZE].tolist(), strict=True))
 
     @property
     def zeta(self) -> tuple[np.ndarray, np.ndarray]:
         """``(zeta1, zeta2)`` of the auxiliary systems (33), (46) at the last step."""
-        return (self._cs[CS_ZETA1:CS_ZETA1 + 3].copy(), self._cs[CS_ZETA2:CS_ZETA2 + 3].copy())
+        o = B_CS
+        return (self._buf[o + CS_ZETA1:o + CS_ZETA1 + 3].copy(),
+                self._buf[o + CS_ZETA2:o + CS_ZETA2 + 3].copy())
 
     @property
     def saturation_deficit(self) -> tuple[np.ndarray, np.ndarray]:
         """``(dF, dU2)`` of the last finished period."""
-        return (self._cs[CS_DF:CS_DF + 3].copy(), self._cs[CS_DU2:CS_DU2 + 3].copy())
+        o = B_CS
+        return (self._buf[o + CS_DF:o + CS_DF + 3].copy(),
+                self._buf[o + CS_DU2:o + CS_DU2 + 3].copy())

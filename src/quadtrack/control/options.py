@@ -1,9 +1,18 @@
 """The paper's ambiguities and misprints, as named options, and the two presets.
 
 Each field of :class:`PaperOptions` is one place where the paper (Xuan-Mung & Hong, 2019) is
-ambiguous, inconsistent or misprinted. ``literal`` takes every choice as printed, wherever the
-printed form can run; ``matched`` takes the choices that best reproduce Tables 3-4 (measured by
-``quadtrack.study.options_study``; see ``docs/options.md`` for the table of effects).
+ambiguous, inconsistent or misprinted, plus two extensions (start-up, feed-forward). Presets:
+
+``flight`` (the defaults of :class:`PaperOptions`)
+    The law as well as the paper's equations allow: ``matched``'s readings, with the observer
+    and the filters started at the first measurement (no start-up peaking).
+``matched`` (``quadtrack reproduce``)
+    The readings that best reproduce Tables 3-4 among those that keep every term the paper
+    prints and the paper's stated properties, with the paper's start-up (observer and filters
+    from zero, as its Figures show). Measured by ``quadtrack.study.options_study``; see
+    ``docs/options.md``.
+``literal``
+    Every choice as printed, wherever the printed form can run.
 """
 
 from __future__ import annotations
@@ -22,7 +31,7 @@ __all__ = ["OPTION_CHOICES", "PRESETS", "PaperOptions", "preset"]
 #: observer must see what the actuators delivered; ``"commanded"`` is kept for studies).
 OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "b1": ("printed", "standard"),
-    "algebraic_loop": ("solve", "delay"),
+    "algebraic_loop": ("solve", "delay", "exclude"),
     "delta_f": ("realized", "thrust"),
     "delta_u2_units": ("input", "rate"),
     "attitude_rate": ("filter", "difference", "zero"),
@@ -33,11 +42,12 @@ OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "u_max_units": ("input", "moment"),
     "eso_input": ("applied", "commanded"),
     "eso_integration": ("euler", "rk4"),
+    "feedforward": ("filter", "reference"),
 }
 
 # Index of each option in the packed int array read by the compiled kernels.
 O_B1_PRINTED = 0
-O_LOOP_DELAY = 1
+O_LOOP = 1  # 0 solve, 1 delay, 2 exclude
 O_DF_THRUST = 2
 O_DU2_RATE = 3
 O_ATT_RATE = 4  # 0 filter, 1 difference, 2 zero
@@ -48,7 +58,12 @@ O_ATAN2 = 8
 O_UMAX_MOMENT = 9
 O_ESO_APPLIED = 10
 O_ESO_RK4 = 11
-O_SIZE = 12
+O_FF_REFERENCE = 12
+O_SIZE = 13
+
+LOOP_SOLVE = 0
+LOOP_DELAY = 1
+LOOP_EXCLUDE = 2
 
 ATT_RATE_FILTER = 0
 ATT_RATE_DIFFERENCE = 1
@@ -59,7 +74,7 @@ ATT_RATE_ZERO = 2
 class PaperOptions:
     """How quadtrack reads each ambiguous or misprinted part of the paper.
 
-    The defaults are the ``matched`` preset.
+    The defaults are the ``flight`` preset.
 
     Parameters
     ----------
@@ -67,11 +82,15 @@ class PaperOptions:
         Second component of ``B1`` in eqs. (2) and (34). Printed:
         ``s(phi)s(theta)c(psi) - c(phi)s(psi)``, which is not a unit vector; standard (ZYX Euler
         angles): ``c(phi)s(theta)s(psi) - s(phi)c(psi)``, the one eq. (35) inverts.
-    algebraic_loop : {"solve", "delay"}
+    algebraic_loop : {"solve", "delay", "exclude"}
         ``F`` in (33) contains ``zeta1_dot = -k3 zeta1 + dF`` and ``dF = sat(F) - F`` depends on
         ``F`` (likewise ``U2`` and ``zeta2_dot`` in (46)). ``solve``: the implicit equation is
         solved exactly (it has a unique closed-form root); ``delay``: ``dF`` and ``dU2`` of the
-        previous control period are used.
+        previous control period are used; ``exclude``: ``F`` (``U2``) is computed with
+        ``zeta1_dot`` (``zeta2_dot``) replaced by ``-k3 zeta1`` (``-k6 zeta2``), the saturation
+        then supplies ``dF = sat(F) - F`` and ``zeta1_dot = -k3 zeta1 + dF``. ``exclude`` is the
+        only reading under which the closed-loop error equations (48)-(51) hold exactly
+        (``solve`` leaves an extra ``dF`` in (48) and halves what drives ``zeta1``).
     delta_f : {"realized", "thrust"}
         What ``sat(F)`` means when only the thrust ``u1`` saturates. ``realized``:
         ``sat(F) = (B1(X4) sat(u1) - G)/m`` with the measured attitude, as the note after (33)
@@ -103,20 +122,27 @@ class PaperOptions:
         disturbance).
     eso_integration : {"euler", "rk4"}
         Discretisation of the continuous ESO (8) over one control period (input held).
+    feedforward : {"filter", "reference"}
+        Where the derivatives of the virtual velocity (25) and of the desired heading come from.
+        ``filter``: the paper's dynamic-surface filter (26) and the attitude-rate reading above;
+        ``reference``: analytically, ``X2_bar' = -k1 (X2_hat - P_d') + P_d''`` and
+        ``psi_d' `` from the reference's acceleration and heading rate (roll and pitch still
+        follow ``attitude_rate``; (40) keeps its filter). An extension of the paper.
     """
 
     b1: str = "standard"
-    algebraic_loop: str = "solve"
+    algebraic_loop: str = "exclude"
     delta_f: str = "thrust"
     delta_u2_units: str = "rate"
-    attitude_rate: str = "zero"
-    eso_init: str = "zero"
-    filter_init: str = "zero"
+    attitude_rate: str = "filter"
+    eso_init: str = "measured"
+    filter_init: str = "measured"
     d2: str = "angular_acceleration"
     theta_d: str = "atan2"
     u_max_units: str = "input"
     eso_input: str = "applied"
     eso_integration: str = "rk4"
+    feedforward: str = "filter"
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -130,7 +156,7 @@ class PaperOptions:
         """Flat int64 array read by the compiled kernels (layout ``O_*``)."""
         a = np.zeros(O_SIZE, dtype=np.int64)
         a[O_B1_PRINTED] = self.b1 == "printed"
-        a[O_LOOP_DELAY] = self.algebraic_loop == "delay"
+        a[O_LOOP] = OPTION_CHOICES["algebraic_loop"].index(self.algebraic_loop)
         a[O_DF_THRUST] = self.delta_f == "thrust"
         a[O_DU2_RATE] = self.delta_u2_units == "rate"
         a[O_ATT_RATE] = OPTION_CHOICES["attitude_rate"].index(self.attitude_rate)
@@ -141,6 +167,7 @@ class PaperOptions:
         a[O_UMAX_MOMENT] = self.u_max_units == "moment"
         a[O_ESO_APPLIED] = self.eso_input == "applied"
         a[O_ESO_RK4] = self.eso_integration == "rk4"
+        a[O_FF_REFERENCE] = self.feedforward == "reference"
         return a
 
     def differences(self, other: PaperOptions) -> dict[str, tuple[str, str]]:
@@ -151,8 +178,9 @@ class PaperOptions:
 
 #: The named presets.
 PRESETS: dict[str, PaperOptions] = {
+    "flight": PaperOptions(),
+    "matched": PaperOptions(eso_init="zero", filter_init="zero"),
     "literal": PaperOptions(**{name: choices[0] for name, choices in OPTION_CHOICES.items()}),
-    "matched": PaperOptions(),
 }
 
 
@@ -161,7 +189,7 @@ def preset(name: str) -> PaperOptions:
 
     Parameters
     ----------
-    name : {"matched", "literal"}
+    name : {"flight", "matched", "literal"}
     """
     if name not in PRESETS:
         raise InputError("preset", name, "must be one of " + ", ".join(repr(p) for p in PRESETS))

@@ -2,13 +2,13 @@
 
 from quadtrack.plant.integrate import plant_step
 from quadtrack.plant.paper import paper_plant_derivative
-from quadtrack.plant.rigid_body import euler_from_quaternion, quaternion_from_euler
+from quadtrack.plant.rigid_body import euler_from_quaternion_wxyz, quaternion_wxyz_from_euler
 from quadtrack.plant.thrust import thrust_direction
 
 __all__ = [
-    "euler_from_quaternion",
+    "euler_from_quaternion_wxyz",
     "paper_plant_derivative",
     "plant_step",
-    "quaternion_from_euler",
+    "quaternion_wxyz_from_euler",
     "thrust_direction",
 ]

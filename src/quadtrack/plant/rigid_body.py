@@ -34,7 +34,7 @@ from quadtrack.control.options import O_D2_ACCEL
 from quadtrack.vehicle.mixer import rotor_forces_into
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 
-__all__ = ["euler_from_quaternion", "quaternion_from_euler"]
+__all__ = ["euler_from_quaternion_wxyz", "quaternion_wxyz_from_euler"]
 
 RB_P = 0
 RB_V = 3
@@ -173,7 +173,7 @@ def euler_rates_into(phi, theta, w0, w1, w2, out, o):
     out[o + 2] = (sf * w1 + cf * w2) / ct
 
 
-def quaternion_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
+def quaternion_wxyz_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
     """Unit quaternion ``[w, x, y, z]`` of the ZYX Euler angles (radians).
 
     Parameters
@@ -188,7 +188,7 @@ def quaternion_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
                      cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp])
 
 
-def euler_from_quaternion(q) -> np.ndarray:
+def euler_from_quaternion_wxyz(q) -> np.ndarray:
     """ZYX Euler angles ``(phi, theta, psi)`` [rad] of unit quaternion(s) ``[..., 4]``.
 
     Parameters

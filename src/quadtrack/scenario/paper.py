@@ -68,10 +68,10 @@ class InitialState:
 
     def rigid_body_state(self) -> list[float]:
         """The 17-entry rigid-body state ``[P, P', q, omega, Omega]`` (rotors still)."""
-        from quadtrack.plant.rigid_body import quaternion_from_euler
+        from quadtrack.plant.rigid_body import quaternion_wxyz_from_euler
 
         f, t, _ = self.attitude
-        q = quaternion_from_euler(*self.attitude)
+        q = quaternion_wxyz_from_euler(*self.attitude)
         df, dt_, dp = self.angular_rate
         # body rates from Euler rates: omega = W(Theta)^-1 Theta'
         w = [df - math.sin(t) * dp,
@@ -134,15 +134,25 @@ class MetricSettings:
         it.
     stage2 : tuple of 2 floats
         Window [s] of the second stage (disturbance on); peak-to-peak errors are measured in it.
+    convergence : {"settling", "band"}
+        Definition of the convergence time. ``settling`` (default): the settling time, the first
+        time after which an error stays within ``settling_fraction`` of its initial value until
+        the end of stage 1 (an axis whose error grows past twice its initial value, such as one
+        that starts on the reference, uses its stage-1 peak instead; see
+        :func:`~quadtrack.analysis.metrics.settling_time`). ``band``: fixed bands.
+    settling_fraction : float
+        Relative band of ``settling`` (0.02: the 2 % settling time).
     position_band : float
-        Convergence band [m]: a position error has converged at the first time after which it
-        stays within ``+-position_band`` until the end of stage 1.
+        Fixed band [m] of ``band``: a position error has converged at the first time after
+        which it stays within ``+-position_band`` until the end of stage 1.
     heading_band_deg : float
-        Convergence band of the heading error [deg].
+        Fixed band of the heading error [deg] of ``band``.
     """
 
     stage1: tuple[float, float] = (0.0, 50.0)
     stage2: tuple[float, float] = (50.0, 150.0)
+    convergence: str = "settling"
+    settling_fraction: float = 0.02
     position_band: float = 0.05
     heading_band_deg: float = 0.1
 
@@ -152,9 +162,20 @@ class MetricSettings:
             if w[1] <= w[0]:
                 raise InputError(name, list(w), "end must be after start")
             object.__setattr__(self, name, w)
+        v.choice("convergence", self.convergence, ("settling", "band"))
+        f = v.positive("settling_fraction", self.settling_fraction)
+        if not f < 1:
+            raise InputError("settling_fraction", f, "must be below 1")
+        object.__setattr__(self, "settling_fraction", f)
         object.__setattr__(self, "position_band", v.positive("position_band", self.position_band))
         object.__setattr__(self, "heading_band_deg",
                            v.positive("heading_band_deg", self.heading_band_deg))
+
+    def describe(self) -> str:
+        """The convergence criterion in words, for table captions."""
+        if self.convergence == "settling":
+            return f"{100 * self.settling_fraction:g} % settling time"
+        return f"band +-{self.position_band:g} m, +-{self.heading_band_deg:g} deg"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -272,8 +293,9 @@ class Scenario:
     def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> Scenario:
         """Build and validate a scenario from plain data.
 
-        ``data["options"]`` may hold ``preset = "matched" | "literal"`` and individual options that
-        override the preset's. Errors name the dotted path and, if given, the ``source``.
+        ``data["options"]`` may hold ``preset = "flight" | "matched" | "literal"`` (default
+        ``flight``) and individual options that override the preset's. Errors name the dotted
+        path and, if given, the ``source``.
         """
         try:
             data = dict(data)
@@ -283,7 +305,7 @@ class Scenario:
                     raise InputError("options", options, "must be a table")
                 options = dict(options)
                 try:
-                    base = preset(options.pop("preset", "matched"))
+                    base = preset(options.pop("preset", "flight"))
                 except InputError as err:
                     raise err.within("options") from None
                 known = PaperOptions.__dataclass_fields__

@@ -8,8 +8,12 @@ reproduction; 0.1 means entries are off by about 10 % on average.
 The paper also states two properties its reading must have (Section 6.2): RAS-BSC "performs
 similarly to the RA-BSC approach as long as the control input is not saturated", and RAS-BSC
 converges faster than RA-BSC while the inputs saturate (Table 3, every axis). ``matched`` is the
-best-scoring set of options that has both (:func:`claims_violated` checks them) and completes
-every run.
+best-scoring set of options that has both (:func:`claims_violated` checks them), completes every
+run, and keeps every term the paper prints: a reading that drops a printed term (``attitude_rate
+= "zero"`` drops the feed-forward of (38)) stays available as an option but is never part of
+``matched``, however well it fits a table (:data:`DROPS_PRINTED_TERM`). The start-up is the
+paper's (observer and filters from zero, as its Figures show) and the derivatives come from the
+paper's filters.
 
 Run ``python -m quadtrack.study.options_study`` to redo the search and print the tables that
 ``docs/options.md`` shows.
@@ -27,7 +31,7 @@ from dataclasses import dataclass
 
 from quadtrack.analysis.report import run_metrics
 from quadtrack.control.options import OPTION_CHOICES, PaperOptions, preset
-from quadtrack.scenario.paper import Scenario
+from quadtrack.scenario.paper import Scenario, paper_scenario
 from quadtrack.sim.engine import simulate
 from quadtrack.study.paper_values import PAPER_TABLE3, PAPER_TABLE4
 
@@ -36,12 +40,15 @@ __all__ = ["DEPENDS", "OptionsScore", "one_at_a_time", "score", "search"]
 CONTROLLERS = ("BSC", "RA-BSC", "RAS-BSC")
 #: Not searched: numerics, the ESO input (the design fixes it to the applied input), and the printed
 #: B1 (it leaves y uncontrollable; see the one-at-a-time table).
-_FIXED = {"b1": "standard", "eso_integration": "rk4", "eso_input": "applied"}
+_FIXED = {"b1": "standard", "eso_integration": "rk4", "eso_input": "applied",
+          "eso_init": "zero", "filter_init": "zero", "feedforward": "filter"}
+#: Readings that drop a term the paper prints: never part of ``matched``.
+DROPS_PRINTED_TERM: dict[str, tuple[str, ...]] = {"attitude_rate": ("zero",)}
 #: The options each controller's trajectory depends on (others cannot change its result).
 DEPENDS: dict[str, tuple[str, ...]] = {
-    "BSC": ("b1", "attitude_rate", "filter_init", "d2", "theta_d", "u_max_units"),
+    "BSC": ("b1", "attitude_rate", "filter_init", "d2", "theta_d", "u_max_units", "feedforward"),
     "RA-BSC": ("b1", "attitude_rate", "filter_init", "d2", "theta_d", "u_max_units", "eso_init",
-               "eso_input", "eso_integration"),
+               "eso_input", "eso_integration", "feedforward"),
     "RAS-BSC": tuple(OPTION_CHOICES),
 }
 _CAP = math.log(10.0)
@@ -115,7 +122,7 @@ def _job(args):
 def evaluate_many(option_sets: Sequence[PaperOptions], base: Scenario | None = None,
                   workers: int | None = None, progress: bool | None = None) -> list[OptionsScore]:
     """Score every set of options, flying each distinct (controller, relevant options) once."""
-    base = base or Scenario()
+    base = base or paper_scenario("matched")
     jobs: dict[tuple, Scenario] = {}
     for o in option_sets:
         for c in CONTROLLERS:
@@ -137,14 +144,23 @@ def evaluate_many(option_sets: Sequence[PaperOptions], base: Scenario | None = N
     return out
 
 
+def drops_printed_term(options: PaperOptions) -> list[str]:
+    """The options of ``options`` whose reading drops a term the paper prints."""
+    return [f"{n}={getattr(options, n)}" for n, bad in DROPS_PRINTED_TERM.items()
+            if getattr(options, n) in bad]
+
+
 def search(names: Iterable[str], base_options: PaperOptions | None = None,
-           base: Scenario | None = None, workers: int | None = None) -> list[OptionsScore]:
+           base: Scenario | None = None, workers: int | None = None,
+           admissible_only: bool = False) -> list[OptionsScore]:
     """Exhaustive search over the options ``names`` (others fixed at ``base_options``); best
-    first."""
+    first. ``admissible_only`` leaves out readings that drop a printed term."""
     base_options = base_options or preset("matched")
     names = list(names)
     sets = [base_options.replace(**dict(zip(names, combo, strict=True)))
             for combo in itertools.product(*(OPTION_CHOICES[n] for n in names))]
+    if admissible_only:
+        sets = [o for o in sets if not drops_printed_term(o)]
     return sorted(evaluate_many(sets, base, workers), key=lambda s: s.score)
 
 
@@ -188,8 +204,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     fixed = ", ".join(f"{k} = {v}" for k, v in _FIXED.items())
     print(f"exhaustive search over {', '.join(names)} ({fixed})")
     ranked = search(names, preset("matched").replace(**_FIXED))
-    admissible = [s for s in ranked if not s.violated]
-    print(f"{len(admissible)} of {len(ranked)} combinations keep the paper's qualitative claims")
+    admissible = [s for s in ranked if not s.violated and not drops_printed_term(s.options)]
+    print(f"{len(admissible)} of {len(ranked)} combinations keep every printed term and the "
+          "paper's qualitative claims")
     for title, rows in (("best overall", ranked[:8]), ("best admissible", admissible[:8])):
         print(f"\n{title} (changes relative to `matched`):")
         print(HEADER)
@@ -197,8 +214,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             diff = s.options.differences(preset("matched"))
             label = f"#{i + 1} " + (", ".join(f"{k}={v[0]}" for k, v in diff.items())
                                     or "= matched")
-            if s.violated:
-                label += " (violates: " + "; ".join(s.violated) + ")"
+            why = s.violated + [f"drops a printed term: {d}" for d in drops_printed_term(s.options)]
+            if why:
+                label += " (violates: " + "; ".join(why) + ")"
             print(markdown_row(label, s))
     for name in ("matched", "literal"):
         print(f"\none option changed from `{name}`:")

@@ -86,6 +86,9 @@ def metrics_document(scenario: Scenario, results: Mapping[str, SimResult],
         "definitions": {
             "convergence_time": "first time after which |error| stays within the band until the "
                                 "end of stage 1, measured from its start; null if never",
+            "convergence": ms.convergence,
+            "criterion": ms.describe(),
+            "settling_fraction": ms.settling_fraction,
             "position_band_m": ms.position_band,
             "heading_band_deg": ms.heading_band_deg,
             "stage1_s": list(ms.stage1),
@@ -111,8 +114,7 @@ def _cell(sim: float, paper: float | None, digits: int) -> str:
 def format_tables(doc: Mapping[str, Any]) -> str:
     """Tables 3 and 4, simulated beside the paper's values in brackets."""
     d = doc["definitions"]
-    lines = [f"Table 3 - convergence time in stage 1 [s]   (band +-{d['position_band_m']:g} m, "
-             f"+-{d['heading_band_deg']:g} deg; paper in brackets)",
+    lines = [f"Table 3 - convergence time in stage 1 [s]   ({d['criterion']}; paper in brackets)",
              f"{'controller':10s} {'x':>14s} {'y':>14s} {'z':>14s} {'heading':>14s}"]
     for c, m in doc["controllers"].items():
         p = doc["paper"].get(c, {}).get("convergence_time_s", {})

@@ -30,8 +30,7 @@ def format_metrics(doc: dict[str, Any]) -> str:
     head = f"{'controller':10s} {'status':>10s} " + " ".join(f"{a:>9s}" for a in axes)
     d = doc["definitions"]
     blocks = [
-        (f"convergence time in stage 1 [s] (band +-{d['position_band_m']:g} m, "
-         f"+-{d['heading_band_deg']:g} deg)", "convergence_time_s", axes, 1),
+        (f"convergence time in stage 1 [s] ({d['criterion']})", "convergence_time_s", axes, 1),
         ("peak-to-peak error in stage 2 [m, m, m, deg]", "peak_to_peak", units, 3),
         ("RMSE in stage 2 [m, m, m, deg]", "rmse_stage2", units, 3),
         ("largest error in stage 2 [m, m, m, deg]", "max_error_stage2", units, 3),
