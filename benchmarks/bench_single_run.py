@@ -31,11 +31,16 @@ import quadtrack as q
 from quadtrack.sim.engine import pack
 from quadtrack.sim.layout import N_COLUMNS
 
+#: The readings the C reference implements (``benchmarks/c_reference/rasbsc_loop.c``): the 0.1
+#: ``matched`` preset (no attitude-rate feed-forward, algebraic loop solved, zero start-up).
+C_ALGORITHM = q.paper_scenario().replace(
+    options=q.preset("matched").replace(attitude_rate="zero", algebraic_loop="solve"))
+
 HERE = Path(__file__).parent
 
 
 def quadtrack_loop(controller: str, record: bool, repeats: int) -> tuple[float, np.ndarray]:
-    run = pack(q.Scenario(), controller)
+    run = pack(C_ALGORITHM, controller)
     every = 1 if record else run.n_steps
     rec = np.empty((run.n_steps // every + 1, N_COLUMNS))
     ws = run.workspace()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from quadtrack.actuation.saturation import input_limits, rotor_input_box
 from quadtrack.analysis.streaming import metric_settings_array
 from quadtrack.control.backstepping import CONTROLLER_NAMES
 from quadtrack.plant.integrate import STATE_SIZE
-from quadtrack.scenario.paper import Scenario
+from quadtrack.scenario.paper import Scenario, SimulationSettings
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import B_SIZE, Workspace, closed_loop
 from quadtrack.sim.result import SimResult
@@ -160,3 +161,48 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
                      status=STATUS_NAMES[status], message=STATUS_TEXT[status], periods=periods,
                      wall_time_s=wall, final_state=x[:n].copy())
+
+
+def kernels_cached() -> bool:
+    """Whether the closed loop's compiled code is in numba's cache (a first run compiles it)."""
+    from quadtrack.sim.loop import closed_loop
+
+    if closed_loop.signatures:
+        return True
+    cache = getattr(closed_loop, "_cache", None)
+    path = getattr(cache, "_cache_path", None)
+    if path is None:
+        return False
+    return any(Path(path).glob("loop.closed_loop-*.nbi"))
+
+
+def warm_up(echo=None) -> float:
+    """Compile (or load from the cache) the closed loop before a study; returns the seconds it
+    took. ``echo`` receives a ``compiling ...`` line when this is a first run, with the elapsed
+    time ticking on a terminal."""
+    import sys
+    import threading
+
+    first = not kernels_cached()
+    stop = threading.Event()
+    t0 = time.perf_counter()
+    ticker = None
+    if first and echo is not None:
+        echo("compiling the simulation kernels (first run only, cached afterwards) ...")
+        if sys.stderr.isatty():
+            def tick() -> None:
+                while not stop.wait(1.0):
+                    sys.stderr.write(f"\r  {time.perf_counter() - t0:4.0f} s")
+                    sys.stderr.flush()
+                sys.stderr.write("\r")
+            ticker = threading.Thread(target=tick, daemon=True)
+            ticker.start()
+    sc = Scenario(simulation=SimulationSettings(duration=0.005))
+    simulate(sc, "RAS-BSC")
+    stop.set()
+    if ticker is not None:
+        ticker.join()
+    took = time.perf_counter() - t0
+    if first and echo is not None:
+        echo(f"compiled in {took:.1f} s")
+    return took

@@ -14,7 +14,7 @@ from quadtrack.analysis.report import run_metrics
 from quadtrack.control.options import preset as get_preset
 from quadtrack.errors import InputError
 from quadtrack.scenario.paper import Scenario
-from quadtrack.sim.engine import simulate
+from quadtrack.sim.engine import simulate, warm_up
 from quadtrack.sim.result import SimResult
 from quadtrack.study.options_study import score as table_score
 from quadtrack.study.outputs import check_writable
@@ -168,8 +168,9 @@ def reproduce(preset: str = "matched", out: str | Path | None = None, *, fmt: st
     out_dir = check_writable(out if out is not None else DEFAULT_OUT / f"reproduce-{preset}")
 
     timings = {}
-    t0 = time.perf_counter()
     say(f"quadtrack reproduce: Xuan-Mung & Hong (2019), Section 6, preset '{preset}'")
+    timings["compile_s"] = warm_up(say)
+    t0 = time.perf_counter()
     results = run_study(scenario, echo=say)
     timings["simulate_s"] = time.perf_counter() - t0
     doc = metrics_document(scenario, results, preset)

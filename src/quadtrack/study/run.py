@@ -10,6 +10,7 @@ from typing import Any
 
 from quadtrack.errors import InputError
 from quadtrack.scenario.paper import Scenario
+from quadtrack.sim.engine import warm_up
 from quadtrack.study.outputs import check_writable, staged_output, write_json
 from quadtrack.study.reproduce import StudyResult, metrics_document, run_study
 
@@ -92,10 +93,12 @@ def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
         f"{scenario.actuation.model} actuation, sensors "
         f"{'on' if scenario.sensors.enabled else 'perfect'}, "
         f"wind {'calm' if scenario.wind.calm else 'on'})")
+    compile_s = warm_up(say)
+    t0 = time.perf_counter()
     results = run_study(scenario, echo=say)
     doc = metrics_document(scenario, results, None)
     study = StudyResult(scenario=scenario, results=results, metrics=doc, out=out_dir,
-                        timings={"simulate_s": time.perf_counter() - t0})
+                        timings={"compile_s": compile_s, "simulate_s": time.perf_counter() - t0})
     say("")
     say(format_metrics(doc))
     t1 = time.perf_counter()
