@@ -42,7 +42,7 @@ DESAT_RP_THRUST_YAW = 0
 DESAT_CLIP = 1
 
 
-@kernel(inline=True)
+@kernel
 def allocate_into(u, f_max, mode, F):
     """Rotor forces ``F`` in ``[0, f_max]`` for the commanded ``u`` (see the module docstring).
 

@@ -71,7 +71,7 @@ def metric_settings_array(settings) -> np.ndarray:
                      float(settings.convergence == "settling"), settings.settling_fraction])
 
 
-@kernel(inline=True)
+@kernel
 def acc_reset(acc):
     for i in range(ACC_SIZE):
         acc[i] = 0.0
@@ -94,7 +94,7 @@ def _track(acc, o, t, ae, band):
         acc[o + T_PREVOUT] = 0.0
 
 
-@kernel(inline=True)
+@kernel
 def acc_update(acc, ms, t, e0, e1, e2, e3, u_cmd, u_app, tilt):
     """Fold one control instant: errors ``e0..e3`` (x, y, z [m], heading [deg])."""
     in1 = t >= ms[MS_S1_T0] - _TOL and t <= ms[MS_S1_T1] + _TOL

@@ -136,7 +136,7 @@ def phasor_value_into(t, dp, ph, out):
         out[i] = dp[D_OFFSET + i] + dp[D_AMP + i] * ph[PH_SIN + i]
 
 
-@kernel(inline=True)
+@kernel
 def disturbance_into(t, dp, out):
     """Compiled ``[d1, d2](t)`` into ``out[0:6]``."""
     if t < dp[D_ONSET]:

@@ -78,7 +78,7 @@ def eso_deriv_into(xh, y, valid, u, vp, ep, opts, out):
         out[H_X6 + i] = w2 * w2 * w2 * e
 
 
-@kernel(inline=True)
+@kernel
 def eso_init_into(y, opts, xh):
     """Initial ESO state: zero, or ``X1_hat = X1``, ``X4_hat = X4`` per option ``eso_init``."""
     for i in range(H_SIZE):

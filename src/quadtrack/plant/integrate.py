@@ -75,7 +75,7 @@ def rk4_step(t, h, x, u, vp, dp, rot, ph, wa, wb, pc, opts, work):
         normalize_quaternion(x)
 
 
-@kernel(inline=True)
+@kernel
 def plant_advance(t, dt, n_sub, x, u, vp, dp, wind0, wind1, pc, opts, work, ph, rot, wa, wb):
     """Advance the plant over one held control period ``[t, t + dt]`` in ``n_sub`` RK4 steps;
     ``wind0``, ``wind1`` are the wind at its ends; ``rot`` must hold

@@ -150,7 +150,7 @@ def _piecewise_into(t, rp, out):
     out[REF_PSIDOT] = rp[RP_PSIRATE]
 
 
-@kernel(inline=True)
+@kernel
 def reference_into(t, rp, out):
     """Compiled reference at ``t`` into ``out`` (layout ``REF_*``)."""
     if rp[R_KIND] == REF_PIECEWISE:

@@ -199,7 +199,7 @@ SS_HELD = 2 * len(SENSORS)
 SS_SIZE = SS_HELD + N_CH
 
 
-@kernel(inline=True)
+@kernel
 def sensors_init(ss):
     for g in range(len(SENSORS)):
         ss[SS_NEXT + g] = 0.0
@@ -208,7 +208,7 @@ def sensors_init(ss):
         ss[SS_HELD + c] = 0.0
 
 
-@kernel(inline=True)
+@kernel
 def sensors_update(k, t, ring, ring_len, sc, noise, faults, ss, meas, valid):
     """Sample every sensor that is due at instant ``k`` and write what the controller sees.
 
