@@ -133,7 +133,9 @@ def test_stability_command(capsys):
 
 def test_default_out_folder_is_announced(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert main(["reproduce", "--no-figures", "--format", "csv"]) == 0
+    # it checks a path: 5 s of flight, not 60,001 CSV rows per controller
+    assert main(["reproduce", "--no-figures", "--format", "csv",
+                 "--set", "simulation.duration=5"]) == 0
     out = capsys.readouterr().out
     target = Path("quadtrack-results") / "reproduce-matched"
     assert str(target) in out and (tmp_path / target / "metrics.json").exists()

@@ -22,11 +22,13 @@ command, all in one compiled call. What the previous period's input was is said 
     saturation the controller can plan around, while the ESO sees the truth (measured in
     ``tests/test_flight_api.py``).
 
-Geometry of eq. (1), which the rotor forces follow (world z up, body x forward, ``l`` the arm):
-rotor 1 on the body's -x arm, 2 on +y, 3 on +x, 4 on -y; ``u2 = F2 - F4`` rolls, ``u3 = F3 - F1``
-pitches, and ``u4 = -F1 + F2 - F3 + F4`` yaws (rotors 2 and 4 make the positive yaw moment
-``c_d u4``, i.e. they spin opposite to 1 and 3). Moments: ``(l u2, l u3, c_d u4)`` [N m] (``B2``
-of eq. (2)).
+Geometry of eq. (1), which the rotor forces follow (the paper gives it only through (1); this is
+what (1) implies with the moments ``B2 U2`` about body x, y, z, world and body z up, body x
+forward, y left): rotor 1 on the +x arm (front), 2 on +y (left), 3 on -x (rear), 4 on -y (right),
+each at distance ``l``. ``u2 = F2 - F4`` rolls (+ rolls right side down), ``u3 = F3 - F1`` pitches
+(+ pitches nose down), ``u4 = -F1 + F2 - F3 + F4`` yaws: rotors 2 and 4 make the positive
+(counter-clockwise seen from above) drag moment, so they spin clockwise and 1, 3
+counter-clockwise. Moments: ``(l u2, l u3, c_d u4)`` [N m] (``B2`` of eq. (2)).
 """
 
 from __future__ import annotations
