@@ -67,8 +67,8 @@ BAD = [
     (["--set", "vehicle.mass=-1"], "vehicle.mass = -1: must be > 0"),
     (["--set", "eso.omega1=0"], "eso.omega1 = 0: must be > 0"),
     (["--set", "gains.k1=[0.8, nan, 0.27]"], "gains.k1[1] = nan: must be finite"),
-    (["--preset", "exact"], "preset = 'exact': must be one of 'flight', 'matched', 'literal'"),
-    (["--format", "xlsx"], "--format = 'xlsx': must be 'parquet' or 'csv'"),
+    (["--preset", "exact"], "argument --preset: invalid choice: 'exact'"),
+    (["--format", "xlsx"], "argument --format: invalid choice: 'xlsx'"),
 ]
 
 

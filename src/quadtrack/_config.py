@@ -40,16 +40,40 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
             raise InputError(where, value, "unknown key; expected one of " + ", ".join(fields))
         hint = hints.get(key)
         sub = _dataclass_of(hint)
-        if sub is not None and isinstance(value, Mapping):
+        if sub is not None and _is_tuple_of(hint):
+            if not isinstance(value, list | tuple):
+                raise InputError(where, value, f"must be a list of [[{where}]] tables")
+            value = tuple(item if isinstance(item, sub) else build(sub, item, f"{where}[{i}]")
+                          for i, item in enumerate(value))
+        elif sub is not None and isinstance(value, Mapping):
             value = build(sub, value, where)
-        elif sub is not None and _is_tuple_of(hint) and isinstance(value, list | tuple):
-            value = tuple(build(sub, item, f"{where}[{i}]") if isinstance(item, Mapping)
-                          else item for i, item in enumerate(value))
+        elif sub is not None and not _admits_plain(hint, value):
+            raise InputError(where, value, f"must be a [{where}] table")
         kwargs[key] = value
+    missing = [n for n, f in fields.items() if n not in kwargs
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        where = f"{path}.{missing[0]}" if path else missing[0]
+        raise InputError(where, None, "is required")
     try:
         return cls(**kwargs)
     except InputError as err:
         raise err.within(path) if path else err from None
+    except (TypeError, ValueError, AttributeError, IndexError, KeyError) as err:
+        # a validator that did not say which value it rejected: name the table at least
+        raise InputError(path or cls.__name__, dict(data), f"invalid ({err})") from None
+
+
+def _admits_plain(hint: Any, value: Any) -> bool:
+    """Whether a field typed ``hint`` (a dataclass, maybe in a union) accepts ``value`` as is:
+    an instance of the dataclass, or a value of another member of the union (``None``, ...)."""
+    args = typing.get_args(hint) or (hint,)
+    for a in args:
+        if a is type(None) and value is None:
+            return True
+        if isinstance(a, type) and isinstance(value, a):
+            return True
+    return False
 
 
 @functools.cache

@@ -45,7 +45,7 @@ def _cmd_reproduce(args) -> int:
 
     t0 = time.perf_counter()
     reproduce(args.preset, args.out, fmt=args.format, figures=not args.no_figures,
-              overrides=_overrides(args.set))
+              overrides=_overrides(args.set), overwrite=args.overwrite)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -61,36 +61,22 @@ def _cmd_run(args) -> int:
     if args.controllers:
         scenario = scenario.with_overrides({"controllers": _names(args.controllers)},
                                            source="--controllers")
-    run_scenario(scenario, args.out, fmt=args.format, figures=not args.no_figures)
+    run_scenario(scenario, args.out, fmt=args.format, figures=not args.no_figures,
+                 overwrite=args.overwrite)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
 def _cmd_campaign(args) -> int:
     from quadtrack.campaign.runner import run_campaign
-    from quadtrack.campaign.spec import load_campaign_spec
+    from quadtrack.campaign.spec import campaign_path, load_campaign_spec
 
     t0 = time.perf_counter()
-    spec = load_campaign_spec(_campaign_path(args.spec))
+    spec = load_campaign_spec(campaign_path(args.spec))
     run_campaign(spec, args.out, scheduler=args.scheduler, figures=not args.no_figures,
                  runs_per_chunk=args.chunk)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
-
-
-def _campaign_path(name: str):
-    from importlib import resources
-    from pathlib import Path
-
-    if Path(name).exists():
-        return name
-    if name in BUILTIN_CAMPAIGNS:
-        return resources.files("quadtrack").joinpath(f"campaigns/{name}.toml")
-    raise InputError("spec", name, "is neither a built-in campaign ("
-                     + ", ".join(BUILTIN_CAMPAIGNS) + ") nor an existing file")
-
-
-BUILTIN_CAMPAIGNS = ("robustness",)
 
 
 def _cmd_replay(args) -> int:
@@ -98,6 +84,17 @@ def _cmd_replay(args) -> int:
 
     controllers = _names(args.controllers) if args.controllers else None
     replay(args.dir, args.run_index, controllers=controllers, figures=not args.no_figures)
+    return 0
+
+
+def _cmd_scenario(args) -> int:
+    from quadtrack.scenario import load_scenario
+    from quadtrack.scenario.builtin import scenario_toml
+
+    sc = load_scenario(args.scenario)
+    if args.set:
+        sc = sc.with_overrides(_overrides(args.set))
+    print(scenario_toml(sc), end="")
     return 0
 
 
@@ -118,11 +115,16 @@ def _output_arguments(p: argparse.ArgumentParser, default_folder: str) -> None:
     """The options ``reproduce`` and ``run`` share."""
     p.add_argument("--out", default=None,
                    help=f"output folder (default: quadtrack-results/{default_folder})")
-    p.add_argument("--format", default="parquet", help="time-series format: parquet or csv")
+    p.add_argument("--format", default="parquet", choices=("parquet", "csv"),
+                   help="time-series format (default: parquet)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into a non-empty folder that holds no earlier quadtrack result "
+                        "(an earlier result in the folder is always replaced, never mixed)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario field, e.g. --set vehicle.mass=2.2 "
-                        "--set gains.k1=[1,1,0.3] (TOML values; repeatable)")
+                        "--set gains.k1=[1,1,0.3] (TOML values; repeatable); every key is "
+                        "listed, with its default, by 'quadtrack scenario show paper'")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,8 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Fly RAS-BSC, RA-BSC and BSC through the paper's study, print "
                                    "Tables 3 and 4 beside the paper's values, write figures, "
                                    "time series and metrics.json.")
-    r.add_argument("--preset", default="matched",
-                   help="readings of the paper's ambiguities: matched (default) or literal")
+    r.add_argument("--preset", default="matched", choices=("matched", "flight", "literal"),
+                   help="readings of the paper's ambiguities (default: matched; see "
+                        "docs/options.md)")
     _output_arguments(r, "reproduce-PRESET")
     r.set_defaults(func=_cmd_reproduce)
 
@@ -154,26 +157,40 @@ def build_parser() -> argparse.ArgumentParser:
                                    "results go to an SQLite store that an interrupted run "
                                    "resumes, then to results.parquet / .csv, summary.json and "
                                    "figures.")
-    cp.add_argument("spec", help="campaign spec file, or a built-in name: robustness")
+    cp.add_argument("spec", help="campaign spec file (TOML: name, scenario, controllers, runs, "
+                                 "seed, traces, [overrides], [[parameters]]; see the README's "
+                                 "'Robustness campaigns' and campaigns/robustness.toml), or a "
+                                 "built-in name: robustness")
     cp.add_argument("--out", default=None,
                    help="output folder (default: quadtrack-results/campaign-NAME); resumed if "
                         "it holds the same campaign")
     cp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:port) to send chunks of runs to")
     cp.add_argument("--chunk", type=int, default=None, metavar="RUNS",
-                   help="runs per chunk (default 8 locally, 16 on Dask)")
+                   help="runs per chunk, >= 1 (default 8 locally, 16 on Dask)")
     cp.add_argument("--no-figures", action="store_true", help="skip the figures")
     cp.set_defaults(func=_cmd_campaign)
 
     rp = sub.add_parser("replay", help="re-fly one run of a campaign with full traces",
                        description="Re-fly run RUN_INDEX of the campaign in DIR, write its "
-                                   "traces and figures to DIR/replay-RUN_INDEX/, and check them "
-                                   "against the stored metrics.")
+                                   "traces and figures to DIR/replay-NNNNN/ (the index with five "
+                                   "digits, e.g. DIR/replay-00017/), and check them against the "
+                                   "stored metrics.")
     rp.add_argument("dir", help="the campaign's output folder")
     rp.add_argument("run_index", type=int, help="run index (0-based)")
     rp.add_argument("--controllers", default=None, help="comma-separated subset")
     rp.add_argument("--no-figures", action="store_true", help="skip the figures")
     rp.set_defaults(func=_cmd_replay)
+
+    sc = sub.add_parser("scenario", help="print a scenario's every field (TOML)",
+                        description="'quadtrack scenario show NAME' prints the full TOML of a "
+                                    "built-in scenario (paper, f450-realistic) or of a scenario "
+                                    "file, every key with its value: the keys --set accepts.")
+    sc.add_argument("action", choices=("show",))
+    sc.add_argument("scenario", help="built-in scenario name or path of a .toml file")
+    sc.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="apply overrides before printing")
+    sc.set_defaults(func=_cmd_scenario)
 
     s = sub.add_parser("stability", help="check the conditions of Theorems 1 and 2",
                        description="Solve A'P + PA = -I, compute alpha (Theorem 1) and "
@@ -190,10 +207,51 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _QuietOnBrokenPipe:
+    """stdout that, once its reader is gone (``quadtrack ... | head``), swallows further output
+    so the run goes on and writes its files."""
+
+    def __init__(self, stream) -> None:
+        self._s = stream
+        self.broken = False
+
+    def write(self, text: str) -> int:
+        if not self.broken:
+            try:
+                return self._s.write(text)
+            except BrokenPipeError:
+                self.broken = True
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.broken:
+            try:
+                self._s.flush()
+            except BrokenPipeError:
+                self.broken = True
+
+    def __getattr__(self, name):
+        return getattr(self._s, name)
+
+
+def _terminate(signum, frame):  # SIGTERM: unwind like Ctrl-C, so staging folders are removed
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadtrack`` command."""
+    import signal
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    out = sys.stdout
+    quiet = _QuietOnBrokenPipe(out)
+    sys.stdout = quiet
+    old = signal.getsignal(signal.SIGTERM)
+    try:
+        signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread
+        old = None
     try:
         return args.func(args)
     except InputError as err:
@@ -202,6 +260,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("quadtrack: interrupted", file=sys.stderr)
         return 130
+    finally:
+        sys.stdout = out
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+        if quiet.broken:  # keep Python from complaining about the closed pipe at exit
+            import os
+
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, out.fileno())
 
 
 if __name__ == "__main__":

@@ -36,9 +36,16 @@ def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> di
     Returns a dict with ``convergence_time_s`` (stage 1, per axis), ``peak_to_peak`` (stage 2,
     ``x_m, y_m, z_m, heading_deg``), ``rmse`` and ``max_error`` (stage 2 and whole run),
     ``saturated_fraction`` (whole run, per input), ``control_effort`` (whole run, N^2 s),
-    ``max_tilt_deg`` and the run status. Metrics of a window the run did not reach are ``nan``.
+    ``max_tilt_deg``, the run status and ``notes`` (why a metric is undefined: a window the
+    flight did not reach). Metrics of a window the run did not reach are ``nan``. Every metric
+    is computed at the control rate: for a thinned trace (``record_every > 1``) the metrics the
+    loop folded at every control instant are returned.
     """
     ms = settings or result.scenario.metrics
+    if result.streamed_metrics is not None and ms == result.scenario.metrics:
+        m = dict(result.streamed_metrics)
+        m["notes"] = window_notes(ms, m["t_end_s"], m["status"])
+        return m
     t = result.t
     e = result.position_error()
     eh_deg = np.degrees(result.heading_error())
@@ -79,4 +86,17 @@ def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> di
         "saturated_fraction": {f"u{i + 1}": float(sat[i]) for i in range(4)},
         "control_effort_N2s": {f"u{i + 1}": float(effort[i]) for i in range(4)},
         "max_tilt_deg": float(np.degrees(result["tilt"].max())) if len(t) else math.nan,
+        "notes": window_notes(ms, result.t_end, result.status),
     }
+
+
+def window_notes(ms: MetricSettings, t_end: float, status: str) -> list[str]:
+    """Why stage metrics are undefined: the windows a flight ending at ``t_end`` missed."""
+    notes = []
+    for name, (t0, t1), what in (("stage 1", ms.stage1, "convergence times"),
+                                 ("stage 2", ms.stage2, "stage-2 errors")):
+        if t_end < t1 - 1e-9:
+            why = "the flight ends" if status == "ok" else f"the run stopped ({status})"
+            notes.append(f"{name} window {t0:g}-{t1:g} s not reached ({why} at {t_end:g} s): "
+                         f"{what} are n/a; set metrics.{name.replace(' ', '')} to fit the flight")
+    return notes

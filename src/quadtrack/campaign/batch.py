@@ -17,7 +17,8 @@ import numpy as np
 from numba import prange
 
 from quadtrack._jit import kernel
-from quadtrack.analysis.streaming import ACC_SIZE, metrics_from_accumulator
+from quadtrack.analysis.streaming import ACC_SIZE, MS_SIZE, metrics_from_accumulator
+from quadtrack.errors import InputError
 from quadtrack.sim.engine import PackedRun, pack
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import SCRATCH_SIZE, closed_loop
@@ -105,24 +106,55 @@ def fly_batch(runs: Sequence[PackedRun]) -> tuple[np.ndarray, np.ndarray, np.nda
     return status, periods, accs, time.perf_counter() - t0
 
 
+INVALID = "invalid"
+
+
+def invalid_metrics(reason: str) -> dict[str, Any]:
+    """The metrics of a run whose drawn scenario is invalid: every metric undefined."""
+    m = metrics_from_accumulator(np.full(ACC_SIZE, np.nan), np.zeros(MS_SIZE), INVALID)
+    m["reason"] = reason
+    m["periods"] = 0
+    return m
+
+
 def run_chunk(spec, pairs: Sequence[tuple[int, str]]) -> list[RunResult]:
-    """Fly the (run index, controller) ``pairs`` of ``spec`` and return their results."""
+    """Fly the (run index, controller) ``pairs`` of ``spec`` and return their results.
+
+    A run whose draws make an invalid scenario (a mass u1max cannot hold, say) is a result too:
+    status ``invalid`` with the reason, nothing flown.
+    """
     scenarios: dict[int, Any] = {}
     draws: dict[int, dict] = {}
-    packed = []
+    invalid: dict[int, str] = {}
+    packed, flown = [], []
     for i, c in pairs:
-        if i not in scenarios:
+        if i not in scenarios and i not in invalid:
             draws[i] = spec.draws(i)
-            scenarios[i] = spec.scenario_for(i, draws[i])
-        packed.append(pack(scenarios[i], c))
+            try:
+                scenarios[i] = spec.scenario_for(i, draws[i])
+            except InputError as err:
+                invalid[i] = str(err)
+                continue
+        if i in invalid:
+            continue
+        try:
+            packed.append(pack(scenarios[i], c))
+        except InputError as err:  # e.g. a run too large for memory
+            invalid[i] = str(err)
+            continue
+        flown.append((i, c))
     status, periods, accs, wall = fly_batch(packed)
-    out = []
-    per_run = wall / max(1, len(pairs))
-    for k, (i, c) in enumerate(pairs):
+    per_run = wall / max(1, len(flown))
+    by_pair = {}
+    for k, (i, c) in enumerate(flown):
         st = STATUS_NAMES[int(status[k])]
         m = metrics_from_accumulator(accs[k], packed[k].metrics, st)
         m["periods"] = int(periods[k])
+        by_pair[i, c] = (st, m, per_run)
+    out = []
+    for i, c in pairs:
+        st, m, w = by_pair.get((i, c)) or (INVALID, invalid_metrics(invalid.get(i, "")), 0.0)
         out.append(RunResult(run=i, controller=c,
                              seed=f"SeedSequence({spec.seed}, spawn_key=({i},))",
-                             params=draws[i], status=st, metrics=m, wall_time_s=per_run))
+                             params=draws[i], status=st, metrics=m, wall_time_s=w))
     return out

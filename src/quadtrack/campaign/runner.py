@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import sys
 import time
@@ -14,7 +15,7 @@ from quadtrack.campaign.batch import run_chunk
 from quadtrack.campaign.spec import CampaignSpec, load_campaign_spec
 from quadtrack.campaign.store import ResultStore, load_results
 from quadtrack.errors import InputError
-from quadtrack.study.outputs import check_writable
+from quadtrack.study.outputs import check_writable, folder_lock, safe_name
 
 __all__ = ["CampaignResult", "connect_scheduler", "replay", "run_campaign"]
 
@@ -69,13 +70,37 @@ def _remote_chunk(payload: dict, pairs: list[tuple[int, str]]):
     return run_chunk(spec, pairs)
 
 
-def _chunks(pairs: Sequence[tuple[int, str]], runs_per_chunk: int) -> list[list[tuple[int, str]]]:
-    by_run: dict[int, list] = {}
-    for i, c in pairs:
-        by_run.setdefault(i, []).append((i, c))
-    runs = sorted(by_run)
-    return [[p for i in runs[k:k + runs_per_chunk] for p in by_run[i]]
-            for k in range(0, len(runs), runs_per_chunk)]
+def _chunks(spec: CampaignSpec, done: set, runs_per_chunk: int):
+    """The pending (run, controller) pairs, ``runs_per_chunk`` runs at a time, generated lazily:
+    memory does not grow with the run count."""
+    chunk: list[tuple[int, str]] = []
+    n = 0
+    for i in range(spec.runs):
+        pairs = [(i, c) for c in spec.controllers if (i, c) not in done]
+        if not pairs:
+            continue
+        chunk += pairs
+        n += 1
+        if n == runs_per_chunk:
+            yield chunk
+            chunk, n = [], 0
+    if chunk:
+        yield chunk
+
+
+def _invalid_draws_note(spec: CampaignSpec, sample: int = 50) -> str | None:
+    """A line saying how many of the first ``sample`` draws make an invalid scenario."""
+    bad = []
+    for i in range(min(sample, spec.runs)):
+        try:
+            spec.scenario_for(i)
+        except InputError as err:
+            bad.append((i, err))
+    if not bad:
+        return None
+    i, err = bad[0]
+    return (f"note: {len(bad)} of the first {min(sample, spec.runs)} draws make an invalid "
+            f"scenario (run {i}: {err}); such runs are stored as 'invalid' and not flown")
 
 
 class _Progress:
@@ -135,43 +160,64 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     say = echo or (lambda s: None)
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign_spec(spec)
-    out_dir = check_writable(out if out is not None else DEFAULT_OUT / f"campaign-{spec.name}")
+    if runs_per_chunk is not None and (isinstance(runs_per_chunk, bool)
+                                       or not isinstance(runs_per_chunk, int)
+                                       or runs_per_chunk < 1):
+        raise InputError("--chunk", runs_per_chunk, "must be an integer >= 1")
+    out_dir = check_writable(out if out is not None
+                             else DEFAULT_OUT / f"campaign-{safe_name(spec.name)}")
     client = connect_scheduler(scheduler) if scheduler is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
-    store = ResultStore(out_dir / "campaign.sqlite", spec)
     t0 = time.perf_counter()
-    try:
-        done = store.done()
-        pending = [(i, c) for i in range(spec.runs) for c in spec.controllers
-                   if (i, c) not in done]
-        where = f"Dask at {client.scheduler.address}" if client else \
-            f"{os.cpu_count()} local cores"
-        say(f"quadtrack campaign '{spec.name}': {spec.runs} runs x {len(spec.controllers)} "
-            f"controllers on {where}; {len(done)} stored, {len(pending)} to fly")
-        bar = _Progress(len(pending), spec.name, progress)
-        chunks = _chunks(pending, runs_per_chunk or (16 if client else 8))
-        if client is None:
-            for pairs in chunks:
-                store.add(run_chunk(spec, pairs))
-                bar.update(len(pairs))
-        else:
-            from dask.distributed import as_completed
-
-            payload = {"source": spec.to_dict(), "base": spec.base.to_dict()}
-            futures = [client.submit(_remote_chunk, payload, pairs, pure=False)
-                       for pairs in chunks]
-            for fut in as_completed(futures):
-                res = fut.result()
-                store.add(res)
-                bar.update(len(res))
-        bar.close()
-    finally:
-        store.close()
+    with folder_lock(out_dir, "campaign"):
+        store = ResultStore(out_dir / "campaign.sqlite", spec)
+        try:
+            done = store.done()
+            n_pending = spec.runs * len(spec.controllers) - len(done)
+            where = f"Dask at {client.scheduler.address}" if client else \
+                f"{os.cpu_count()} local cores"
+            say(f"quadtrack campaign '{spec.name}': {spec.runs} runs x {len(spec.controllers)} "
+                f"controllers on {where}; {len(done)} stored, {n_pending} to fly")
+            note = _invalid_draws_note(spec) if n_pending else None
+            if note:
+                say(note)
+            bar = _Progress(n_pending, spec.name, progress)
+            chunks = _chunks(spec, done, runs_per_chunk or (16 if client else 8))
+            if client is None:
+                for pairs in chunks:
+                    store.add(run_chunk(spec, pairs))
+                    bar.update(len(pairs))
+            else:
+                _run_on_dask(client, spec, chunks, store, bar)
+            bar.close()
+        finally:
+            store.close()
     fly_s = time.perf_counter() - t0
-    if pending:
-        say(f"flew {len(pending)} closed loops in {fly_s:.1f} s "
-            f"({len(pending) / fly_s:.1f} runs/s)")
-    return _finish(spec, out_dir, len(pending), figures, say, {"fly_s": fly_s})
+    if n_pending:
+        say(f"flew {n_pending} closed loops in {fly_s:.1f} s "
+            f"({n_pending / fly_s:.1f} runs/s)")
+    return _finish(spec, out_dir, n_pending, figures, say, {"fly_s": fly_s})
+
+
+def _run_on_dask(client, spec: CampaignSpec, chunks, store: ResultStore, bar) -> None:
+    """Submit chunks to the cluster, at most a few per worker in flight (memory stays bounded
+    whatever the run count), storing each as it completes."""
+    from dask.distributed import as_completed
+
+    payload = {"source": spec.to_dict(), "base": spec.base.to_dict()}
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    limit = 4 * workers
+    it = iter(chunks)
+    futures = [client.submit(_remote_chunk, payload, pairs, pure=False)
+               for pairs in itertools.islice(it, limit)]
+    pending = as_completed(futures)
+    for fut in pending:
+        res = fut.result()
+        store.add(res)
+        bar.update(len(res))
+        nxt = next(it, None)
+        if nxt is not None:
+            pending.add(client.submit(_remote_chunk, payload, nxt, pure=False))
 
 
 def _finish(spec, out_dir: Path, flown: int, figures: bool, say, timings) -> CampaignResult:
@@ -243,13 +289,18 @@ def replay(out: str | Path, index: int, *, controllers: Sequence[str] | None = N
     import json
     import sqlite3
 
-    db = sqlite3.connect(db_path)
     try:
-        meta = dict(db.execute("SELECT key, value FROM meta"))
-        stored = {c: json.loads(m) for c, m in db.execute(
-            "SELECT controller, metrics FROM runs WHERE run = ?", (int(index),))}
-    finally:
-        db.close()
+        db = sqlite3.connect(f"{db_path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            meta = dict(db.execute("SELECT key, value FROM meta"))
+            stored = {c: json.loads(m) for c, m in db.execute(
+                "SELECT controller, metrics FROM runs WHERE run = ?", (int(index),))}
+        finally:
+            db.close()
+    except sqlite3.DatabaseError as err:
+        raise InputError("DIR", str(out), f"campaign.sqlite cannot be read ({err})") from None
+    if "spec" not in meta or "base" not in meta:
+        raise InputError("DIR", str(out), "campaign.sqlite holds no campaign spec")
     spec = load_campaign_spec(json.loads(meta["spec"]), base_data=json.loads(meta["base"]))
     if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < spec.runs:
         raise InputError("RUN_INDEX", index, f"must be a run index in 0..{spec.runs - 1}")

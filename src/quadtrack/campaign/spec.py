@@ -173,6 +173,12 @@ class CampaignSpec:
             raise InputError("runs", self.runs, "must be an integer >= 1")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError("seed", self.seed, "must be an integer >= 0")
+        if not isinstance(self.scenario, str) or not self.scenario:
+            raise InputError("scenario", self.scenario, "must be a built-in scenario name or a "
+                             "path (a string)")
+        if not isinstance(self.controllers, str | list | tuple):
+            raise InputError("controllers", self.controllers, "must be a list of controller "
+                             "names")
         ctrl = (self.controllers,) if isinstance(self.controllers, str) else tuple(
             self.controllers)
         if not ctrl:
@@ -180,7 +186,9 @@ class CampaignSpec:
         for c in ctrl:
             v.choice("controllers", c, CONTROLLER_NAMES)
         object.__setattr__(self, "controllers", ctrl)
-        traces = tuple(self.traces or ())
+        if not isinstance(self.traces, list | tuple):
+            raise InputError("traces", self.traces, "must be a list of run indices")
+        traces = tuple(self.traces)
         for i, r in enumerate(traces):
             if isinstance(r, bool) or not isinstance(r, int) or not 0 <= r < self.runs:
                 raise InputError(f"traces[{i}]", r, f"must be a run index in 0..{self.runs - 1}")
@@ -353,6 +361,26 @@ def _set(data: dict, path: str, value) -> None:
     node[keys[-1]] = value
 
 
+#: The campaigns shipped in the package (``quadtrack campaign robustness``).
+BUILTIN_CAMPAIGNS = ("robustness",)
+
+
+def campaign_path(name: str | Path):
+    """The spec file of a built-in campaign by name, or ``name`` itself if it is a file."""
+    from importlib import resources
+
+    if Path(name).exists():
+        return name
+    if str(name) in BUILTIN_CAMPAIGNS:
+        return resources.files("quadtrack").joinpath(f"campaigns/{name}.toml")
+    raise InputError("spec", str(name), "is neither a built-in campaign ("
+                     + ", ".join(BUILTIN_CAMPAIGNS) + ") nor an existing file")
+
+
+#: Largest latin-hypercube design drawn up front [bytes] (its rows are not independent).
+LHS_MEMORY_LIMIT = 256 * 2**20
+
+
 def load_campaign_spec(source: str | Path | Mapping[str, Any],
                        base_data: dict | None = None) -> CampaignSpec:
     """Read and validate a campaign spec (a TOML file or a mapping).
@@ -371,12 +399,15 @@ def load_campaign_spec(source: str | Path | Mapping[str, Any],
     if isinstance(source, Mapping):
         data, base_dir = dict(source), "."
     else:
-        path = Path(source)
+        path = Path(campaign_path(source)) if isinstance(source, str) else Path(source)
         label = str(path)
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
         except OSError as err:
             raise InputError("campaign", str(path), f"cannot read file ({err.strerror})") from None
+        except UnicodeDecodeError as err:
+            raise InputError("campaign", str(path), f"is not UTF-8 text (byte {err.start}); TOML "
+                             "files are UTF-8") from None
         except tomllib.TOMLDecodeError as err:
             raise InputError("", None, f"not valid TOML ({err})", source=label) from None
         base_dir = str(path.parent)
@@ -432,8 +463,31 @@ def _build(data: dict, base_dir: str, base_data: dict | None = None) -> Campaign
     spec.base  # noqa: B018 - validates the base scenario now
     for i, p in enumerate(spec.parameters):
         try:
-            _get(spec.base_dict, p.path, p.field)
+            base = _get(spec.base_dict, p.path, p.field)
         except InputError as err:
             raise InputError(f"parameters[{i}].field", p.field, err.reason) from None
+        if p.index is not None and not (isinstance(base, list) and p.index < len(base)):
+            size = len(base) if isinstance(base, list) else "no"
+            raise InputError(f"parameters[{i}].field", p.field,
+                             f"component {p.index} is out of range ({p.path} has {size} "
+                             "components)")
+        target = base[p.index] if p.index is not None else base
+        numeric = all(isinstance(x, int | float) and not isinstance(x, bool)
+                      for x in (target if isinstance(target, list) else [target]))
+        if p.values is not None and numeric and not all(
+                isinstance(x, int | float) and not isinstance(x, bool) for x in p.values):
+            raise InputError(f"parameters[{i}].values", list(p.values),
+                             f"must be numbers ({p.field} is numeric)")
+        if not numeric and p.distribution != "choice":
+            raise InputError(f"parameters[{i}].field", p.field,
+                             "is not a numeric field; only 'choice' can set it")
+    lhs = [p for p in spec.parameters if p.distribution == "latin_hypercube"]
+    if lhs:
+        need = 8 * spec.runs * sum(spec._width(p) for p in lhs)
+        if need > LHS_MEMORY_LIMIT:
+            raise InputError("runs", spec.runs, f"a latin_hypercube over {spec.runs} runs needs "
+                             f"{need / 2**30:.3g} GiB up front (at most "
+                             f"{LHS_MEMORY_LIMIT / 2**30:.3g} GiB): use fewer runs or "
+                             "'uniform'")
     spec.scenario_for(0)
     return spec

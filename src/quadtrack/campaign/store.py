@@ -59,9 +59,18 @@ class ResultStore:
     def __init__(self, path: str | Path, spec) -> None:
         self.path = Path(path)
         fresh = not self.path.exists()
-        self.db = sqlite3.connect(self.path, timeout=60)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=FULL")
+        try:
+            self.db = sqlite3.connect(self.path, timeout=60)
+            self.db.execute("PRAGMA journal_mode=WAL")
+            self.db.execute("PRAGMA synchronous=FULL")
+            self._create(spec)
+        except sqlite3.DatabaseError as err:
+            raise InputError("--out", str(self.path.parent),
+                             f"holds a campaign.sqlite that cannot be used ({err}); move it "
+                             "away or choose another folder") from None
+        self.fresh = fresh
+
+    def _create(self, spec) -> None:
         cols = ", ".join(f'"{c}" REAL' for c in METRIC_COLUMNS)
         self.db.executescript(f"""
             CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -83,7 +92,6 @@ class ResultStore:
             raise InputError("--out", str(self.path.parent),
                              "holds a different campaign (its spec or base scenario changed); "
                              "choose another folder")
-        self.fresh = fresh
 
     def done(self) -> set[tuple[int, str]]:
         """The (run, controller) pairs already stored."""
@@ -98,8 +106,13 @@ class ResultStore:
                          r.status, json.dumps(r.metrics, allow_nan=True), r.wall_time_s,
                          *flat.values()))
         q = ", ".join("?" * (7 + len(METRIC_COLUMNS)))
-        with self.db:
-            self.db.executemany(f"INSERT INTO runs VALUES ({q})", rows)
+        try:
+            with self.db:
+                self.db.executemany(f"INSERT INTO runs VALUES ({q})", rows)
+        except sqlite3.OperationalError as err:  # a full disk, say: the chunk is not stored
+            raise InputError("--out", str(self.path.parent),
+                             f"cannot store results ({err}); the campaign resumes from the last "
+                             "stored chunk once this is mended") from None
 
     def meta(self, key: str) -> Any:
         """A stored meta value (``spec``, ``base`` decoded from JSON)."""
@@ -108,7 +121,12 @@ class ResultStore:
                                          else row[0])
 
     def close(self) -> None:
-        """Close the database."""
+        """Close the database, leaving it out of WAL mode (one self-contained file that a
+        read-only mount can still read)."""
+        try:
+            self.db.execute("PRAGMA journal_mode=DELETE")
+        except sqlite3.Error:
+            pass
         self.db.close()
 
 
@@ -132,11 +150,14 @@ def load_results(out: str | Path):
     path = Path(out) / "campaign.sqlite"
     if not path.exists():
         raise InputError("DIR", str(out), "holds no campaign (no campaign.sqlite)")
-    db = sqlite3.connect(path)
     try:
-        df = pd.read_sql_query("SELECT * FROM runs ORDER BY run, controller", db)
-    finally:
-        db.close()
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            df = pd.read_sql_query("SELECT * FROM runs ORDER BY run, controller", db)
+        finally:
+            db.close()
+    except (sqlite3.DatabaseError, pd.errors.DatabaseError) as err:
+        raise InputError("DIR", str(out), f"campaign.sqlite cannot be read ({err})") from None
     df = df.drop(columns=["metrics"])
     for c in METRIC_COLUMNS:
         df[c] = pd.to_numeric(df[c], errors="coerce")

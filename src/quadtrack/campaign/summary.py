@@ -24,7 +24,8 @@ def summarize(df, order=None) -> dict[str, Any]:
     RMSE, the stage-2 largest error, the heading RMSE, plus the mean saturated fraction.
 
     Failed runs (diverged, crashed, non-finite command) count in the failure rate and are left
-    out of the error statistics.
+    out of the error statistics. Invalid runs (draws that make no valid scenario) are counted
+    apart (``invalid``) and left out of both.
 
     Parameters
     ----------
@@ -36,11 +37,14 @@ def summarize(df, order=None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     names = list(order) if order is not None else list(dict.fromkeys(df["controller"]))
     for c in names:
-        g = df[df["controller"] == c]
+        g_all = df[df["controller"] == c]
+        bad = g_all["status"] == "invalid"
+        g = g_all[~bad]
         ok = g["status"] == "ok"
         valid = g.loc[ok & g["rmse2_pos_m"].notna()]
         out[c] = {
             "runs": len(g),
+            "invalid": int(bad.sum()),
             "failed": int((~ok).sum()),
             "failure_rate": float((~ok).mean()) if len(g) else math.nan,
             "failed_status": {s: int(n) for s, n in g.loc[~ok, "status"].value_counts().items()},
@@ -58,7 +62,9 @@ def summarize(df, order=None) -> dict[str, Any]:
 
 def format_summary(summary: dict[str, Any]) -> str:
     """A text table of :func:`summarize`."""
-    lines = ["stage-2 errors over the campaign (ok runs): mean / median / p95 / worst",
+    lines = ["stage-2 errors over the campaign (ok runs): mean / median / p95 / worst"
+             + ("; invalid draws (not flown) are not counted as runs"
+                if any(s.get("invalid") for s in summary.values()) else ""),
              f"{'controller':10s} {'runs':>5s} {'failed':>7s}  {'3-D RMSE [m]':>30s}  "
              f"{'largest error [m]':>30s}  {'heading RMSE [deg]':>30s}  {'sat.':>6s}"]
 
@@ -69,7 +75,8 @@ def format_summary(summary: dict[str, Any]) -> str:
     for c, s in summary.items():
         lines.append(f"{c:10s} {s['runs']:5d} {s['failure_rate']:7.1%}  {q(s['rmse2_pos_m']):>30s}"
                      f"  {q(s['max2_pos_m']):>30s}  {q(s['rmse2_heading_deg']):>30s}  "
-                     f"{s['saturated_fraction_mean']:6.2%}")
+                     f"{s['saturated_fraction_mean']:6.2%}"
+                     + (f"  ({s['invalid']} invalid)" if s.get("invalid") else ""))
     return "\n".join(lines)
 
 
@@ -138,7 +145,7 @@ def campaign_figures(spec, df, outdir: str | Path) -> list[Path]:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
         r = None
         for c in ctrls:
-            g = df[df.controller == c]
+            g = df[(df.controller == c) & (df.status != "invalid")]
             failed = g[g.status != "ok"]
             # the worst by the stage-2 RMSE, or by the whole flight's if stage 2 was not flown
             key = "rmse2_pos_m" if g["rmse2_pos_m"].notna().any() else "rmse_pos_m"

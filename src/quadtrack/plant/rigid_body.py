@@ -55,7 +55,11 @@ PC_BOX_MAX = 11  # (3)
 PC_ROTORS = 14  # 1 when rotor speeds are states (rotor actuation)
 PC_KF = 15  # thrust coefficient k_f [N s^2/rad^2]
 PC_TAU_M = 16  # motor time constant [s] (0: instantaneous)
-PC_SIZE = 17
+PC_GROUND = 17  # height of the ground plane [m]; -1e300: none
+PC_SIZE = 18
+#: Vertical speed [m/s] above which meeting the ground is an impact (the run stops as crashed);
+#: slower, the ground holds the vehicle (inelastic contact: it rests, or lands).
+IMPACT_SPEED = 1.0
 
 PLANT_PAPER = 0
 PLANT_RIGID = 1
@@ -202,3 +206,22 @@ def euler_from_quaternion_wxyz(q) -> np.ndarray:
     theta = -np.arcsin(np.clip(2 * (x * z - w * y), -1, 1))
     psi = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
     return np.stack([phi, theta, psi], axis=-1)
+
+
+@kernel(inline=True)
+def ground_contact(x, pc):
+    """Inelastic contact with the ground plane ``z = pc[PC_GROUND]`` after a plant step (same
+    state layout ``[P, P', ...]`` for both plants). Below the plane: an impact faster than
+    :data:`IMPACT_SPEED` returns True (crashed); otherwise the vehicle is put back on the plane
+    with no downward or horizontal velocity (it rests until its thrust lifts it)."""
+    g = pc[PC_GROUND]
+    if x[2] >= g:
+        return False
+    if x[5] < -IMPACT_SPEED:
+        return True
+    x[2] = g
+    x[3] = 0.0
+    x[4] = 0.0
+    if x[5] < 0.0:
+        x[5] = 0.0
+    return False

@@ -143,7 +143,7 @@ class MinSnapTrajectory:
 
     def __post_init__(self) -> None:
         wps = self.waypoints
-        if isinstance(wps, str) or len(wps) < 2:
+        if not isinstance(wps, list | tuple | np.ndarray) or len(wps) < 2:
             raise InputError("waypoints", wps, "must list at least two [x, y, z] points")
         pts = tuple(v.vector(f"waypoints[{i}]", p, 3) for i, p in enumerate(wps))
         object.__setattr__(self, "waypoints", pts)

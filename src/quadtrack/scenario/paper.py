@@ -329,9 +329,12 @@ class Scenario:
         """Read a scenario file (TOML)."""
         path = Path(path)
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except OSError as err:
             raise InputError("scenario", str(path), f"cannot read file ({err.strerror})") from None
+        except UnicodeDecodeError as err:
+            raise InputError("scenario", str(path), f"is not UTF-8 text (byte {err.start}); TOML "
+                             "files are UTF-8") from None
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as err:

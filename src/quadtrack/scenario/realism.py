@@ -14,6 +14,7 @@ from quadtrack.plant.rigid_body import (
     PC_BOX_MAX,
     PC_BOX_MIN,
     PC_CRASH_COS,
+    PC_GROUND,
     PC_GYRO,
     PC_KF,
     PC_KIND,
@@ -51,6 +52,10 @@ class PlantSettings:
         status ``crashed``; ``None`` disables the check.
     box_min, box_max : tuple of 3 floats
         Bounding box [m]; leaving it stops the run as ``crashed``.
+    ground : float or None
+        Height of a ground plane [m] (``None``: none). Meeting it faster than 1 m/s downward is
+        an impact and stops the run as ``crashed``; slower, the ground holds the vehicle
+        (inelastic contact), so a take-off from it starts at rest.
     """
 
     model: str = "paper"
@@ -61,6 +66,7 @@ class PlantSettings:
     crash_tilt_deg: float | None = None
     box_min: tuple[float, float, float] = (-1e4, -1e4, -1e4)
     box_max: tuple[float, float, float] = (1e4, 1e4, 1e4)
+    ground: float | None = None
 
     def __post_init__(self) -> None:
         v.choice("model", self.model, ("paper", "rigid_body"))
@@ -82,6 +88,8 @@ class PlantSettings:
             raise InputError("box_max", list(hi), f"must exceed box_min {list(lo)} on every axis")
         object.__setattr__(self, "box_min", lo)
         object.__setattr__(self, "box_max", hi)
+        if self.ground is not None:
+            object.__setattr__(self, "ground", v.real("ground", self.ground))
 
     def pack(self, actuation: ActuationSettings, mismatch: MismatchSettings) -> np.ndarray:
         """Flat float64 array ``pc`` (true plant: mismatched motor constants)."""
@@ -91,6 +99,7 @@ class PlantSettings:
         a[PC_ROTOR_GYRO] = float(self.rotor_gyroscopic)
         a[PC_ROTOR_INERTIA] = self.rotor_inertia
         a[PC_QDRAG:PC_QDRAG + 3] = self.quadratic_drag
+        a[PC_GROUND] = -1e300 if self.ground is None else self.ground
         a[PC_CRASH_COS] = (math.cos(math.radians(self.crash_tilt_deg))
                            if self.crash_tilt_deg is not None else -2.0)
         a[PC_BOX_MIN:PC_BOX_MIN + 3] = self.box_min

@@ -110,7 +110,8 @@ class FaultSpec:
         v.choice("sensor", self.sensor, SENSORS)
         v.choice("kind", self.kind, FAULT_KINDS)
         object.__setattr__(self, "start", v.nonnegative("start", self.start))
-        end = float(self.end) if self.end is not None else math.inf
+        end = v.real("end", self.end) if self.end is not None and self.end != math.inf \
+            else math.inf
         if not end > self.start:
             raise InputError("end", self.end, f"must be after start ({self.start})")
         object.__setattr__(self, "end", end)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,10 +11,12 @@ import numpy as np
 
 from quadtrack import _validate as v
 from quadtrack.actuation.saturation import input_limits, rotor_input_box
-from quadtrack.analysis.streaming import metric_settings_array
+from quadtrack.analysis.streaming import ACC_SIZE, metric_settings_array, metrics_from_accumulator
 from quadtrack.control.backstepping import CONTROLLER_NAMES
+from quadtrack.errors import InputError
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario, SimulationSettings
+from quadtrack.sensors.model import SENSORS as SENSOR_NAMES
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import B_SIZE, Workspace, closed_loop
 from quadtrack.sim.result import SimResult
@@ -85,6 +88,54 @@ def controller_input_limits(scenario: Scenario) -> np.ndarray:
     return input_limits(scenario.model, scenario.options)
 
 
+def available_memory() -> int:
+    """Bytes a run may use: the system's available memory (``MemAvailable``), else half of it."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+    except (OSError, ValueError, AttributeError):
+        return 8 << 30
+
+
+def run_memory(scenario: Scenario, recorded_rows: int = 0) -> int:
+    """Bytes one run allocates: sensor noise, wind series, sensor history, and the recording."""
+    sim = scenario.simulation
+    n = sim.n_steps + 1
+    b = 8 * (recorded_rows * N_COLUMNS)
+    if scenario.sensors.enabled:
+        b += 8 * n * 12
+    if not scenario.wind.calm:
+        b += 8 * n * 3 * 4  # the series and the turbulence filter's work arrays
+    lat = max(getattr(scenario.sensors, name).latency_s for name in SENSOR_NAMES)
+    b += 8 * 12 * (lat / sim.dt + 2)
+    return int(b)
+
+
+def check_memory(scenario: Scenario, recorded_rows: int = 0) -> None:
+    """Refuse, with one line naming the field, a run that could not fit in memory."""
+    need, have = run_memory(scenario, recorded_rows), available_memory()
+    if need <= 0.8 * have:
+        return
+    sim = scenario.simulation
+    lat_name = max(SENSOR_NAMES, key=lambda n: getattr(scenario.sensors, n).latency_s)
+    lat = getattr(scenario.sensors, lat_name).latency_s
+    if 8 * 12 * lat / sim.dt > need / 2:
+        field, value, what = f"sensors.{lat_name}.latency_s", lat, f"{lat / sim.dt:.3g} periods"
+    else:
+        field, value = "simulation.duration", sim.duration
+        what = f"{sim.n_steps} control periods of {sim.dt:g} s" + (
+            f", {recorded_rows} recorded rows" if recorded_rows else "")
+    raise InputError(field, value, f"one run would need {need / 2**30:.3g} GiB ({what}); "
+                     f"{have / 2**30:.3g} GiB is available: shorten the flight, raise "
+                     "simulation.dt or record_every, or lower the latency")
+
+
 def pack(scenario: Scenario, controller: str) -> PackedRun:
     """Flatten a scenario into the arrays of the compiled loop.
 
@@ -94,6 +145,7 @@ def pack(scenario: Scenario, controller: str) -> PackedRun:
     controller : {"RAS-BSC", "RA-BSC", "BSC"}
     """
     v.choice("controller", controller, CONTROLLER_NAMES)
+    check_memory(scenario)
     sim = scenario.simulation
     bounds = np.empty(B_SIZE)
     bounds[:] = (sim.max_position, sim.max_speed, sim.max_rate)
@@ -150,17 +202,22 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
         ``status != "ok"`` and keeps the rows recorded up to that point.
     """
     scenario = Scenario() if scenario is None else scenario
-    run = pack(scenario, controller)
     every = scenario.simulation.record_every
-    rec = np.empty((run.n_steps // every + 1, N_COLUMNS))
+    rows = scenario.simulation.n_steps // every + 1
+    check_memory(scenario, rows)
+    run = pack(scenario, controller)
+    rec = np.empty((rows, N_COLUMNS))
     x = run.x0.copy()
+    acc = np.zeros(ACC_SIZE) if every > 1 else None  # metrics at the control rate
     t0 = time.perf_counter()
-    status, n_rec, periods = run.fly(x, rec, every)
+    status, n_rec, periods = run.fly(x, rec, every, acc)
     wall = time.perf_counter() - t0
     n = STATE_SIZE if scenario.plant.model == "rigid_body" else 12
+    streamed = (None if acc is None else
+                metrics_from_accumulator(acc, run.metrics, STATUS_NAMES[status]))
     return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
                      status=STATUS_NAMES[status], message=STATUS_TEXT[status], periods=periods,
-                     wall_time_s=wall, final_state=x[:n].copy())
+                     wall_time_s=wall, final_state=x[:n].copy(), streamed_metrics=streamed)
 
 
 def kernels_cached() -> bool:

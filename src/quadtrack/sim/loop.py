@@ -15,8 +15,9 @@ Per control period ``k`` (``t_k = k dt``, 400 Hz in the paper):
    (zero-order hold): ``u_app``, or the rotor speed commands.
 
 The loop stops early, keeping what it recorded, if the plant state leaves its bounds, the vehicle
-crashes (tilt past ``plant.crash_tilt_deg``, out of its box), or the controller produces a
-non-finite command (which is then never applied).
+crashes (tilt past ``plant.crash_tilt_deg``, out of its box, into the ground plane faster than
+1 m/s; slower, the ground holds it), or the controller produces a non-finite command (which is
+then never applied).
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ from quadtrack.plant.rigid_body import (
     RB_W,
     euler_from_quaternion_into,
     euler_rates_into,
+    ground_contact,
 )
 from quadtrack.reference.trajectory import REF_P, REF_PSI, REF_SIZE, reference_into
 from quadtrack.sensors.model import N_CH, SS_SIZE, TRUTH_SIZE, sensors_init, sensors_update
@@ -376,12 +378,13 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
         w0 = wind[min(k, wind.shape[0] - 1)]
         w1 = wind[min(k + 1, wind.shape[0] - 1)]
         plant_advance(t, dt, n_sub, x, u_plant, vp, dp, w0, w1, pc, opts, work_p, ph, rot, wa, wb)
+        hit_ground = ground_contact(x, pc)  # the ground holds the vehicle, or it crashed
         truth_into(x, pc, truth, state)
         if _out_of_bounds(x, truth, state, bounds):
             status = DIVERGED
             k += 1
             break
-        if _crashed(x, pc):
+        if hit_ground or _crashed(x, pc):
             status = CRASHED
             k += 1
             break

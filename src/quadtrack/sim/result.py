@@ -42,6 +42,10 @@ class SimResult:
         rigid body: ``[P, P', q, omega, Omega]``).
     columns : tuple of str
         Names of the columns of ``data`` (:data:`quadtrack.sim.COLUMNS`).
+    streamed_metrics : dict or None
+        The metrics folded inside the loop at every control instant (the same definitions as
+        :func:`quadtrack.run_metrics`); what ``run_metrics`` returns when the trace is thinned
+        (``simulation.record_every > 1``).
     """
 
     controller: str
@@ -53,6 +57,7 @@ class SimResult:
     wall_time_s: float = 0.0
     final_state: np.ndarray | None = None
     columns: tuple[str, ...] = field(default=COLUMNS)
+    streamed_metrics: dict | None = field(default=None, repr=False, compare=False)
 
     def __getitem__(self, name: str) -> np.ndarray:
         """Column ``name`` as a 1-D array (a view)."""

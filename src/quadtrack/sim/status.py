@@ -17,5 +17,6 @@ STATUS_TEXT = {
     OK: "completed",
     DIVERGED: "stopped: the plant state left its bounds or became non-finite",
     NONFINITE_COMMAND: "stopped: the controller produced a non-finite command (not applied)",
-    CRASHED: "crashed: the tilt exceeded plant.crash_tilt_deg or the vehicle left its box",
+    CRASHED: "crashed: the tilt exceeded plant.crash_tilt_deg, the vehicle left its box or hit "
+             "the ground (plant.ground)",
 }

@@ -2,6 +2,11 @@
 
 Output goes first to a staging folder next to the destination; only when every file is complete
 are they moved into place. A destination that cannot be written is rejected before any work.
+Staging folders carry the writer's process id: one left behind by a killed process is removed by
+the next start. A destination that already holds an earlier quadtrack result (its manifest
+``.quadtrack-files``) is cleaned of that result's files first, so no stale file survives; a
+non-empty folder that quadtrack did not write is refused unless ``overwrite``. Folder names
+derived from scenario or campaign names go through :func:`safe_name`: a name is never a path.
 """
 
 from __future__ import annotations
@@ -9,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 from contextlib import contextmanager
@@ -17,7 +23,70 @@ from typing import Any
 
 from quadtrack.errors import InputError
 
-__all__ = ["check_writable", "staged_output", "write_json"]
+__all__ = ["check_writable", "folder_lock", "safe_name", "staged_output", "write_json"]
+
+MANIFEST = ".quadtrack-files"
+_STAGE_PREFIX = ".quadtrack-staging-"
+
+
+def safe_name(name: str, limit: int = 64) -> str:
+    """A folder name made from ``name``: letters, digits, ``.``, ``_``, ``-`` only (others become
+    ``-``), no leading dot, at most ``limit`` characters; ``"unnamed"`` if nothing is left.
+
+    >>> safe_name("a/../../../x")
+    'a-.-.-.-x'
+    """
+    s = re.sub(r"[^A-Za-z0-9._-]+", "-", str(name)).lstrip(".-")[:limit].rstrip(".-")
+    return s or "unnamed"
+
+
+@contextmanager
+def folder_lock(folder: Path, what: str):
+    """Hold an exclusive lock on ``folder`` (a ``.quadtrack.lock`` file in it); a second
+    quadtrack process is refused with one line."""
+    import fcntl
+
+    folder = Path(folder)
+    path = folder / ".quadtrack.lock"
+    f = open(path, "a+")
+    try:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            holder = f.read().strip() or "another process"
+            raise InputError("--out", str(folder), f"is in use by another quadtrack {what} "
+                             f"({holder}); wait for it to finish or choose another folder"
+                             ) from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"pid {os.getpid()}")
+        f.flush()
+        yield
+    finally:
+        f.close()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_stages(folder: Path) -> None:
+    """Delete staging folders in ``folder`` whose writing process is gone."""
+    try:
+        entries = list(Path(folder).glob(_STAGE_PREFIX + "*"))
+    except OSError:
+        return
+    for d in entries:
+        m = re.match(re.escape(_STAGE_PREFIX) + r"(\d+)-", d.name)
+        if m and not _pid_alive(int(m.group(1))):
+            shutil.rmtree(d, ignore_errors=True)
 
 
 def check_writable(path: str | Path, field: str = "--out") -> Path:
@@ -37,24 +106,65 @@ def check_writable(path: str | Path, field: str = "--out") -> Path:
     return p
 
 
-@contextmanager
-def staged_output(dest: str | Path):
-    """Yield a staging folder; on success move its files into ``dest``, on error delete it."""
+def check_fresh(dest: str | Path, overwrite: bool = False, field: str = "--out") -> None:
+    """Refuse a non-empty ``dest`` that holds no earlier quadtrack result, unless
+    ``overwrite``."""
     dest = Path(dest).expanduser()
+    if overwrite or not dest.is_dir() or (dest / MANIFEST).exists():
+        return
+    others = [p for p in dest.iterdir() if not p.name.startswith(_STAGE_PREFIX)]
+    if others:
+        raise InputError(field, str(dest), "is not empty and holds no quadtrack result; pass "
+                         "--overwrite to write into it anyway, or choose another folder")
+
+
+@contextmanager
+def staged_output(dest: str | Path, overwrite: bool = False):
+    """Yield a staging folder; on success replace ``dest``'s earlier result with its files, on
+    error (or a signal turned into ``SystemExit``) delete it."""
+    dest = Path(dest).expanduser()
+    check_fresh(dest, overwrite)
     anc = dest
     while not anc.exists():
         anc = anc.parent
-    stage = Path(tempfile.mkdtemp(prefix=".quadtrack-staging-", dir=anc))
+    remove_stale_stages(anc)
+    stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE_PREFIX}{os.getpid()}-", dir=anc))
     try:
         yield stage
         dest.mkdir(parents=True, exist_ok=True)
+        _remove_previous(dest)
+        written = []
         for src in sorted(stage.rglob("*")):
             if src.is_file():
-                target = dest / src.relative_to(stage)
+                rel = src.relative_to(stage)
+                target = dest / rel
                 target.parent.mkdir(parents=True, exist_ok=True)
                 os.replace(src, target)
+                written.append(rel.as_posix())
+        (dest / MANIFEST).write_text("\n".join(written) + "\n")
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def _remove_previous(dest: Path) -> None:
+    """Delete the files an earlier quadtrack result listed in ``dest``'s manifest."""
+    manifest = dest / MANIFEST
+    try:
+        names = manifest.read_text().split("\n")
+    except OSError:
+        return
+    root = dest.resolve()
+    for name in names:
+        if not name:
+            continue
+        p = (dest / name).resolve()
+        if root in p.parents and p.is_file():  # never outside dest
+            p.unlink(missing_ok=True)
+    for d in sorted((p for p in dest.rglob("*") if p.is_dir()), reverse=True):
+        try:
+            d.rmdir()  # only empty folders
+        except OSError:
+            pass
 
 
 def _clean(obj: Any) -> Any:

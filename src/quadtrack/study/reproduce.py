@@ -17,7 +17,7 @@ from quadtrack.scenario.paper import Scenario
 from quadtrack.sim.engine import simulate, warm_up
 from quadtrack.sim.result import SimResult
 from quadtrack.study.options_study import score as table_score
-from quadtrack.study.outputs import check_writable
+from quadtrack.study.outputs import check_fresh, check_writable
 from quadtrack.study.paper_values import paper_metrics
 
 __all__ = ["StudyResult", "format_tables", "metrics_document", "reproduce", "run_study"]
@@ -135,12 +135,15 @@ def format_tables(doc: Mapping[str, Any]) -> str:
     if "score_vs_paper" in doc:
         lines += ["", "Mean |ln(simulated/paper)| over the 24 entries: "
                   f"{doc['score_vs_paper']:.3f}"]
+    seen = dict.fromkeys(n for m in doc["controllers"].values() for n in m.get("notes", ()))
+    lines += ["", *(f"note: {n}" for n in seen)] if seen else []
     return "\n".join(lines)
 
 
 def reproduce(preset: str = "matched", out: str | Path | None = None, *, fmt: str = "parquet",
               figures: bool = True, overrides: Mapping[str, Any] | None = None,
-              echo: Callable[[str], None] | None = print) -> StudyResult:
+              echo: Callable[[str], None] | None = print,
+              overwrite: bool = False) -> StudyResult:
     """Run the paper's study and write tables, figures, time series and ``metrics.json``.
 
     Parameters
@@ -157,6 +160,8 @@ def reproduce(preset: str = "matched", out: str | Path | None = None, *, fmt: st
         Dotted-path scenario overrides, e.g. ``{"vehicle.mass": 2.2}``.
     echo : callable or None
         Where progress lines go.
+    overwrite : bool
+        Write into a non-empty folder that holds no earlier quadtrack result.
     """
     say = echo or (lambda s: None)
     options = get_preset(preset)
@@ -166,6 +171,7 @@ def reproduce(preset: str = "matched", out: str | Path | None = None, *, fmt: st
     if overrides:
         scenario = scenario.with_overrides(overrides)
     out_dir = check_writable(out if out is not None else DEFAULT_OUT / f"reproduce-{preset}")
+    check_fresh(out_dir, overwrite)
 
     timings = {}
     say(f"quadtrack reproduce: Xuan-Mung & Hong (2019), Section 6, preset '{preset}'")
@@ -182,7 +188,7 @@ def reproduce(preset: str = "matched", out: str | Path | None = None, *, fmt: st
                         timings=timings)
     from quadtrack.study.run import write_study
 
-    study.files = write_study(study, out_dir, fmt, figures)
+    study.files = write_study(study, out_dir, fmt, figures, overwrite)
     timings["write_s"] = time.perf_counter() - t1
     say("")
     say(f"wrote {len(study.files)} files to {out_dir}/ (metrics.json, timeseries_*.{fmt}"

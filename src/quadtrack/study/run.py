@@ -11,7 +11,13 @@ from typing import Any
 from quadtrack.errors import InputError
 from quadtrack.scenario.paper import Scenario
 from quadtrack.sim.engine import warm_up
-from quadtrack.study.outputs import check_writable, staged_output, write_json
+from quadtrack.study.outputs import (
+    check_fresh,
+    check_writable,
+    safe_name,
+    staged_output,
+    write_json,
+)
 from quadtrack.study.reproduce import StudyResult, metrics_document, run_study
 
 __all__ = ["format_metrics", "run_scenario", "write_study"]
@@ -48,12 +54,21 @@ def format_metrics(doc: dict[str, Any]) -> str:
         f = m["saturated_fraction"]
         lines.append(f"{c:10s} " + "  ".join(f"{f[k]:7.3%}" for k in ("u1", "u2", "u3", "u4"))
                      + f"   {_fmt(m.get('max_tilt_deg', math.nan), 1):>6s}")
+    lines += _notes(ctrls)
     return "\n".join(lines)
 
 
-def write_study(study: StudyResult, out_dir: Path, fmt: str, figures: bool) -> list[Path]:
-    """Write ``metrics.json``, ``scenario.json``, time series and figures, all or nothing."""
-    with staged_output(out_dir) as stage:
+def _notes(ctrls: dict[str, Any]) -> list[str]:
+    """The metric notes of a study, each once."""
+    seen = dict.fromkeys(n for m in ctrls.values() for n in m.get("notes", ()))
+    return ["", *(f"note: {n}" for n in seen)] if seen else []
+
+
+def write_study(study: StudyResult, out_dir: Path, fmt: str, figures: bool,
+                overwrite: bool = False) -> list[Path]:
+    """Write ``metrics.json``, ``scenario.json``, time series and figures, all or nothing,
+    replacing an earlier result in ``out_dir``."""
+    with staged_output(out_dir, overwrite) as stage:
         write_json(stage / "metrics.json", study.metrics)
         write_json(stage / "scenario.json", study.scenario.to_dict())
         for c, r in study.results.items():
@@ -68,7 +83,8 @@ def write_study(study: StudyResult, out_dir: Path, fmt: str, figures: bool) -> l
 
 def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
                  controllers: Sequence[str] | None = None, fmt: str = "parquet",
-                 figures: bool = True, echo: Callable[[str], None] | None = print) -> StudyResult:
+                 figures: bool = True, echo: Callable[[str], None] | None = print,
+                 overwrite: bool = False) -> StudyResult:
     """Fly ``scenario`` with its (or the given) controllers; print and write the results.
 
     Parameters
@@ -81,13 +97,17 @@ def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
     fmt : {"parquet", "csv"}
     figures : bool
     echo : callable or None
+    overwrite : bool
+        Write into a non-empty folder that holds no earlier quadtrack result.
     """
     say = echo or (lambda s: None)
     if fmt not in ("parquet", "csv"):
         raise InputError("--format", fmt, "must be 'parquet' or 'csv'")
     if controllers:
         scenario = scenario.replace(controllers=tuple(controllers))
-    out_dir = check_writable(out if out is not None else DEFAULT_OUT / f"run-{scenario.name}")
+    out_dir = check_writable(out if out is not None
+                             else DEFAULT_OUT / f"run-{safe_name(scenario.name)}")
+    check_fresh(out_dir, overwrite)
     t0 = time.perf_counter()
     say(f"quadtrack run: scenario '{scenario.name}' ({scenario.plant.model} plant, "
         f"{scenario.actuation.model} actuation, sensors "
@@ -102,7 +122,7 @@ def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
     say("")
     say(format_metrics(doc))
     t1 = time.perf_counter()
-    study.files = write_study(study, out_dir, fmt, figures)
+    study.files = write_study(study, out_dir, fmt, figures, overwrite)
     study.timings["write_s"] = time.perf_counter() - t1
     say("")
     say(f"wrote {len(study.files)} files to {out_dir}/ in {study.timings['write_s']:.1f} s")
