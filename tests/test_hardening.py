@@ -358,8 +358,7 @@ def test_help_says_where_things_are(capsys):
                          (["run", "--help"], "{parquet,csv}"),
                          (["campaign", "--help"], "[[parameters]]"),
                          (["replay", "--help"], "replay-00017")):
-        with pytest.raises(SystemExit):
-            main(args)
+        assert main(args) == 0
         assert needle in " ".join(capsys.readouterr().out.split()), (args, needle)
 
 

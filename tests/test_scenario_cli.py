@@ -92,9 +92,7 @@ def test_unwritable_out_is_rejected_before_running(tmp_path, capsys):
 
 
 def test_argparse_errors_are_one_line_too(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["reproduce", "--bogus"])
-    assert exc.value.code == 2
+    assert main(["reproduce", "--bogus"]) == 2
     assert capsys.readouterr().err.count("\n") == 1
 
 
