@@ -66,6 +66,7 @@ def test_min_snap_is_optimal():
     pts = np.array([0.0, 3.0, -1.0, 2.0])
     T = np.array([2.0, 3.0, 2.5])
     H, A, b = min_snap_qp(pts, T)
+    H, A = H.toarray(), A.toarray()  # sparse (CSR) in the library
     c = min_snap_coefficients(pts, T).ravel()
     np.testing.assert_allclose(A @ c, b, atol=1e-9)
     Z = null_space(A)
@@ -85,6 +86,19 @@ def test_min_snap_is_optimal():
             left = _deriv_row(d, 1.0) @ C[s] / T[s] ** d
             right = _deriv_row(d, 0.0) @ C[s + 1] / T[s + 1] ** d
             assert left == pytest.approx(right, rel=1e-6, abs=1e-6)
+
+
+def test_min_snap_through_thousands_of_waypoints():
+    """The sparse KKT solve: 3000 waypoints pass exactly, start and end at rest (the dense
+    formulation of 0.1 needed minutes for 1500; timing is in benchmarks/bench_min_snap.py)."""
+    rng = np.random.default_rng(5)
+    pts = np.cumsum(rng.uniform(-3, 3, (3000, 3)), axis=0)
+    traj = MinSnapTrajectory(waypoints=[tuple(p) for p in pts], speed=2.0)
+    t = traj.times
+    for i in (0, 1, 1500, 2998, 2999):
+        np.testing.assert_allclose(traj(t[i])["position"], pts[i], atol=1e-8)
+    np.testing.assert_allclose(traj(t[-1])["velocity"], 0.0, atol=1e-9)
+    np.testing.assert_allclose(traj(t[0])["acceleration"], 0.0, atol=1e-9)
 
 
 def test_sensor_latency_rate_and_noise():

@@ -4,7 +4,9 @@ Per axis, a piecewise polynomial of degree 7 per segment minimises the integral 
 subject to: passing every waypoint at its time, starting and ending at rest (velocity,
 acceleration and jerk zero), and continuity of derivatives 1-4 (up to snap) at interior waypoints.
 With the segment times fixed this is an equality-constrained quadratic programme, solved exactly
-through its KKT system; at the optimum derivatives 5 and 6 are continuous too. Each segment uses
+through its KKT system, which is sparse and banded (SuperLU; the cost grows linearly with the
+number of waypoints, see ``benchmarks/bench_min_snap.py``); at the optimum derivatives 5 and 6 are
+continuous too. Each segment uses
 the normalised time ``tau = (t - t_i)/T_i`` in ``[0, 1]`` for conditioning. Derivatives for the
 feed-forward terms are analytic.
 """
@@ -49,6 +51,10 @@ def _snap_cost(T: float) -> np.ndarray:
 def min_snap_qp(points: np.ndarray, durations: np.ndarray):
     """The quadratic programme of one axis: minimise ``c' H c / 2`` subject to ``A c = b``.
 
+    ``H`` is block-diagonal (one 8x8 block per segment) and each constraint touches one or two
+    neighbouring segments, so both are returned sparse (CSR); memory and the cost of a solve grow
+    linearly with the number of segments.
+
     Parameters
     ----------
     points : ndarray, shape (n_seg + 1,)
@@ -60,41 +66,57 @@ def min_snap_qp(points: np.ndarray, durations: np.ndarray):
     -------
     (H, A, b)
     """
-    n = len(durations)
+    from scipy import sparse
+
+    T = np.asarray(durations, dtype=float)
+    pts = np.asarray(points, dtype=float)
+    n = len(T)
     N = n * NC
-    H = np.zeros((N, N))
-    rows, rhs = [], []
+    Q1 = 2.0 * _snap_cost(1.0)
+    H = sparse.block_diag([Q1 / t**7 for t in T], format="csr")
+    rows: list[int] = []
+    cols: list[int] = []
+    vals: list[float] = []
+    rhs: list[float] = []
 
-    def block(seg):
-        return slice(seg * NC, (seg + 1) * NC)
+    def put(seg: int, coeffs: np.ndarray, row: int) -> None:
+        nz = np.flatnonzero(coeffs)
+        rows.extend([row] * len(nz))
+        cols.extend((seg * NC + nz).tolist())
+        vals.extend(coeffs[nz].tolist())
 
-    for s, T in enumerate(durations):
-        H[block(s), block(s)] = 2 * _snap_cost(T)
-        r = np.zeros(N)
-        r[block(s)] = _deriv_row(0, 0.0)
-        rows.append(r)
-        rhs.append(points[s])
-        r = np.zeros(N)
-        r[block(s)] = _deriv_row(0, 1.0)
-        rows.append(r)
-        rhs.append(points[s + 1])
+    r0, r1 = _deriv_row(0, 0.0), _deriv_row(0, 1.0)
+    d0 = {d: _deriv_row(d, 0.0) for d in range(1, 5)}
+    d1 = {d: _deriv_row(d, 1.0) for d in range(1, 5)}
+    k = 0
+    for s in range(n):  # each segment passes its two waypoints
+        put(s, r0, k)
+        rhs.append(pts[s])
+        put(s, r1, k + 1)
+        rhs.append(pts[s + 1])
+        k += 2
     for d in (1, 2, 3):  # rest to rest
-        r = np.zeros(N)
-        r[block(0)] = _deriv_row(d, 0.0) / durations[0] ** d
-        rows.append(r)
-        rhs.append(0.0)
-        r = np.zeros(N)
-        r[block(n - 1)] = _deriv_row(d, 1.0) / durations[-1] ** d
-        rows.append(r)
-        rhs.append(0.0)
+        put(0, d0[d] / T[0] ** d, k)
+        put(n - 1, d1[d] / T[-1] ** d, k + 1)
+        rhs += [0.0, 0.0]
+        k += 2
     for s in range(n - 1):  # continuity of derivatives 1..4; optimality makes 5 and 6 continuous
         for d in range(1, 5):
-            r = np.zeros(N)
-            r[block(s)] = _deriv_row(d, 1.0) / durations[s] ** d
-            r[block(s + 1)] = -_deriv_row(d, 0.0) / durations[s + 1] ** d
-            rows.append(r)
+            put(s, d1[d] / T[s] ** d, k)
+            put(s + 1, -d0[d] / T[s + 1] ** d, k)
             rhs.append(0.0)
-    return H, np.array(rows), np.array(rhs)
+            k += 1
+    A = sparse.csr_matrix((vals, (rows, cols)), shape=(k, N))
+    return H, A, np.array(rhs)
+
+
+def _kkt(H, A):
+    """The sparse KKT matrix ``[[H, A'], [A, 0]]``, factorised (SuperLU, COLAMD ordering)."""
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
+    K = sparse.bmat([[H, A.T], [A, None]], format="csc")
+    return splu(K)
 
 
 def min_snap_coefficients(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
@@ -107,13 +129,24 @@ def min_snap_coefficients(points: np.ndarray, durations: np.ndarray) -> np.ndarr
     durations : ndarray, shape (n_seg,)
         Segment durations [s].
     """
-    H, A, b = min_snap_qp(points, durations)
-    N = H.shape[0]
+    return _solve_axes(np.asarray(points, dtype=float)[:, None], durations)[:, 0, :]
+
+
+def _solve_axes(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    """Coefficients ``(n_seg, n_axes, 8)`` for ``points`` of shape ``(n_seg + 1, n_axes)``: the
+    KKT matrix depends on the durations only, so it is factorised once for every axis."""
     n = len(durations)
-    m = A.shape[0]
-    K = np.block([[H, A.T], [A, np.zeros((m, m))]])
-    sol = np.linalg.lstsq(K, np.concatenate([np.zeros(N), b]), rcond=None)[0]
-    return sol[:N].reshape(n, NC)
+    H, A, b0 = min_snap_qp(points[:, 0], durations)
+    lu = _kkt(H, A)
+    N = H.shape[0]
+    out = np.empty((n, points.shape[1], NC))
+    for ax in range(points.shape[1]):
+        b = b0.copy()
+        b[0:2 * n:2] = points[:-1, ax]  # the waypoint rows come first
+        b[1:2 * n:2] = points[1:, ax]
+        sol = lu.solve(np.concatenate([np.zeros(N), b]))
+        out[:, ax, :] = sol[:N].reshape(n, NC)
+    return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -168,9 +201,7 @@ class MinSnapTrajectory:
     @cached_property
     def coefficients(self) -> np.ndarray:
         """``(n_seg, 3, 8)`` polynomial coefficients in the normalised segment time."""
-        P = np.array(self.waypoints)
-        T = np.array(self.durations)
-        return np.stack([min_snap_coefficients(P[:, i], T) for i in range(3)], axis=1)
+        return _solve_axes(np.array(self.waypoints), np.array(self.durations))
 
     @property
     def times(self) -> np.ndarray:
