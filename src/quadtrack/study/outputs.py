@@ -34,7 +34,7 @@ def safe_name(name: str, limit: int = 64) -> str:
     ``-``), no leading dot, at most ``limit`` characters; ``"unnamed"`` if nothing is left.
 
     >>> safe_name("a/../../../x")
-    'a-.-.-.-x'
+    'a-..-..-..-x'
     """
     s = re.sub(r"[^A-Za-z0-9._-]+", "-", str(name)).lstrip(".-")[:limit].rstrip(".-")
     return s or "unnamed"
