@@ -12,8 +12,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
-
 from _machine import machine
+
 from quadtrack.reference.min_snap import MinSnapTrajectory
 
 
