@@ -46,25 +46,27 @@ def _spec(tmp_path, body: str, name="c.toml") -> Path:
 # 1. campaigns that always finish --------------------------------------------------------------
 
 def test_an_invalid_draw_is_a_result_and_the_campaign_finishes(tmp_path):
-    """Run 2 draws a mass u1max cannot hold: stored as invalid with the reason, the others fly,
-    and a resume finds nothing left to do."""
-    spec = _spec(tmp_path, """
+    """Run 20 draws a mass u1max cannot hold: stored as invalid with the reason, the others
+    fly, and a resume finds nothing left to do."""
+    masses = [2.0 + 0.01 * i for i in range(24)]
+    masses[20] = 3.5
+    spec = _spec(tmp_path, f"""
         name = "heavy"
         controllers = ["RAS-BSC"]
-        runs = 4
+        runs = 24
         [overrides]
-        "simulation.duration" = 1.0
+        "simulation.duration" = 0.5
         [[parameters]]
         field = "vehicle.mass"
         distribution = "grid"
-        values = [2.0, 2.1, 3.5, 2.2]
+        values = {masses}
         """)
     res = run_campaign(spec, tmp_path / "out", figures=False, echo=None)
     df = res.results.set_index("run")
-    assert df.loc[2, "status"] == "invalid" and (df.drop(index=2)["status"] == "ok").all()
-    assert res.summary["RAS-BSC"]["invalid"] == 1 and res.summary["RAS-BSC"]["runs"] == 3
+    assert df.loc[20, "status"] == "invalid" and (df.drop(index=20)["status"] == "ok").all()
+    assert res.summary["RAS-BSC"]["invalid"] == 1 and res.summary["RAS-BSC"]["runs"] == 23
     with sqlite3.connect(tmp_path / "out" / "campaign.sqlite") as db:
-        metrics = db.execute("SELECT metrics FROM runs WHERE run = 2").fetchone()[0]
+        metrics = db.execute("SELECT metrics FROM runs WHERE run = 20").fetchone()[0]
     assert "cannot hold the weight" in metrics
     again = run_campaign(spec, tmp_path / "out", figures=False, echo=None)
     assert again.flown == 0
@@ -228,6 +230,52 @@ def test_a_corrupt_store_is_one_line(tmp_path, capsys):
 
 
 # 5. concurrency, signals, pipes, read-only stores ---------------------------------------------
+
+def test_a_full_disk_is_one_line_and_the_campaign_resumes(tmp_path, monkeypatch, capsys):
+    """An insert that fails (here: SQLite's 'database or disk is full', forced) stops the
+    campaign with one line; what was stored stays, and the next start goes on from there."""
+    from quadtrack.campaign import store as store_mod
+
+    spec = _spec(tmp_path, """
+        controllers = ["RAS-BSC"]
+        runs = 4
+        [overrides]
+        "simulation.duration" = 0.5
+        """)
+    real_connect = sqlite3.connect
+    inserts = {"n": 0}
+
+    class FillingDisk:
+        """A connection whose second insert of results finds the disk full."""
+
+        def __init__(self, db):
+            self._db = db
+
+        def executemany(self, sql, rows):
+            if sql.startswith("INSERT INTO runs"):
+                inserts["n"] += 1
+                if inserts["n"] == 2:
+                    raise sqlite3.OperationalError("database or disk is full")
+            return self._db.executemany(sql, rows)
+
+        def __enter__(self):
+            return self._db.__enter__()
+
+        def __exit__(self, *exc):
+            return self._db.__exit__(*exc)
+
+        def __getattr__(self, name):
+            return getattr(self._db, name)
+
+    monkeypatch.setattr(store_mod.sqlite3, "connect",
+                        lambda *a, **k: FillingDisk(real_connect(*a, **k)))
+    assert main(["campaign", str(spec), "--out", str(tmp_path / "o"), "--chunk", "2",
+                 "--no-figures"]) == 2
+    last = capsys.readouterr().err.splitlines()[-1]  # after the progress lines
+    assert last.startswith("quadtrack: error: --out") and "disk is full" in last
+    monkeypatch.setattr(store_mod.sqlite3, "connect", real_connect)
+    assert run_campaign(spec, tmp_path / "o", figures=False, echo=None).flown == 2
+
 
 def test_a_second_campaign_on_the_same_folder_is_refused(tmp_path):
     out = tmp_path / "o"
