@@ -1,5 +1,5 @@
 """Command-line interface: ``quadtrack reproduce``, ``run``, ``campaign``, ``replay``,
-``stability``.
+``stability``, ``scenario show``, ``controllers``.
 
 Every user error is one line on stderr (``quadtrack: error: FIELD = VALUE: reason``) and exit
 status 2; nothing is written.
@@ -84,6 +84,17 @@ def _cmd_replay(args) -> int:
 
     controllers = _names(args.controllers) if args.controllers else None
     replay(args.dir, args.run_index, controllers=controllers, figures=not args.no_figures)
+    return 0
+
+
+def _cmd_controllers(args) -> int:
+    from quadtrack.control.registry import CONTROLLERS
+
+    for c in CONTROLLERS:
+        print(f"{c.name:8s} {c.summary}")
+        print(f"{'':8s} measures: {', '.join(c.measurements)}"
+              + ("; flies on the ESO estimate" if c.uses_estimate else ""))
+        print(f"{'':8s} source: {c.source}")
     return 0
 
 
@@ -181,6 +192,12 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--controllers", default=None, help="comma-separated subset")
     rp.add_argument("--no-figures", action="store_true", help="skip the figures")
     rp.set_defaults(func=_cmd_replay)
+
+    ct = sub.add_parser("controllers", help="list the controllers: source, measurements",
+                        description="Every registered controller with what it is, what it "
+                                    "measures and its primary source; any of them can be given "
+                                    "to --controllers.")
+    ct.set_defaults(func=_cmd_controllers)
 
     sc = sub.add_parser("scenario", help="print a scenario's every field (TOML)",
                         description="'quadtrack scenario show NAME' prints the full TOML of a "

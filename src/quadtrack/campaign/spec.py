@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from quadtrack import _validate as v
-from quadtrack.control.backstepping import CONTROLLER_NAMES
+from quadtrack.control.registry import CONTROLLER_NAMES
 from quadtrack.errors import InputError
 from quadtrack.scenario.builtin import BUILTIN_SCENARIOS, load_scenario
 from quadtrack.scenario.paper import Scenario

@@ -2,13 +2,17 @@
 
 from quadtrack.control.gains import PAPER_ESO, PAPER_GAINS, BacksteppingGains, ESOParams
 from quadtrack.control.options import OPTION_CHOICES, PRESETS, PaperOptions, preset
+from quadtrack.control.registry import CONTROLLER_NAMES, CONTROLLERS, ControllerSpec
 
 __all__ = [
+    "CONTROLLERS",
+    "CONTROLLER_NAMES",
     "OPTION_CHOICES",
     "PAPER_ESO",
     "PAPER_GAINS",
     "PRESETS",
     "BacksteppingGains",
+    "ControllerSpec",
     "ESOParams",
     "PaperOptions",
     "preset",

@@ -72,11 +72,9 @@ from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_PSIDOT, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 
-KIND_BSC = 0
+KIND_BSC = 0  # kinds of the registry (control/registry.py), which names them
 KIND_RA_BSC = 1
 KIND_RAS_BSC = 2
-#: Controller names as the paper spells them, indexed by kind.
-CONTROLLER_NAMES = ("BSC", "RA-BSC", "RAS-BSC")
 
 # Controller state (persistent between periods).
 CS_X2F = 0  # filter (26) state (3)

@@ -47,18 +47,21 @@ from quadtrack.control.backstepping import (
     AUX_SIZE,
     AUX_U,
     AUX_X4BAR,
-    CONTROLLER_NAMES,
     CS_DF,
     CS_DU2,
     CS_SIZE,
     CS_ZETA1,
     CS_ZETA2,
-    KIND_BSC,
-    controller_commit,
-    controller_compute,
 )
 from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
 from quadtrack.control.options import O_ESO_APPLIED, PaperOptions
+from quadtrack.control.registry import (
+    CONTROLLER_NAMES,
+    controller_commit,
+    controller_compute,
+    controller_spec,
+    uses_estimate,
+)
 from quadtrack.errors import InputError, NonFiniteCommand
 from quadtrack.observer.eso import (
     ESO_NAMES,
@@ -171,7 +174,7 @@ def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
     for i in range(6):
         buf[B_Y_BAK + i] = y[i]
     first = flags[F_FIRST] != 0
-    bsc = kind == KIND_BSC
+    est = uses_estimate(kind)
     if first:
         if flags[F_INIT_ESO] != 0:
             eso_init_into(meas, opts, xh)
@@ -183,7 +186,7 @@ def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
     for i in range(6):
         if valid[i] != 0.0:
             y[i] = meas[i]
-        elif not bsc:
+        elif est:
             y[i] = xh[H_X1 + i] if i < 3 else xh[H_X4 + i - 3]
         vy[i] = valid[i]
     controller_compute(kind, y, rates, xh, ref, cs, gp, vp, limits, opts, period, aux)
@@ -313,7 +316,8 @@ class FlightController:
         self.options = options or PaperOptions()
         self.dt = v.positive("dt", dt)
         self.timing = v.choice("timing", timing, ("fixed", "measured"))
-        self._kind = CONTROLLER_NAMES.index(controller)
+        self._spec = controller_spec(controller)
+        self._kind = self._spec.kind
         self._vp = self.vehicle.pack()
         self._gp = self.gains.pack(control)
         self._ep = self.eso.pack()
@@ -415,7 +419,7 @@ class FlightController:
             raise InputError("t", t, f"must be later than the previous step ({self._t})")
         self._put3("position", position, B_MEAS, B_VALID)
         self._put3("attitude", attitude, B_MEAS + 3, B_VALID + 3)
-        if self._kind == KIND_BSC:
+        if not self._spec.uses_estimate:
             if velocity is None or angular_rate is None:
                 raise InputError("velocity", velocity,
                                  "BSC needs measured velocity and angular_rate")

@@ -17,9 +17,9 @@ from typing import Any
 
 from quadtrack import _validate as v
 from quadtrack._config import build, set_path, to_dict
-from quadtrack.control.backstepping import CONTROLLER_NAMES
 from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
 from quadtrack.control.options import PaperOptions, preset
+from quadtrack.control.registry import CONTROLLER_NAMES
 from quadtrack.disturbance.sinusoid import SinusoidalDisturbance
 from quadtrack.disturbance.wind import WindSettings
 from quadtrack.errors import InputError

@@ -12,7 +12,7 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack.actuation.saturation import input_limits, rotor_input_box
 from quadtrack.analysis.streaming import ACC_SIZE, metric_settings_array, metrics_from_accumulator
-from quadtrack.control.backstepping import CONTROLLER_NAMES
+from quadtrack.control.registry import CONTROLLER_NAMES
 from quadtrack.errors import InputError
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario, SimulationSettings

@@ -49,11 +49,9 @@ from quadtrack.control.backstepping import (
     CS_SIZE,
     CS_ZETA1,
     CS_ZETA2,
-    KIND_BSC,
-    controller_commit,
-    controller_compute,
 )
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
+from quadtrack.control.registry import controller_commit, controller_compute, uses_estimate
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
 from quadtrack.observer.eso import H_SIZE, H_X1, H_X4, eso_init_into, eso_step
 from quadtrack.plant.integrate import STATE_SIZE, plant_advance
@@ -270,7 +268,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
             rates[i] = meas[6 + i] if i < 3 else 0.0
         if k == 0:
             eso_init_into(y, opts, xh)
-        if kind != KIND_BSC:
+        if uses_estimate(kind):
             for i in range(3):
                 if valid[i] == 0.0:
                     y[i] = xh[H_X1 + i]

@@ -1,0 +1,101 @@
+"""The controllers quadtrack flies: one registry, and the only dispatch on a controller's kind.
+
+Each entry of :data:`CONTROLLERS` states what a controller is (its name, its primary source, the
+measurements it needs, whether it runs on the ESO estimate) and the engine reaches its two pure
+kernels through :func:`controller_compute` and :func:`controller_commit` below. Dispatch is a plain
+``if kind == ...`` in this module: numba caches it across processes, where a kernel passed as an
+argument or made by a closure factory would be recompiled in every new process.
+
+Adding a controller: its module (gains, state layout, the two kernels, a docstring citing its
+source), one :class:`ControllerSpec` here and one branch in each dispatcher; the contract test
+(``tests/test_controller_contract.py``) then runs over it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from quadtrack._jit import kernel
+from quadtrack.control import backstepping as bs
+
+__all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "ControllerSpec", "controller_spec"]
+
+#: What a controller can ask the sensors for.
+MEASUREMENTS = ("position", "attitude", "velocity", "angular_rate")
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """What a registered controller is.
+
+    Attributes
+    ----------
+    name : str
+        As reports and scenario files spell it.
+    kind : int
+        Its index in the compiled dispatch.
+    summary : str
+        One line: what it is.
+    source : str
+        Its primary source (or, for an ablation, what it removes from which law).
+    measurements : tuple of str
+        What it needs from the sensors (:data:`MEASUREMENTS`).
+    uses_estimate : bool
+        Whether it flies on the ESO estimate (a missing measurement is then replaced by the ESO's
+        prediction); ``False``: on the measurements alone.
+    """
+
+    name: str
+    kind: int
+    summary: str
+    source: str
+    measurements: tuple[str, ...]
+    uses_estimate: bool
+
+
+_PAPER = ("Xuan-Mung & Hong, Robust Backstepping Trajectory Tracking Control of a Quadrotor with "
+          "Input Saturation via Extended State Observer, Appl. Sci. 9 (2019)")
+
+#: Every controller, in kind order.
+CONTROLLERS: tuple[ControllerSpec, ...] = (
+    ControllerSpec("BSC", bs.KIND_BSC,
+                   "ablation of RAS-BSC: backstepping (25)-(46) without ESO terms",
+                   f"{_PAPER}; the paper's BSC is Zuo (2010), not modelled", (
+                       "position", "attitude", "velocity", "angular_rate"), False),
+    ControllerSpec("RA-BSC", bs.KIND_RA_BSC,
+                   "ablation of RAS-BSC: ESO-based backstepping without zeta1, zeta2",
+                   f"{_PAPER}; the paper's RA-BSC is Shao, Liu & Wang (2018), not modelled",
+                   ("position", "attitude"), True),
+    ControllerSpec("RAS-BSC", bs.KIND_RAS_BSC,
+                   "ESO-based backstepping with input-saturation compensation (23)-(46)",
+                   _PAPER, ("position", "attitude"), True),
+)
+#: Controller names, indexed by kind.
+CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)
+assert all(c.kind == i for i, c in enumerate(CONTROLLERS))
+
+
+def controller_spec(name: str) -> ControllerSpec:
+    """The registry entry of ``name``."""
+    from quadtrack import _validate as v
+
+    v.choice("controller", name, CONTROLLER_NAMES)
+    return CONTROLLERS[CONTROLLER_NAMES.index(name)]
+
+
+@kernel(inline=True)
+def uses_estimate(kind):
+    """Whether controller ``kind`` flies on the ESO estimate (compiled mirror of the spec)."""
+    return kind != bs.KIND_BSC
+
+
+@kernel(inline=True)
+def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux):
+    """First half of a period for controller ``kind``: the commanded input into ``aux``."""
+    bs.controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux)
+
+
+@kernel(inline=True)
+def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
+    """Second half of a period for controller ``kind``: its state advances with ``u_app``."""
+    bs.controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
