@@ -87,7 +87,9 @@ def main() -> int:
     print(f"machine: {machine()}")
     print("one 150 s paper run: 60,000 controller steps, plant RK4 x 4 substeps, ESO RK4\n")
     results = {}
-    for c in ("RAS-BSC", "RA-BSC", "BSC"):
+    from quadtrack.control.registry import CONTROLLER_NAMES
+
+    for c in sorted(CONTROLLER_NAMES, key=lambda n: n != "RAS-BSC"):
         for record in (False, True):
             per, state = quadtrack_loop(c, record, args.repeats)
             results[(c, record)] = (per, state)

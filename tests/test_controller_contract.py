@@ -1,15 +1,16 @@
 """The contract every registered controller keeps (run over ``control.registry.CONTROLLERS``).
 
-A new controller is picked up here by its registry entry alone. Measured for the three of 0.2
-(``flight`` preset, paper vehicle): hover holds to 0 (exactly m g and zero moments at the trim);
-a 1 m step leaves 1.9 mm of error after 20 s; the paper study ends stage 1 within 3 mm on the
-paper plant and on the rigid body.
+A new controller is picked up here by its registry entry alone. Measured (``flight`` preset, paper
+vehicle): hover holds exactly (m g and zero moments at the trim); a 1 m step leaves at most
+3.4 mm of error after 20 s (SE3; the backstepping laws 1.9 mm); the paper study ends stage 1
+within 3 mm on the paper plant and on the rigid body.
 """
 
 from __future__ import annotations
 
 import importlib
 import inspect
+import warnings
 
 import numpy as np
 import pytest
@@ -41,8 +42,9 @@ def test_registry_entry_is_complete_and_cites_its_source(name):
     spec = controller_spec(name)
     assert spec.source and spec.summary and set(spec.measurements) <= set(MEASUREMENTS)
     assert {"position", "attitude"} <= set(spec.measurements)
-    mod = importlib.import_module("quadtrack.control.backstepping")
-    assert "Xuan-Mung" in inspect.getdoc(mod)  # the module of its kernels names the source
+    doc = inspect.getdoc(importlib.import_module(spec.module))
+    first_author = spec.source.split(",")[0].split()[0]
+    assert first_author in doc  # the module of its kernels cites the source
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -65,7 +67,7 @@ def test_a_1m_step_settles(name):
                     simulation=q.SimulationSettings(duration=20.0))
     r = q.simulate(sc, name)
     e = np.abs(r.position_error())
-    assert r.ok and e[-1].max() < 0.01, e[-1]  # measured 1.9 mm (x; k1 = 0.8)
+    assert r.ok and e[-1].max() < 0.01, e[-1]  # measured <= 3.4 mm (x)
     assert e[:, 0].max() <= 1.0 + 1e-9  # no overshoot past the start
 
 
@@ -91,9 +93,10 @@ def test_flight_controller_is_the_engine(name):
     fc = q.FlightController(name, options=sc.options)
     x = np.array(sc.initial.state())
     lim = input_limits(sc.vehicle, sc.options)
+    warnings.simplefilter("ignore")  # the paper's law says once that it ignores accelerations
     for k in range(len(ref.t)):
         t = k * sc.simulation.dt
-        reference = {key: v for key, v in sc.trajectory(t).items() if key != "acceleration"}
+        reference = sc.trajectory(t)
         np.testing.assert_array_equal(ref.data[k, 1:13], x)
         cmd = fc.step(t, x[0:3], x[6:9], reference, **_kw(spec, x))
         np.testing.assert_array_equal(ref.inputs("commanded")[k], cmd.u)

@@ -84,7 +84,7 @@ def fly_batch(runs: Sequence[PackedRun]) -> tuple[np.ndarray, np.ndarray, np.nda
         np.stack([r.options for r in runs]),
         np.stack([r.disturbance for r in runs]),
         _stack([r.reference for r in runs]),
-        np.stack([r.gains for r in runs]),
+        _stack([r.gains for r in runs]),  # controllers' gains differ in length
         np.stack([r.eso for r in runs]),
         np.stack([r.bounds for r in runs]),
         np.stack([r.plant for r in runs]),

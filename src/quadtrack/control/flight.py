@@ -44,19 +44,19 @@ from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack.actuation.saturation import input_limits as table1_limits
 from quadtrack.control.backstepping import (
-    AUX_SIZE,
     AUX_U,
     AUX_X4BAR,
     CS_DF,
     CS_DU2,
-    CS_SIZE,
     CS_ZETA1,
     CS_ZETA2,
 )
 from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
 from quadtrack.control.options import O_ESO_APPLIED, PaperOptions
 from quadtrack.control.registry import (
+    AUX_SIZE,
     CONTROLLER_NAMES,
+    CS_SIZE,
     controller_commit,
     controller_compute,
     controller_spec,
@@ -274,11 +274,12 @@ class FlightController:
 
     Parameters
     ----------
-    controller : {"RAS-BSC", "RA-BSC", "BSC"}
-        RA-BSC and BSC are ablations of this paper's law (no ``zeta``; no ESO terms).
+    controller : str
+        A registered controller (``quadtrack controllers``): RAS-BSC, its ablations RA-BSC (no
+        ``zeta``) and BSC (no ESO terms), or SE3.
     vehicle : VehicleParams, optional
         The controller's model of the vehicle (Table 1 by default).
-    gains : BacksteppingGains, optional
+    gains : BacksteppingGains or the controller's own gains (SE3Gains), optional
     eso : ESOParams, optional
     options : PaperOptions, optional
         Default: the ``flight`` preset (observer and filters start at the first measurement).
@@ -311,20 +312,26 @@ class FlightController:
         v.choice("controller", controller, CONTROLLER_NAMES)
         self.controller = controller
         self.vehicle = vehicle or VehicleParams()
-        self.gains = gains or BacksteppingGains()
+        self._spec = controller_spec(controller)
+        self.gains = gains if gains is not None else self._spec.gains()
+        if not isinstance(self.gains, self._spec.gains):
+            raise InputError("gains", type(self.gains).__name__,
+                             f"{controller} takes {self._spec.gains.__name__}")
         self.eso = eso or ESOParams()
         self.options = options or PaperOptions()
         self.dt = v.positive("dt", dt)
         self.timing = v.choice("timing", timing, ("fixed", "measured"))
-        self._spec = controller_spec(controller)
         self._kind = self._spec.kind
         self._vp = self.vehicle.pack()
-        self._gp = self.gains.pack(control)
+        self._gp = (self.gains.pack(control) if isinstance(self.gains, BacksteppingGains)
+                    else self.gains.pack())
         self._ep = self.eso.pack()
         self._opts = self.options.pack()
         self._limits = (table1_limits(self.vehicle, self.options) if input_limits is None
                         else _vec("input_limits", input_limits, 4))
-        self._ff_reference = self.options.feedforward == "reference"
+        # the paper's law reads the reference's derivatives only with feedforward = "reference"
+        self._ff_reference = (self.options.feedforward == "reference"
+                              or not isinstance(self.gains, BacksteppingGains))
         self._warned_unused = False
         self._input_bound = 100.0 * np.maximum(self._limits, 1.0)
         self._names = {B_MEAS + i: f"position[{i}]" if i < 3 else f"attitude[{i - 3}]"

@@ -13,12 +13,18 @@ source), one :class:`ControllerSpec` here and one branch in each dispatcher; the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
 
 from quadtrack._jit import kernel
 from quadtrack.control import backstepping as bs
+from quadtrack.control import gains as bs_gains
+from quadtrack.control import geometric as se3
 
-__all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "ControllerSpec", "controller_spec"]
+__all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "ControllerGains", "ControllerSpec",
+           "controller_spec", "pack_gains"]
 
 #: What a controller can ask the sensors for.
 MEASUREMENTS = ("position", "attitude", "velocity", "angular_rate")
@@ -43,6 +49,10 @@ class ControllerSpec:
     uses_estimate : bool
         Whether it flies on the ESO estimate (a missing measurement is then replaced by the ESO's
         prediction); ``False``: on the measurements alone.
+    gains : type
+        Its gains dataclass (with ``pack()``).
+    module : str
+        The module of its kernels (whose docstring cites the source).
     """
 
     name: str
@@ -51,6 +61,8 @@ class ControllerSpec:
     source: str
     measurements: tuple[str, ...]
     uses_estimate: bool
+    gains: type = bs_gains.BacksteppingGains
+    module: str = "quadtrack.control.backstepping"
 
 
 _PAPER = ("Xuan-Mung & Hong, Robust Backstepping Trajectory Tracking Control of a Quadrotor with "
@@ -69,10 +81,41 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
     ControllerSpec("RAS-BSC", bs.KIND_RAS_BSC,
                    "ESO-based backstepping with input-saturation compensation (23)-(46)",
                    _PAPER, ("position", "attitude"), True),
+    ControllerSpec("SE3", 3, "geometric tracking control on SE(3)",
+                   "Lee, Leok & McClamroch, Geometric tracking control of a quadrotor UAV on "
+                   "SE(3), IEEE CDC 2010", ("position", "attitude", "velocity", "angular_rate"),
+                   False, se3.SE3Gains, "quadtrack.control.geometric"),
 )
+KIND_SE3 = 3
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerGains:
+    """Gains of the controllers other than the paper's (whose gains are ``Scenario.gains``):
+    one table per controller, ``[controller_gains.SE3]`` in a scenario file.
+
+    Parameters
+    ----------
+    SE3 : SE3Gains
+    """
+
+    SE3: se3.SE3Gains = field(default_factory=se3.SE3Gains)
+
+
+def pack_gains(name: str, scenario: Any) -> np.ndarray:
+    """The packed gains controller ``name`` flies with in ``scenario``."""
+    if controller_spec(name).gains is bs_gains.BacksteppingGains:
+        return scenario.gains.pack(scenario.control)
+    return getattr(scenario.controller_gains, name).pack()
+
+
+#: Sizes of the state and per-period buffers that fit every controller.
+CS_SIZE = max(bs.CS_SIZE, se3.CS_SIZE)
+AUX_SIZE = max(bs.AUX_SIZE, se3.AUX_SIZE)
 #: Controller names, indexed by kind.
 CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)
 assert all(c.kind == i for i, c in enumerate(CONTROLLERS))
+assert se3.AUX_SIZE > bs.AUX_U + 3
 
 
 def controller_spec(name: str) -> ControllerSpec:
@@ -86,16 +129,24 @@ def controller_spec(name: str) -> ControllerSpec:
 @kernel(inline=True)
 def uses_estimate(kind):
     """Whether controller ``kind`` flies on the ESO estimate (compiled mirror of the spec)."""
-    return kind != bs.KIND_BSC
+    return kind == bs.KIND_RA_BSC or kind == bs.KIND_RAS_BSC
 
 
 @kernel(inline=True)
 def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux):
-    """First half of a period for controller ``kind``: the commanded input into ``aux``."""
-    bs.controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux)
+    """First half of a period for controller ``kind``: the commanded input into
+    ``aux[AUX_U:AUX_U+4]`` (every controller writes it there, and its desired attitude at
+    ``AUX_X4BAR``)."""
+    if kind <= bs.KIND_RAS_BSC:
+        bs.controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux)
+    else:
+        se3.se3_compute(y, rates, ref, cs, gp, cvp, dt, aux)
 
 
 @kernel(inline=True)
 def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
     """Second half of a period for controller ``kind``: its state advances with ``u_app``."""
-    bs.controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
+    if kind <= bs.KIND_RAS_BSC:
+        bs.controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
+    else:
+        se3.se3_commit(cs, aux)

@@ -19,7 +19,7 @@ from quadtrack import _validate as v
 from quadtrack._config import build, set_path, to_dict
 from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
 from quadtrack.control.options import PaperOptions, preset
-from quadtrack.control.registry import CONTROLLER_NAMES
+from quadtrack.control.registry import CONTROLLER_NAMES, ControllerGains
 from quadtrack.disturbance.sinusoid import SinusoidalDisturbance
 from quadtrack.disturbance.wind import WindSettings
 from quadtrack.errors import InputError
@@ -198,6 +198,9 @@ class Scenario:
         Perfect measurement (the paper) or GPS / barometer / INS models.
     wind : WindSettings
     gains : BacksteppingGains
+        Gains of the paper's law (RAS-BSC and its ablations).
+    controller_gains : ControllerGains
+        Gains of the other controllers, one table each (``[controller_gains.SE3]``).
     eso : ESOParams
     options : PaperOptions
         Readings of the paper's ambiguities (a preset name is accepted when built from data).
@@ -220,6 +223,7 @@ class Scenario:
     sensors: SensorSettings = field(default_factory=SensorSettings)
     wind: WindSettings = field(default_factory=WindSettings)
     gains: BacksteppingGains = field(default_factory=BacksteppingGains)
+    controller_gains: ControllerGains = field(default_factory=ControllerGains)
     eso: ESOParams = field(default_factory=ESOParams)
     options: PaperOptions = field(default_factory=PaperOptions)
     control: ControlSettings = field(default_factory=ControlSettings)
@@ -237,7 +241,8 @@ class Scenario:
         sections = {"vehicle": VehicleParams, "mismatch": MismatchSettings,
                     "plant": PlantSettings, "actuation": ActuationSettings,
                     "sensors": SensorSettings, "wind": WindSettings,
-                    "gains": BacksteppingGains, "eso": ESOParams, "options": PaperOptions,
+                    "gains": BacksteppingGains, "controller_gains": ControllerGains,
+                    "eso": ESOParams, "options": PaperOptions,
                     "control": ControlSettings, "disturbance": SinusoidalDisturbance,
                     "initial": InitialState, "simulation": SimulationSettings,
                     "metrics": MetricSettings}

@@ -12,7 +12,7 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack.actuation.saturation import input_limits, rotor_input_box
 from quadtrack.analysis.streaming import ACC_SIZE, metric_settings_array, metrics_from_accumulator
-from quadtrack.control.registry import CONTROLLER_NAMES
+from quadtrack.control.registry import CONTROLLER_NAMES, pack_gains
 from quadtrack.errors import InputError
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario, SimulationSettings
@@ -172,7 +172,7 @@ def pack(scenario: Scenario, controller: str) -> PackedRun:
         options=scenario.options.pack(),
         disturbance=scenario.disturbance.pack(),
         reference=scenario.trajectory.pack(),
-        gains=scenario.gains.pack(scenario.control),
+        gains=pack_gains(controller, scenario),
         eso=scenario.eso.pack(),
         bounds=bounds,
         plant=scenario.plant.pack(scenario.actuation, scenario.mismatch),

@@ -41,17 +41,21 @@ from quadtrack.actuation.rotors import (
 from quadtrack.actuation.saturation import saturate_into
 from quadtrack.analysis.streaming import acc_reset, acc_update
 from quadtrack.control.backstepping import (
-    AUX_SIZE,
     AUX_U,
     AUX_X4BAR,
     CS_DF,
     CS_DU2,
-    CS_SIZE,
     CS_ZETA1,
     CS_ZETA2,
 )
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
-from quadtrack.control.registry import controller_commit, controller_compute, uses_estimate
+from quadtrack.control.registry import (
+    AUX_SIZE,
+    CS_SIZE,
+    controller_commit,
+    controller_compute,
+    uses_estimate,
+)
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
 from quadtrack.observer.eso import H_SIZE, H_X1, H_X4, eso_init_into, eso_step
 from quadtrack.plant.integrate import STATE_SIZE, plant_advance

@@ -1,0 +1,244 @@
+"""Geometric tracking control on SE(3) (Lee, Leok & McClamroch, CDC 2010).
+
+Source: T. Lee, M. Leok, N. H. McClamroch, "Geometric tracking control of a quadrotor UAV on
+SE(3)", 49th IEEE Conference on Decision and Control, 2010, pp. 5420-5425. Written here in the
+world z-up frame of quadtrack (the paper's e3 points down; every sign below is the z-up one):
+
+    e_x = x - x_d,   e_v = v - v_d                                       (position errors)
+    F_d = -k_x e_x - k_v e_v + m g e3 + m a_d                             (desired force)
+    b3_d = F_d / |F_d|,  b1_c = (cos psi_d, sin psi_d, 0)
+    b2_d = b3_d x b1_c / |b3_d x b1_c|,  R_d = [b2_d x b3_d, b2_d, b3_d]  (desired attitude)
+    f = F_d . R e3                                                        (thrust along b3)
+    e_R = 1/2 vee(R_d' R - R' R_d),   e_W = W - R' R_d W_d
+    M = -k_R e_R - k_W e_W + W x J W - J (hat(W) R' R_d W_d - R' R_d Wdot_d)
+
+The inputs of eq. (1) follow from ``f`` and ``M = B2 (u2, u3, u4)``: ``u1 = f``,
+``u2 = M1 / l``, ``u3 = M2 / l``, ``u4 = M3 / c_d``.
+
+Departures from the source, and why:
+
+- ``W_d`` (the desired angular velocity) is the backward difference of ``R_d`` over one control
+  period, ``hat(W_d) = R_d'(R_d - R_d,prev)/dt`` (its skew part), and ``Wdot_d`` is taken as zero:
+  the paper obtains both from the derivatives of ``F_d``, which need the reference's jerk and snap
+  and the measured acceleration; quadtrack's references give position, velocity and acceleration.
+- The first period has no previous ``R_d``: ``W_d = 0`` there.
+- Thrust is never negative (``u1 = max(f, 0)``), as rotors cannot pull.
+
+Measurements: position, velocity, attitude and body angular velocity (the engine hands it the
+measured velocity and Euler-angle rates; ``W`` is computed from them with the ZYX kinematics). It
+does not use the ESO.
+
+Gains (:class:`SE3Gains`), by the stated procedure of ``docs/controllers.md``: the linearised
+translational error dynamics ``e'' = -k_x/m e - k_v/m e'`` get the closed-loop poles of RAS-BSC's
+position loop under Table 2 (``-k1``, ``-k2``): ``k_x/m = k1 k2``, ``k_v/m = k1 + k2``; the
+attitude loop likewise gets RAS-BSC's (``-k4``, ``-k5``): ``k_R = k4 k5 J``, ``k_W = (k4 + k5)
+J``. Equal bandwidth makes the comparison one of structure, not of gain.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from quadtrack import _validate as v
+from quadtrack._jit import kernel
+from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
+from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
+
+__all__ = ["SE3Gains"]
+
+# Packed gains.
+S_KX = 0  # k_x / m per axis [1/s^2] (3)
+S_KV = 3  # k_v / m per axis [1/s] (3)
+S_KR = 6  # k_R / J per axis [1/s^2] (3)
+S_KW = 9  # k_W / J per axis [1/s] (3)
+S_SIZE = 12
+
+# Controller state: the previous desired attitude (row-major 3x3) and whether there is one.
+# Offsets start past every slot the engine's recorder reads for RAS-BSC diagnostics, which stay 0.
+CS_RD_PREV = 25
+CS_HAVE_RD = 34
+CS_SIZE = 35
+# Per-period outputs and scratch. The engine reads every controller's command at AUX_U and its
+# desired attitude at AUX_X4BAR (the offsets RAS-BSC's layout defines); the rest is scratch.
+A_R = 0  # measured attitude, row-major (9)
+A_RD = 27  # desired attitude R_d (9)
+A_E = 36  # R_d' R (9)
+AUX_SIZE = 45
+
+
+def _diag(name, value):
+    return v.vector(name, value, 3, v.positive)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SE3Gains:
+    """Gains of the geometric controller, normalised by the controller's mass and inertia.
+
+    Parameters
+    ----------
+    kx : tuple of 3 floats
+        ``k_x / m`` per world axis [1/s^2].
+    kv : tuple of 3 floats
+        ``k_v / m`` per world axis [1/s].
+    kR : tuple of 3 floats
+        ``k_R / J_i`` per body axis [1/s^2].
+    kW : tuple of 3 floats
+        ``k_W / J_i`` per body axis [1/s].
+
+    The defaults place the poles of RAS-BSC's Table 2 loops (module docstring):
+    ``kx = k1 k2``, ``kv = k1 + k2``, ``kR = k4 k5``, ``kW = k4 + k5``.
+    """
+
+    kx: tuple[float, float, float] = (0.8 * 0.38, 0.8 * 0.38, 0.27 * 0.38)
+    kv: tuple[float, float, float] = (0.8 + 0.38, 0.8 + 0.38, 0.27 + 0.38)
+    kR: tuple[float, float, float] = (2.0 * 1.0, 2.0 * 1.0, 0.8 * 0.8)
+    kW: tuple[float, float, float] = (2.0 + 1.0, 2.0 + 1.0, 0.8 + 0.8)
+
+    def __post_init__(self) -> None:
+        for name in ("kx", "kv", "kR", "kW"):
+            object.__setattr__(self, name, _diag(name, getattr(self, name)))
+
+    @classmethod
+    def lee2010(cls) -> SE3Gains:
+        """The gains of Lee, Leok & McClamroch's simulation (their Section V: ``k_x = 16 m``,
+        ``k_v = 5.6 m``, ``k_R = 8.81``, ``k_W = 2.54`` with ``m = 4.34 kg``, ``J = diag(0.0820,
+        0.0845, 0.1377) kg m^2``), normalised by their mass and inertia: a position loop about
+        five times, an attitude loop about ten times faster than RAS-BSC's Table 2."""
+        J = (0.0820, 0.0845, 0.1377)
+        return cls(kx=(16.0,) * 3, kv=(5.6,) * 3, kR=tuple(8.81 / j for j in J),
+                   kW=tuple(2.54 / j for j in J))
+
+    def replace(self, **changes) -> SE3Gains:
+        """Copy with some gains changed (validated again)."""
+        return replace(self, **changes)
+
+    def pack(self) -> np.ndarray:
+        """Flat float64 array read by the kernels (layout ``S_*``)."""
+        return np.array([*self.kx, *self.kv, *self.kR, *self.kW])
+
+
+@kernel(inline=True)
+def _rot_zyx(phi, theta, psi, R):
+    """Body-to-world rotation of ZYX Euler angles into ``R`` (row-major, 9)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    R[0] = ct * cp
+    R[1] = sf * st * cp - cf * sp
+    R[2] = cf * st * cp + sf * sp
+    R[3] = ct * sp
+    R[4] = sf * st * sp + cf * cp
+    R[5] = cf * st * sp - sf * cp
+    R[6] = -st
+    R[7] = sf * ct
+    R[8] = cf * ct
+
+
+@kernel
+def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
+    """The commanded ``u1..u4`` into ``aux[AUX_U:AUX_U+4]`` and the desired attitude (ZYX) into
+    ``aux[AUX_X4BAR:AUX_X4BAR+3]`` (layout ``A_*`` for the rest)."""
+    m = cvp[V_MASS]
+    g = cvp[V_G]
+    R = aux[A_R:A_R + 9]
+    Rd = aux[A_RD:A_RD + 9]
+    _rot_zyx(y[3], y[4], y[5], R)
+    # body rates from the Euler-angle rates: W = E(Theta) Theta'
+    phi, theta = y[3], y[4]
+    dphi, dth, dpsi = rates[3], rates[4], rates[5]
+    w0 = dphi - math.sin(theta) * dpsi
+    w1 = math.cos(phi) * dth + math.sin(phi) * math.cos(theta) * dpsi
+    w2 = -math.sin(phi) * dth + math.cos(phi) * math.cos(theta) * dpsi
+    # desired force F_d = m (-kx e_x - kv e_v + g e3 + a_d)
+    F0 = m * (-gp[S_KX] * (y[0] - ref[REF_P]) - gp[S_KV] * (rates[0] - ref[REF_V])
+              + ref[REF_A])
+    F1 = m * (-gp[S_KX + 1] * (y[1] - ref[REF_P + 1])
+              - gp[S_KV + 1] * (rates[1] - ref[REF_V + 1]) + ref[REF_A + 1])
+    F2 = m * (-gp[S_KX + 2] * (y[2] - ref[REF_P + 2])
+              - gp[S_KV + 2] * (rates[2] - ref[REF_V + 2]) + g + ref[REF_A + 2])
+    nF = math.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
+    if nF > 1e-9:
+        b30, b31, b32 = F0 / nF, F1 / nF, F2 / nF
+    else:
+        b30, b31, b32 = 0.0, 0.0, 1.0
+    c1, s1 = math.cos(ref[REF_PSI]), math.sin(ref[REF_PSI])
+    # b2_d = b3_d x b1_c (normalised), b1_d = b2_d x b3_d
+    a0 = b31 * 0.0 - b32 * s1
+    a1 = b32 * c1 - b30 * 0.0
+    a2 = b30 * s1 - b31 * c1
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    if na < 1e-9:  # b3_d along b1_c (a 90 deg pitch command): keep the measured b2
+        a0, a1, a2, na = R[1], R[4], R[7], 1.0
+    b20, b21, b22 = a0 / na, a1 / na, a2 / na
+    b10 = b21 * b32 - b22 * b31
+    b11 = b22 * b30 - b20 * b32
+    b12 = b20 * b31 - b21 * b30
+    Rd[0], Rd[1], Rd[2] = b10, b20, b30
+    Rd[3], Rd[4], Rd[5] = b11, b21, b31
+    Rd[6], Rd[7], Rd[8] = b12, b22, b32
+    f = max(0.0, F0 * R[2] + F1 * R[5] + F2 * R[8])  # F_d . R e3
+    # W_d from the backward difference of R_d (skew part of R_d' dR_d/dt)
+    wd0 = wd1 = wd2 = 0.0
+    if cs[CS_HAVE_RD] > 0.5 and dt > 0.0:
+        # hat(W_d) ~ R_d' (R_d - R_prev) / dt ; vee of its skew part
+        P = cs[CS_RD_PREV:CS_RD_PREV + 9]
+        s21 = s02 = s10 = 0.0
+        s12 = s20 = s01 = 0.0
+        for k in range(3):
+            dk0 = Rd[3 * k] - P[3 * k]
+            dk1 = Rd[3 * k + 1] - P[3 * k + 1]
+            dk2 = Rd[3 * k + 2] - P[3 * k + 2]
+            s21 += Rd[3 * k + 2] * dk1
+            s12 += Rd[3 * k + 1] * dk2
+            s02 += Rd[3 * k] * dk2
+            s20 += Rd[3 * k + 2] * dk0
+            s10 += Rd[3 * k + 1] * dk0
+            s01 += Rd[3 * k] * dk1
+        wd0 = 0.5 * (s21 - s12) / dt
+        wd1 = 0.5 * (s02 - s20) / dt
+        wd2 = 0.5 * (s10 - s01) / dt
+    # E = R_d' R ; e_R = 1/2 vee(E - E')
+    E = aux[A_E:A_E + 9]
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Rd[3 * k + i] * R[3 * k + j]
+            E[3 * i + j] = acc
+    eR0 = 0.5 * (E[7] - E[5])
+    eR1 = 0.5 * (E[2] - E[6])
+    eR2 = 0.5 * (E[3] - E[1])
+    # R' R_d W_d = E' W_d
+    q0 = E[0] * wd0 + E[3] * wd1 + E[6] * wd2
+    q1 = E[1] * wd0 + E[4] * wd1 + E[7] * wd2
+    q2 = E[2] * wd0 + E[5] * wd1 + E[8] * wd2
+    eW0, eW1, eW2 = w0 - q0, w1 - q1, w2 - q2
+    J0, J1, J2 = cvp[V_J], cvp[V_J + 1], cvp[V_J + 2]
+    # M = -kR eR - kW eW + W x J W - J (W x q)      (Wdot_d = 0)
+    M0 = (J0 * (-gp[S_KR] * eR0 - gp[S_KW] * eW0) + (w1 * J2 * w2 - w2 * J1 * w1)
+          - J0 * (w1 * q2 - w2 * q1))
+    M1 = (J1 * (-gp[S_KR + 1] * eR1 - gp[S_KW + 1] * eW1) + (w2 * J0 * w0 - w0 * J2 * w2)
+          - J1 * (w2 * q0 - w0 * q2))
+    M2 = (J2 * (-gp[S_KR + 2] * eR2 - gp[S_KW + 2] * eW2) + (w0 * J1 * w1 - w1 * J0 * w0)
+          - J2 * (w0 * q1 - w1 * q0))
+    aux[AUX_U] = f
+    aux[AUX_U + 1] = M0 / cvp[V_ARM]
+    aux[AUX_U + 2] = M1 / cvp[V_ARM]
+    aux[AUX_U + 3] = M2 / cvp[V_CD]
+    # desired attitude as ZYX angles, for the recorder
+    aux[AUX_X4BAR] = math.atan2(Rd[7], Rd[8])
+    aux[AUX_X4BAR + 1] = -math.asin(min(1.0, max(-1.0, Rd[6])))
+    aux[AUX_X4BAR + 2] = math.atan2(Rd[3], Rd[0])
+
+
+@kernel
+def se3_commit(cs, aux):
+    """Keep this period's desired attitude for the next period's ``W_d``."""
+    Rd = aux[A_RD:A_RD + 9]
+    for i in range(9):
+        cs[CS_RD_PREV + i] = Rd[i]
+    cs[CS_HAVE_RD] = 1.0
