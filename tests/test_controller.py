@@ -120,7 +120,7 @@ def test_flight_controller_rejects_bad_input():
     with pytest.raises(InputError, match="BSC needs measured velocity"):
         FlightController("BSC").step(0.0, [0, 0, 0], [0, 0, 0], ref)
     with pytest.raises(InputError, match="controller"):
-        FlightController("PID")
+        FlightController("LQR")
 
 
 def test_flight_controller_uses_what_was_applied():

@@ -31,8 +31,10 @@ does not use the ESO.
 Gains (:class:`SE3Gains`), by the stated procedure of ``docs/controllers.md``: the linearised
 translational error dynamics ``e'' = -k_x/m e - k_v/m e'`` get the closed-loop poles of RAS-BSC's
 position loop under Table 2 (``-k1``, ``-k2``): ``k_x/m = k1 k2``, ``k_v/m = k1 + k2``; the
-attitude loop likewise gets RAS-BSC's (``-k4``, ``-k5``): ``k_R = k4 k5 J``, ``k_W = (k4 + k5)
-J``. Equal bandwidth makes the comparison one of structure, not of gain.
+attitude loop gets poles ``-4, -8`` (roll, pitch) and ``-2, -4`` (yaw) rad/s, five and ten times
+the fastest position pole, as a cascade needs (with RAS-BSC's attitude poles, -2 and -1, the
+circle lags by 20 cm): ``k_R/J = a b``, ``k_W/J = a + b``. The position loops have equal
+bandwidth, so the comparison is one of structure, not of gain.
 """
 
 from __future__ import annotations
@@ -89,14 +91,14 @@ class SE3Gains:
     kW : tuple of 3 floats
         ``k_W / J_i`` per body axis [1/s].
 
-    The defaults place the poles of RAS-BSC's Table 2 loops (module docstring):
-    ``kx = k1 k2``, ``kv = k1 + k2``, ``kR = k4 k5``, ``kW = k4 + k5``.
+    The defaults place the position poles of RAS-BSC's Table 2 (``kx = k1 k2``, ``kv = k1 +
+    k2``) and attitude poles at -4, -8 (roll, pitch), -2, -4 rad/s (yaw) (module docstring).
     """
 
     kx: tuple[float, float, float] = (0.8 * 0.38, 0.8 * 0.38, 0.27 * 0.38)
     kv: tuple[float, float, float] = (0.8 + 0.38, 0.8 + 0.38, 0.27 + 0.38)
-    kR: tuple[float, float, float] = (2.0 * 1.0, 2.0 * 1.0, 0.8 * 0.8)
-    kW: tuple[float, float, float] = (2.0 + 1.0, 2.0 + 1.0, 0.8 + 0.8)
+    kR: tuple[float, float, float] = (32.0, 32.0, 8.0)
+    kW: tuple[float, float, float] = (12.0, 12.0, 6.0)
 
     def __post_init__(self) -> None:
         for name in ("kx", "kv", "kR", "kW"):

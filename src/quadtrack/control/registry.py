@@ -22,6 +22,7 @@ from quadtrack._jit import kernel
 from quadtrack.control import backstepping as bs
 from quadtrack.control import gains as bs_gains
 from quadtrack.control import geometric as se3
+from quadtrack.control import pid
 
 __all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "ControllerGains", "ControllerSpec",
            "controller_spec", "pack_gains"]
@@ -85,8 +86,15 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    "Lee, Leok & McClamroch, Geometric tracking control of a quadrotor UAV on "
                    "SE(3), IEEE CDC 2010", ("position", "attitude", "velocity", "angular_rate"),
                    False, se3.SE3Gains, "quadtrack.control.geometric"),
+    ControllerSpec("PID", 4, "PX4-style cascade: position P, velocity PID, attitude P "
+                   "(reduced attitude first), rate PID",
+                   "PX4 multicopter control architecture; Brescianini, Hehn & D'Andrea, "
+                   "Nonlinear quadrocopter attitude control, ETH Zurich 2013",
+                   ("position", "attitude", "velocity", "angular_rate"), False, pid.PIDGains,
+                   "quadtrack.control.pid"),
 )
 KIND_SE3 = 3
+KIND_PID = 4
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -97,9 +105,11 @@ class ControllerGains:
     Parameters
     ----------
     SE3 : SE3Gains
+    PID : PIDGains
     """
 
     SE3: se3.SE3Gains = field(default_factory=se3.SE3Gains)
+    PID: pid.PIDGains = field(default_factory=pid.PIDGains)
 
 
 def pack_gains(name: str, scenario: Any) -> np.ndarray:
@@ -110,8 +120,8 @@ def pack_gains(name: str, scenario: Any) -> np.ndarray:
 
 
 #: Sizes of the state and per-period buffers that fit every controller.
-CS_SIZE = max(bs.CS_SIZE, se3.CS_SIZE)
-AUX_SIZE = max(bs.AUX_SIZE, se3.AUX_SIZE)
+CS_SIZE = max(bs.CS_SIZE, se3.CS_SIZE, pid.CS_SIZE)
+AUX_SIZE = max(bs.AUX_SIZE, se3.AUX_SIZE, pid.AUX_SIZE)
 #: Controller names, indexed by kind.
 CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)
 assert all(c.kind == i for i, c in enumerate(CONTROLLERS))
@@ -139,8 +149,10 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     ``AUX_X4BAR``)."""
     if kind <= bs.KIND_RAS_BSC:
         bs.controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux)
-    else:
+    elif kind == KIND_SE3:
         se3.se3_compute(y, rates, ref, cs, gp, cvp, dt, aux)
+    else:
+        pid.pid_compute(y, rates, ref, cs, gp, cvp, umax, aux)
 
 
 @kernel(inline=True)
@@ -148,5 +160,7 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
     """Second half of a period for controller ``kind``: its state advances with ``u_app``."""
     if kind <= bs.KIND_RAS_BSC:
         bs.controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
-    else:
+    elif kind == KIND_SE3:
         se3.se3_commit(cs, aux)
+    else:
+        pid.pid_commit(u_app, cs, gp, aux, dt)
