@@ -400,8 +400,8 @@ class FlightController:
             "reference"`` (a warning says so once if given otherwise). A trajectory's
             ``__call__(t)`` output fits.
         velocity, angular_rate : array_like (3,), optional
-            Measured ``P'`` and ``Theta'``; required by BSC, ignored by the ESO-based
-            controllers.
+            Measured ``P'`` and ``Theta'`` (Euler-angle rates); required by the controllers
+            that measure them (BSC, SE3, PID: ``quadtrack controllers``), ignored by the others.
 
         Raises
         ------
@@ -426,10 +426,10 @@ class FlightController:
             raise InputError("t", t, f"must be later than the previous step ({self._t})")
         self._put3("position", position, B_MEAS, B_VALID)
         self._put3("attitude", attitude, B_MEAS + 3, B_VALID + 3)
-        if not self._spec.uses_estimate:
+        if "velocity" in self._spec.measurements:
             if velocity is None or angular_rate is None:
                 raise InputError("velocity", velocity,
-                                 "BSC needs measured velocity and angular_rate")
+                                 f"{self.controller} needs measured velocity and angular_rate")
             self._put3("velocity", velocity, B_RATES, -1)
             self._put3("angular_rate", angular_rate, B_RATES + 3, -1)
         self._put_reference(reference)

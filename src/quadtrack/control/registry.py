@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from quadtrack._jit import kernel
+from quadtrack.control import adrc, pid
 from quadtrack.control import backstepping as bs
 from quadtrack.control import gains as bs_gains
 from quadtrack.control import geometric as se3
-from quadtrack.control import pid
 
 __all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "ControllerGains", "ControllerSpec",
            "controller_spec", "pack_gains"]
@@ -92,9 +92,14 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    "Nonlinear quadrocopter attitude control, ETH Zurich 2013",
                    ("position", "attitude", "velocity", "angular_rate"), False, pid.PIDGains,
                    "quadtrack.control.pid"),
+    ControllerSpec("ADRC", 5, "linear ADRC (bandwidth-parameterised LESO + PD) in a position / "
+                   "attitude cascade", "Gao, Scaling and bandwidth-parameterization based "
+                   "controller tuning, ACC 2003", ("position", "attitude"), False, adrc.ADRCGains,
+                   "quadtrack.control.adrc"),
 )
 KIND_SE3 = 3
 KIND_PID = 4
+KIND_ADRC = 5
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,10 +111,12 @@ class ControllerGains:
     ----------
     SE3 : SE3Gains
     PID : PIDGains
+    ADRC : ADRCGains
     """
 
     SE3: se3.SE3Gains = field(default_factory=se3.SE3Gains)
     PID: pid.PIDGains = field(default_factory=pid.PIDGains)
+    ADRC: adrc.ADRCGains = field(default_factory=adrc.ADRCGains)
 
 
 def pack_gains(name: str, scenario: Any) -> np.ndarray:
@@ -120,8 +127,8 @@ def pack_gains(name: str, scenario: Any) -> np.ndarray:
 
 
 #: Sizes of the state and per-period buffers that fit every controller.
-CS_SIZE = max(bs.CS_SIZE, se3.CS_SIZE, pid.CS_SIZE)
-AUX_SIZE = max(bs.AUX_SIZE, se3.AUX_SIZE, pid.AUX_SIZE)
+CS_SIZE = max(bs.CS_SIZE, se3.CS_SIZE, pid.CS_SIZE, adrc.CS_SIZE)
+AUX_SIZE = max(bs.AUX_SIZE, se3.AUX_SIZE, pid.AUX_SIZE, adrc.AUX_SIZE)
 #: Controller names, indexed by kind.
 CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)
 assert all(c.kind == i for i, c in enumerate(CONTROLLERS))
@@ -151,8 +158,10 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
         bs.controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux)
     elif kind == KIND_SE3:
         se3.se3_compute(y, rates, ref, cs, gp, cvp, dt, aux)
-    else:
+    elif kind == KIND_PID:
         pid.pid_compute(y, rates, ref, cs, gp, cvp, umax, aux)
+    else:
+        adrc.adrc_compute(y, ref, cs, gp, cvp, umax, aux)
 
 
 @kernel(inline=True)
@@ -162,5 +171,7 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
         bs.controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
     elif kind == KIND_SE3:
         se3.se3_commit(cs, aux)
-    else:
+    elif kind == KIND_PID:
         pid.pid_commit(u_app, cs, gp, aux, dt)
+    else:
+        adrc.adrc_commit(u_app, cs, gp, cvp, aux, dt)

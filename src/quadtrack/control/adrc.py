@@ -1,0 +1,198 @@
+"""Linear active disturbance rejection control (ADRC) in a position / attitude cascade.
+
+Source: Z. Gao, "Scaling and bandwidth-parameterization based controller tuning", Proceedings
+of the American Control Conference, 2003, pp. 4989-4996: each channel is treated as
+``y'' = b0 u + f`` with ``f`` the lumped unknown dynamics and disturbance, estimated by a linear
+extended state observer of bandwidth ``w_o`` and cancelled, and the remaining double integrator
+is closed by a PD of bandwidth ``w_c``:
+
+    e = y - z1
+    z1' = z2 + 3 w_o e,   z2' = z3 + b0 u + 3 w_o^2 e,   z3' = w_o^3 e       (LESO)
+    u = (k_p (r - z1) + k_d (r' - z2) + r'' - z3) / b0,   k_p = w_c^2, k_d = 2 w_c
+
+As a quadrotor cascade (a common arrangement, not Gao's own): three position channels command
+the acceleration ``a`` (``b0 = 1``); the thrust vector ``F = m (a + g e3)`` within a 45 deg tilt
+and the thrust limit gives ``u1 = |F|`` and the desired roll and pitch (as PX4 and the geometric
+law derive them from ``F`` and ``psi_d``); three attitude channels (Euler angles) command
+``u2, u3, u4`` with ``b0 = l / J1, l / J2, c_d / J3``; their references' derivatives are taken as
+zero (Gao's setpoint form), the position references' from the trajectory.
+
+It measures position and attitude only, like RAS-BSC: every rate comes from its own LESOs. The
+LESOs are driven by what was applied: the attitude channels by ``u2..u4`` after actuation, the
+position channels by the acceleration the applied thrust produces along the measured body axis,
+``(u1 / m) R e3 - g e3``. Each LESO is integrated over a control period by forward Euler (``3
+w_o dt <= 0.27`` at the defaults); it starts at the first measurement.
+
+Gains (:class:`ADRCGains`), by the stated procedure of ``docs/controllers.md``: ``k_p = w_c^2``
+equals RAS-BSC's position-loop ``k1 k2`` (``w_c = sqrt(k1 k2)``), the attitude cascade has
+``w_c = sqrt(a b)`` of the baselines' attitude poles (-4, -8 roll and pitch; -2, -4 yaw), and
+the observers have RAS-BSC's ESO bandwidths (``w_o = 5`` position, ``35`` attitude rad/s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from quadtrack import _validate as v
+from quadtrack._jit import kernel
+from quadtrack._math import wrap_angle
+from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.errors import InputError
+from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
+from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
+
+__all__ = ["ADRCGains"]
+
+# Packed gains.
+D_WC = 0  # controller bandwidths: x, y, z, phi, theta, psi [rad/s] (6)
+D_WO = 6  # observer bandwidths, same order (6)
+D_TILT_TAN = 12
+D_SIZE = 13
+
+# State: six LESOs (z1, z2, z3 each), past RAS-BSC's diagnostic slots; started flag.
+CS_Z = 25  # channel c at CS_Z + 3 c (18)
+CS_STARTED = 43
+CS_SIZE = 44
+# Per-period outputs besides AUX_U and AUX_X4BAR.
+A_Y = 0  # the measured outputs the LESOs are corrected with (6)
+AUX_SIZE = 25
+
+
+@dataclass(frozen=True, kw_only=True)
+class ADRCGains:
+    """Bandwidths of the ADRC cascade.
+
+    Parameters
+    ----------
+    wc : tuple of 6 floats
+        Controller bandwidths ``w_c`` of x, y, z, phi, theta, psi [rad/s].
+    wo : tuple of 6 floats
+        Observer bandwidths ``w_o``, same order [rad/s].
+    tilt_max_deg : float
+        Largest tilt of the thrust vector [deg].
+    """
+
+    wc: tuple[float, ...] = (math.sqrt(0.8 * 0.38), math.sqrt(0.8 * 0.38),
+                             math.sqrt(0.27 * 0.38), math.sqrt(32.0), math.sqrt(32.0),
+                             math.sqrt(8.0))
+    wo: tuple[float, ...] = (5.0, 5.0, 5.0, 35.0, 35.0, 35.0)
+    tilt_max_deg: float = 45.0
+
+    def __post_init__(self) -> None:
+        for name in ("wc", "wo"):
+            object.__setattr__(self, name, v.vector(name, getattr(self, name), 6, v.positive))
+        t = v.positive("tilt_max_deg", self.tilt_max_deg)
+        if not t < 90.0:
+            raise InputError("tilt_max_deg", t, "must be below 90")
+        object.__setattr__(self, "tilt_max_deg", t)
+
+    def replace(self, **changes) -> ADRCGains:
+        """Copy with some gains changed (validated again)."""
+        return replace(self, **changes)
+
+    def pack(self) -> np.ndarray:
+        """Flat float64 array read by the kernels (layout ``D_*``)."""
+        return np.array([*self.wc, *self.wo, math.tan(math.radians(self.tilt_max_deg))])
+
+
+@kernel
+def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
+    """The commanded ``u1..u4`` into ``aux[AUX_U:AUX_U+4]`` and the desired attitude into
+    ``aux[AUX_X4BAR:AUX_X4BAR+3]``."""
+    m = cvp[V_MASS]
+    g = cvp[V_G]
+    if cs[CS_STARTED] < 0.5:  # LESOs start at the first measurement, at rest
+        for c in range(6):
+            cs[CS_Z + 3 * c] = y[c]
+            cs[CS_Z + 3 * c + 1] = 0.0
+            cs[CS_Z + 3 * c + 2] = 0.0
+        cs[CS_STARTED] = 1.0
+    for c in range(6):
+        aux[A_Y + c] = y[c]
+    # position channels: commanded acceleration, b0 = 1
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for i in range(3):
+        wc = gp[D_WC + i]
+        z1, z2, z3 = cs[CS_Z + 3 * i], cs[CS_Z + 3 * i + 1], cs[CS_Z + 3 * i + 2]
+        a = (wc * wc * (ref[REF_P + i] - z1) + 2.0 * wc * (ref[REF_V + i] - z2) + ref[REF_A + i]
+             - z3)
+        if i == 0:
+            ax = a
+        elif i == 1:
+            ay = a
+        else:
+            az = a
+    # thrust vector with tilt (vertical kept) and thrust limits
+    s0, s1, s2 = ax, ay, max(az + g, 0.0)
+    h = math.sqrt(s0 * s0 + s1 * s1)
+    lim = gp[D_TILT_TAN] * s2
+    if h > lim:
+        k = lim / h if h > 0.0 else 0.0
+        s0 *= k
+        s1 *= k
+    n = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+    tmax = umax[0] / m
+    if n > tmax:
+        k = tmax / n
+        s0 *= k
+        s1 *= k
+        s2 *= k
+        n = tmax
+    aux[AUX_U] = m * n
+    # desired roll and pitch from b3 = F/|F| and psi_d (ZYX)
+    psi_d = ref[REF_PSI]
+    sp, cp = math.sin(psi_d), math.cos(psi_d)
+    if n > 1e-9:
+        b0, b1, b2 = s0 / n, s1 / n, s2 / n
+    else:
+        b0, b1, b2 = 0.0, 0.0, 1.0
+    phi_d = math.asin(min(1.0, max(-1.0, b0 * sp - b1 * cp)))
+    theta_d = math.atan2(b0 * cp + b1 * sp, b2)
+    aux[AUX_X4BAR] = phi_d
+    aux[AUX_X4BAR + 1] = theta_d
+    aux[AUX_X4BAR + 2] = psi_d
+    # attitude channels: b0 = l / J (roll, pitch), c_d / J3 (yaw); reference derivatives zero
+    for j in range(3):
+        c = 3 + j
+        wc = gp[D_WC + c]
+        z1, z2, z3 = cs[CS_Z + 3 * c], cs[CS_Z + 3 * c + 1], cs[CS_Z + 3 * c + 2]
+        err = aux[AUX_X4BAR + j] - z1
+        if j == 2:
+            err = wrap_angle(err)
+        b0j = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j]
+        aux[AUX_U + 1 + j] = (wc * wc * err - 2.0 * wc * z2 - z3) / b0j
+
+
+@kernel
+def adrc_commit(u_app, cs, gp, cvp, aux, dt):
+    """Advance the six LESOs over the period with what was applied (forward Euler)."""
+    m = cvp[V_MASS]
+    g = cvp[V_G]
+    phi, theta, psi = aux[A_Y + 3], aux[A_Y + 4], aux[A_Y + 5]
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    e3b0 = cf * st * cp + sf * sp  # R e3 of the measured attitude (ZYX)
+    e3b1 = cf * st * sp - sf * cp
+    e3b2 = cf * ct
+    a_app = u_app[0] / m
+    for c in range(6):
+        if c < 3:
+            u = a_app * (e3b0 if c == 0 else (e3b1 if c == 1 else e3b2)) - (g if c == 2 else 0.0)
+        else:
+            j = c - 3
+            u = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j] * u_app[1 + j]
+        wo = gp[D_WO + c]
+        o = CS_Z + 3 * c
+        e = aux[A_Y + c] - cs[o]
+        if c == 5:
+            e = wrap_angle(e)
+        z1, z2, z3 = cs[o], cs[o + 1], cs[o + 2]
+        cs[o] = z1 + dt * (z2 + 3.0 * wo * e)
+        cs[o + 1] = z2 + dt * (z3 + u + 3.0 * wo * wo * e)
+        cs[o + 2] = z3 + dt * (wo * wo * wo * e)
