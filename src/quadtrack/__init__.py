@@ -30,7 +30,7 @@ from quadtrack.scenario import (
     SimulationSettings,
     paper_scenario,
 )
-from quadtrack.sim import SimResult, simulate
+from quadtrack.sim import SimResult, simulate, simulate_python
 from quadtrack.vehicle import PAPER_VEHICLE, VehicleParams
 
 __version__ = "0.1.0"
@@ -62,4 +62,5 @@ __all__ = [
     "quaternion_from_euler",
     "run_metrics",
     "simulate",
+    "simulate_python",
 ]
