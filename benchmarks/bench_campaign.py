@@ -35,6 +35,8 @@ def spec(n: int):
     return load_campaign_spec({
         "name": f"bench-{n}", "scenario": "paper", "controllers": ["RAS-BSC"], "runs": n,
         "seed": 1,
+        # the readings the C reference implements (benchmarks/c_reference): same algorithm
+        "overrides": {"options.attitude_rate": "zero", "options.algebraic_loop": "solve"},
         "parameters": [{"field": "mismatch.mass", "distribution": "uniform", "low": 0.8,
                         "high": 1.2}]})
 
