@@ -277,24 +277,7 @@ def theorem2(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: flo
     """
     c = v.vector("c", c, 5, v.positive)
     c1, c2, c3, c4, c5 = c
-    kmin = {i: min(getattr(gains, f"k{i}")) for i in range(1, 7)}
-    kmax = {i: max(getattr(gains, f"k{i}")) for i in range(1, 7)}
-    h = -0.5
-    Pi1 = np.array([
-        [kmin[1], h, h, 0, 0, 0],
-        [h, kmin[2] - c4 / 2, 0, 0, 0, 0],
-        [h, 0, kmin[3] - c1 / 2, 0, 0, 0],
-        [0, 0, 0, kmin[4], h, h],
-        [0, 0, 0, h, kmin[5] - c5 / 2, 0],
-        [0, 0, 0, h, 0, kmin[6] - c2 / 2],
-    ])
-    Pi2 = np.zeros((6, 6))
-    Pi2[1, 1] = -0.5 * (gamma2 + kmax[2] / omega1)
-    Pi2[1, 2] = -0.5
-    Pi2[3, 3] = -kmax[4] / (2 * omega2**2)
-    Pi2[4, 4] = -0.5 * (gamma5 + kmax[5] / omega2)
-    Pi2[4, 5] = -0.5
-    Pi3 = (alpha / 2 - c3 / 4) * np.eye(6)
+    Pi1, Pi2, Pi3 = _pi_blocks(gains, omega1, omega2, gamma2, gamma5, alpha, c)
     Pi = np.block([[Pi1, Pi2], [Pi2.T, Pi3]])
     lam = float(np.linalg.eigvalsh(Pi)[0])
     holds = lam > 0

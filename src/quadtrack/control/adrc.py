@@ -40,6 +40,7 @@ from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control.setpoints import limit_thrust_vector
 from quadtrack.errors import InputError
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
@@ -128,21 +129,7 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
         else:
             az = a
     # thrust vector with tilt (vertical kept) and thrust limits
-    s0, s1, s2 = ax, ay, max(az + g, 0.0)
-    h = math.sqrt(s0 * s0 + s1 * s1)
-    lim = gp[D_TILT_TAN] * s2
-    if h > lim:
-        k = lim / h if h > 0.0 else 0.0
-        s0 *= k
-        s1 *= k
-    n = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
-    tmax = umax[0] / m
-    if n > tmax:
-        k = tmax / n
-        s0 *= k
-        s1 *= k
-        s2 *= k
-        n = tmax
+    s0, s1, s2, n = limit_thrust_vector(ax, ay, az, g, gp[D_TILT_TAN], umax[0] / m)
     aux[AUX_U] = m * n
     # desired roll and pitch from b3 = F/|F| and psi_d (ZYX)
     psi_d = ref[REF_PSI]

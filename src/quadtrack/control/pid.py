@@ -46,6 +46,7 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control.setpoints import limit_thrust_vector
 from quadtrack.errors import InputError
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
@@ -205,21 +206,7 @@ def pid_compute(y, rates, ref, cs, gp, cvp, umax, aux):
             ax2 = acc
     # thrust vector F/m = a_sp + g e3, tilt limit (vertical kept), thrust limit
     f0, f1, f2 = ax0, ax1, ax2 + g
-    s0, s1, s2 = f0, f1, max(f2, 0.0)
-    h = math.sqrt(s0 * s0 + s1 * s1)
-    lim = gp[P_TILT_TAN] * s2
-    if h > lim:
-        k = lim / h if h > 0.0 else 0.0
-        s0 *= k
-        s1 *= k
-    n = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
-    tmax = umax[0] / m
-    if n > tmax:
-        k = tmax / n
-        s0 *= k
-        s1 *= k
-        s2 *= k
-        n = tmax
+    s0, s1, s2, n = limit_thrust_vector(ax0, ax1, ax2, g, gp[P_TILT_TAN], umax[0] / m)
     kv0, kv1, kv2 = gp[P_KV], gp[P_KV + 1], gp[P_KV + 2]
     aux[A_AW] = (f0 - s0) / kv0  # what the limits removed, in velocity-error units
     aux[A_AW + 1] = (f1 - s1) / kv1
