@@ -4,106 +4,25 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from quadtrack._config import to_dict
-from quadtrack.analysis.report import run_metrics
 from quadtrack.control.options import preset as get_preset
 from quadtrack.errors import InputError
 from quadtrack.scenario.paper import Scenario
-from quadtrack.sim.engine import simulate, warm_up
-from quadtrack.sim.result import SimResult
-from quadtrack.study.options_study import score as table_score
+from quadtrack.sim.engine import warm_up
+from quadtrack.study.common import (
+    DEFAULT_OUT,
+    StudyResult,
+    metrics_document,
+    notes_lines,
+    run_study,
+    write_study,
+)
 from quadtrack.study.outputs import check_fresh, check_writable
-from quadtrack.study.paper_values import paper_metrics
 
-__all__ = ["StudyResult", "format_tables", "metrics_document", "reproduce", "run_study"]
-
-DEFAULT_OUT = Path("quadtrack-results")
-PAPER_ORDER = ("BSC", "RA-BSC", "RAS-BSC")
-
-
-@dataclass
-class StudyResult:
-    """What a study produced.
-
-    Attributes
-    ----------
-    scenario : Scenario
-    results : dict of str to SimResult
-    metrics : dict
-        The content of ``metrics.json``.
-    out : Path or None
-        Where the files went.
-    files : list of Path
-    timings : dict of str to float
-        Seconds spent simulating and writing.
-    """
-
-    scenario: Scenario
-    results: dict[str, SimResult]
-    metrics: dict[str, Any]
-    out: Path | None = None
-    files: list[Path] = field(default_factory=list)
-    timings: dict[str, float] = field(default_factory=dict)
-
-
-def run_study(scenario: Scenario, controllers: Sequence[str] | None = None,
-              echo: Callable[[str], None] | None = None) -> dict[str, SimResult]:
-    """Fly every controller of the study; returns ``{name: SimResult}`` in the paper's order.
-
-    Parameters
-    ----------
-    scenario : Scenario
-    controllers : sequence of str, optional
-        Default: ``scenario.controllers``.
-    echo : callable, optional
-        Receives one progress line per run.
-    """
-    names = list(controllers or scenario.controllers)
-    names.sort(key=lambda c: PAPER_ORDER.index(c) if c in PAPER_ORDER else len(PAPER_ORDER))
-    out = {}
-    for c in names:
-        r = simulate(scenario, c)
-        if echo:
-            echo(f"  {c:8s} {r.status:>9s}  t_end = {r.t_end:6.1f} s  "
-                 f"({r.periods} periods in {r.wall_time_s:.2f} s)")
-        out[c] = r
-    return out
-
-
-def metrics_document(scenario: Scenario, results: Mapping[str, SimResult],
-                     preset_name: str | None = None) -> dict[str, Any]:
-    """The content of ``metrics.json``."""
-    ms = scenario.metrics
-    per = {c: run_metrics(r) for c, r in results.items()}
-    doc: dict[str, Any] = {
-        "preset": preset_name,
-        "scenario": scenario.name,
-        "definitions": {
-            "convergence_time": "first time after which |error| stays within the band until the "
-                                "end of stage 1, measured from its start; null if never",
-            "convergence": ms.convergence,
-            "criterion": ms.describe(),
-            "settling_fraction": ms.settling_fraction,
-            "position_band_m": ms.position_band,
-            "heading_band_deg": ms.heading_band_deg,
-            "stage1_s": list(ms.stage1),
-            "stage2_s": list(ms.stage2),
-            "peak_to_peak": "max(error) - min(error) over stage 2",
-            "saturated_fraction": "fraction of control instants where applied != commanded",
-        },
-        "options": to_dict(scenario.options),
-        "controllers": per,
-        "paper": paper_metrics(),
-    }
-    if all(c in per for c in PAPER_ORDER):
-        doc["score_vs_paper"] = table_score(per)
-    return doc
-
+__all__ = ["format_tables", "reproduce"]
 
 def _cell(sim: float, paper: float | None, digits: int) -> str:
     s = "  n/a" if sim is None or not math.isfinite(sim) else f"{sim:.{digits}f}"
@@ -135,8 +54,7 @@ def format_tables(doc: Mapping[str, Any]) -> str:
     if "score_vs_paper" in doc:
         lines += ["", "Mean |ln(simulated/paper)| over the 24 entries: "
                   f"{doc['score_vs_paper']:.3f}"]
-    seen = dict.fromkeys(n for m in doc["controllers"].values() for n in m.get("notes", ()))
-    lines += ["", *(f"note: {n}" for n in seen)] if seen else []
+    lines += notes_lines(doc["controllers"])
     return "\n".join(lines)
 
 
@@ -186,8 +104,6 @@ def reproduce(preset: str = "matched", out: str | Path | None = None, *, fmt: st
     t1 = time.perf_counter()
     study = StudyResult(scenario=scenario, results=results, metrics=doc, out=out_dir,
                         timings=timings)
-    from quadtrack.study.run import write_study
-
     study.files = write_study(study, out_dir, fmt, figures, overwrite)
     timings["write_s"] = time.perf_counter() - t1
     say("")

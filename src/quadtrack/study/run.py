@@ -11,19 +11,17 @@ from typing import Any
 from quadtrack.errors import InputError
 from quadtrack.scenario.paper import Scenario
 from quadtrack.sim.engine import warm_up
-from quadtrack.study.outputs import (
-    check_fresh,
-    check_writable,
-    safe_name,
-    staged_output,
-    write_json,
+from quadtrack.study.common import (
+    DEFAULT_OUT,
+    StudyResult,
+    metrics_document,
+    notes_lines,
+    run_study,
+    write_study,
 )
-from quadtrack.study.reproduce import StudyResult, metrics_document, run_study
+from quadtrack.study.outputs import check_fresh, check_writable, safe_name
 
-__all__ = ["format_metrics", "run_scenario", "write_study"]
-
-DEFAULT_OUT = Path("quadtrack-results")
-
+__all__ = ["format_metrics", "run_scenario"]
 
 def _fmt(x: float, digits: int) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
@@ -54,31 +52,8 @@ def format_metrics(doc: dict[str, Any]) -> str:
         f = m["saturated_fraction"]
         lines.append(f"{c:10s} " + "  ".join(f"{f[k]:7.3%}" for k in ("u1", "u2", "u3", "u4"))
                      + f"   {_fmt(m.get('max_tilt_deg', math.nan), 1):>6s}")
-    lines += _notes(ctrls)
+    lines += notes_lines(ctrls)
     return "\n".join(lines)
-
-
-def _notes(ctrls: dict[str, Any]) -> list[str]:
-    """The metric notes of a study, each once."""
-    seen = dict.fromkeys(n for m in ctrls.values() for n in m.get("notes", ()))
-    return ["", *(f"note: {n}" for n in seen)] if seen else []
-
-
-def write_study(study: StudyResult, out_dir: Path, fmt: str, figures: bool,
-                overwrite: bool = False) -> list[Path]:
-    """Write ``metrics.json``, ``scenario.json``, time series and figures, all or nothing,
-    replacing an earlier result in ``out_dir``."""
-    with staged_output(out_dir, overwrite) as stage:
-        write_json(stage / "metrics.json", study.metrics)
-        write_json(stage / "scenario.json", study.scenario.to_dict())
-        for c, r in study.results.items():
-            r.save(stage / f"timeseries_{c}.{fmt}", format=fmt)
-        if figures:
-            from quadtrack.plotting.figures import paper_figures
-
-            paper_figures(study.results, stage / "figures")
-        files = [out_dir / p.relative_to(stage) for p in sorted(stage.rglob("*")) if p.is_file()]
-    return files
 
 
 def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
