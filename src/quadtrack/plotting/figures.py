@@ -180,7 +180,7 @@ def _error(results, axis, num):
     name = "altitude" if axis == "z" else f"{axis}-position"
     return _series(results, f"Fig. {num} - {name} tracking error", f"{axis} - {axis}_d [m]",
                    lambda r: r.position_error()[:, i], detail=(s2[0] - 2, s2[1]),
-                   detail_label="stage 2 (disturbed), ESO-based controllers",
+                   detail_label="stage 2 (disturbed), scaled to RAS-BSC",
                    detail_ylim_from=("RA-BSC", "RAS-BSC"))
 
 

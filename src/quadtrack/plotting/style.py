@@ -2,12 +2,30 @@
 
 from __future__ import annotations
 
-COLORS = {
+
+class _Colors(dict):
+    """Colour per controller; controllers without a fixed one get the next colour-blind-safe
+    (Okabe-Ito) colour in registry order, so every registered controller has its own."""
+
+    _PALETTE = ("#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#332288", "#882255")
+
+    def get(self, key, default=None):
+        if key in self:
+            return self[key]
+        from quadtrack.control.registry import CONTROLLER_NAMES
+
+        others = [n for n in CONTROLLER_NAMES if n not in self]
+        if key in others:
+            return self._PALETTE[others.index(key) % len(self._PALETTE)]
+        return default if default is not None else "#777777"
+
+
+COLORS = _Colors({
     "BSC": "#8c8c8c",  # grey: the non-robust baseline
     "RA-BSC": "#0072B2",  # blue
     "RAS-BSC": "#D55E00",  # vermillion: the paper's controller
     "reference": "#000000",
-}
+})
 LINEWIDTH = {"BSC": 1.1, "RA-BSC": 1.3, "RAS-BSC": 1.5}
 ORDER = ("BSC", "RA-BSC", "RAS-BSC")
 
