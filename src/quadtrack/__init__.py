@@ -33,7 +33,7 @@ from quadtrack.scenario import (
 from quadtrack.sim import SimResult, simulate, simulate_python
 from quadtrack.vehicle import PAPER_VEHICLE, VehicleParams
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "PAPER_VEHICLE",
