@@ -11,13 +11,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadtrack._jit import kernel
-from quadtrack.control.options import PaperOptions
 from quadtrack.vehicle.params import VehicleParams
 
 __all__ = ["Actuation", "input_limits", "rotor_input_box", "saturate"]
 
 
-def input_limits(vehicle: VehicleParams, options: PaperOptions) -> np.ndarray:
+def input_limits(vehicle: VehicleParams, options) -> np.ndarray:
     """Limits on ``u1..u4`` [N] implied by Table 1's ``u_max`` and option ``u_max_units``.
 
     Parameters

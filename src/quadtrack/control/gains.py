@@ -26,9 +26,6 @@ G_POS_ESTIMATE = 22  # 1: position feedback of (23)-(25) from the ESO estimate
 G_THRUST_PROJECTED = 23  # 1: u1 = m w . B1(Theta) instead of m |w|
 G_SIZE = 24
 
-E_OMEGA1 = 0
-E_OMEGA2 = 1
-E_SIZE = 2
 
 
 def _diag(name: str, value) -> tuple[float, float, float]:

@@ -45,21 +45,28 @@ OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "feedforward": ("filter", "reference"),
 }
 
-# Index of each option in the packed int array read by the compiled kernels.
-O_B1_PRINTED = 0
+# Index of each option in the packed int array read by the compiled kernels. The plant's and the
+# observer's flags are declared by those components (they never import control).
+from quadtrack.observer.eso import (  # noqa: E402
+    O_ESO_APPLIED,
+    O_ESO_INIT_MEASURED,
+    O_ESO_RK4,
+    OBSERVER_FLAGS,
+)
+from quadtrack.plant.options import O_B1_PRINTED, O_D2_ACCEL, PLANT_FLAGS  # noqa: E402
+
 O_LOOP = 1  # 0 solve, 1 delay, 2 exclude
 O_DF_THRUST = 2
 O_DU2_RATE = 3
 O_ATT_RATE = 4  # 0 filter, 1 difference, 2 zero
-O_ESO_INIT_MEASURED = 5
 O_FILTER_INIT_MEASURED = 6
-O_D2_ACCEL = 7
 O_ATAN2 = 8
 O_UMAX_MOMENT = 9
-O_ESO_APPLIED = 10
-O_ESO_RK4 = 11
 O_FF_REFERENCE = 12
 O_SIZE = 13
+_CONTROL_FLAGS = (O_LOOP, O_DF_THRUST, O_DU2_RATE, O_ATT_RATE, O_FILTER_INIT_MEASURED, O_ATAN2,
+                  O_UMAX_MOMENT, O_FF_REFERENCE)
+assert sorted(PLANT_FLAGS + OBSERVER_FLAGS + _CONTROL_FLAGS) == list(range(O_SIZE))
 
 LOOP_SOLVE = 0
 LOOP_DELAY = 1

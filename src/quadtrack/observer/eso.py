@@ -23,12 +23,21 @@ import numpy as np
 
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
-from quadtrack.control.gains import E_OMEGA1, E_OMEGA2
-from quadtrack.control.options import O_B1_PRINTED, O_ESO_INIT_MEASURED, O_ESO_RK4
+from quadtrack.plant.options import O_B1_PRINTED
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 
 __all__ = ["eso_derivative", "eso_initial_state"]
+
+# Packed ESO parameters (ESOParams.pack) and the option flags the observer owns (slots of the
+# packed options array; control/options.py packs them).
+E_OMEGA1 = 0
+E_OMEGA2 = 1
+E_SIZE = 2
+O_ESO_INIT_MEASURED = 5  # 1: X1_hat, X4_hat start at the first measurement
+O_ESO_APPLIED = 10  # 1: driven by the applied input, 0: by the commanded one
+O_ESO_RK4 = 11  # 1: classical RK4 over a period, 0: forward Euler
+OBSERVER_FLAGS = (O_ESO_INIT_MEASURED, O_ESO_APPLIED, O_ESO_RK4)
 
 H_X1 = 0
 H_X2 = 3

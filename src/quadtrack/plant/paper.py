@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadtrack._jit import kernel
-from quadtrack.control.options import O_B1_PRINTED, O_D2_ACCEL
+from quadtrack.plant.options import O_B1_PRINTED, O_D2_ACCEL
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 

@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from quadtrack._jit import kernel
-from quadtrack.control.options import O_D2_ACCEL
+from quadtrack.plant.options import O_D2_ACCEL
 from quadtrack.vehicle.mixer import rotor_forces_into
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 
