@@ -4,7 +4,8 @@
 Documents are the built-in scenarios' full data with random fields replaced by random values of
 random types (numbers of every size, nan and inf, strings, booleans, lists, tables), random
 unknown keys added, and random sections dropped or turned into scalars; campaign specs likewise.
-About 1,300 documents per run of the suite.
+About 1,400 documents per run of the suite, derandomized so that CI is reproducible (a run
+with random seeds and 11,000 documents passed by hand; raise ``max_examples`` to dig deeper).
 """
 
 from __future__ import annotations
@@ -70,7 +71,8 @@ def _accepts_or_input_error(fn, *args) -> None:
         pass
 
 
-@settings(max_examples=700, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=700, deadline=None, derandomize=True,
+          suppress_health_check=list(HealthCheck))
 @given(st.data())
 def test_scenario_documents_load_or_raise_input_error(data):
     doc = _mutate(data.draw(st.sampled_from(BASES)), data)
@@ -87,7 +89,8 @@ CAMPAIGN = {"name": "fuzz", "scenario": "paper", "controllers": ["RAS-BSC", "BSC
                  "values": [0.0, 1.0]}]}
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=400, deadline=None, derandomize=True,
+          suppress_health_check=list(HealthCheck))
 @given(st.data())
 def test_campaign_specs_load_or_raise_input_error(data):
     doc = copy.deepcopy(CAMPAIGN)
@@ -118,7 +121,8 @@ KEYS = [".".join(p) for p in _paths(BASES[1])] + ["vehicle.masss", "options.pres
                                                     "wind.turbulence.seed", "initial.position"]
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=300, deadline=None, derandomize=True,
+          suppress_health_check=list(HealthCheck))
 @given(st.sampled_from(KEYS), st.one_of(st.text(max_size=20), scalars.map(str)))
 def test_set_overrides_apply_or_raise_input_error(key, raw):
     def apply():
