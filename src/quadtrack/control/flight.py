@@ -181,8 +181,9 @@ def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
     else:
         # finish the previous period: zeta and filters with u_app, the ESO with u_del
         controller_commit(kind, y, u_app, cs, gp, vp, opts, period, aux)
-        u_eso = u_del if opts[O_ESO_APPLIED] != 0 else aux[AUX_U:AUX_U + 4]
-        eso_step(xh, y, vy, u_eso, vp, ep, opts, period, work)
+        if est:
+            u_eso = u_del if opts[O_ESO_APPLIED] != 0 else aux[AUX_U:AUX_U + 4]
+            eso_step(xh, y, vy, u_eso, vp, ep, opts, period, work)
     for i in range(6):
         if valid[i] != 0.0:
             y[i] = meas[i]

@@ -10,7 +10,8 @@ Per control period ``k`` (``t_k = k dt``, 400 Hz in the paper):
    ``[0, Fmax]`` with ``u_app`` = eq. (1) of the allocated forces;
 5. controller, second half: ``zeta1``, ``zeta2`` and the filters advance with ``u_app``;
 6. record the row of instant ``t_k``;
-7. ESO: advance to ``t_{k+1}`` with the measurement and ``u_app`` held;
+7. ESO: advance to ``t_{k+1}`` with the measurement and ``u_app`` held (only for the
+   controllers that fly on it; the ``est_*`` columns of the others keep the initial estimate);
 8. plant: ``n_sub`` classical RK4 substeps over ``[t_k, t_{k+1}]`` with its input held
    (zero-order hold): ``u_app``, or the rotor speed commands.
 
@@ -254,6 +255,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
     rotor_states = pc[PC_ROTORS] != 0.0
     m = vp[V_MASS]
     valid_y = valid[0:6]
+    est = uses_estimate(kind)
 
     phasor_rotation(dp, 0.5 * dt / n_sub, rot)  # constant over the run
     truth_into(x, pc, truth, state)  # afterwards kept current by the end of every period
@@ -272,7 +274,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
             rates[i] = meas[6 + i] if i < 3 else 0.0
         if k == 0:
             eso_init_into(y, opts, xh)
-        if uses_estimate(kind):
+        if est:
             for i in range(3):
                 if valid[i] == 0.0:
                     y[i] = xh[H_X1 + i]
@@ -376,7 +378,8 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
         if k == n_steps:
             break
         # 7. observer, 8. plant
-        eso_step(xh, y, valid_y, u_app if eso_applied else u_cmd, cvp, ep, opts, dt, work_e)
+        if est:  # the paper's ESO, for the controllers that fly on it
+            eso_step(xh, y, valid_y, u_app if eso_applied else u_cmd, cvp, ep, opts, dt, work_e)
         w0 = wind[min(k, wind.shape[0] - 1)]
         w1 = wind[min(k + 1, wind.shape[0] - 1)]
         plant_advance(t, dt, n_sub, x, u_plant, vp, dp, w0, w1, pc, opts, work_p, ph, rot, wa, wb)
