@@ -419,3 +419,17 @@ def test_scenario_show_prints_a_loadable_full_toml(capsys, tmp_path):
     from quadtrack.scenario import load_scenario
 
     assert q.Scenario.from_dict(tomllib.loads(text)) == load_scenario("f450-realistic")
+
+
+def test_a_campaign_of_short_flights_says_why_stage_2_is_missing(tmp_path):
+    from quadtrack.campaign.summary import format_summary
+
+    spec = _spec(tmp_path, """
+        controllers = ["SE3", "PID", "ADRC"]
+        runs = 2
+        [overrides]
+        "simulation.duration" = 1.0
+        """)
+    res = run_campaign(spec, tmp_path / "o", figures=False, echo=None)
+    assert (res.results["status"] == "ok").all()  # mixed controllers batch together
+    assert "no flight reached the end of the stage-2 window" in format_summary(res.summary)

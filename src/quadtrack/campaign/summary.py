@@ -77,6 +77,10 @@ def format_summary(summary: dict[str, Any]) -> str:
                      f"  {q(s['max2_pos_m']):>30s}  {q(s['rmse2_heading_deg']):>30s}  "
                      f"{s['saturated_fraction_mean']:6.2%}"
                      + (f"  ({s['invalid']} invalid)" if s.get("invalid") else ""))
+    if summary and all(not math.isfinite(s["rmse2_pos_m"]["mean"]) for s in summary.values()):
+        lines.append("note: no flight reached the end of the stage-2 window, so its errors are "
+                     "n/a; set metrics.stage2 to fit the flight (see results.parquet for the "
+                     "whole-flight rmse_* columns)")
     return "\n".join(lines)
 
 
