@@ -114,3 +114,20 @@ def test_controllers_command_lists_every_registered_controller(capsys):
     out = capsys.readouterr().out
     for c in CONTROLLERS:
         assert c.name in out and c.source in out
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_declared_diagnostics_are_the_recorded_columns(name):
+    spec = controller_spec(name)
+    sc = q.Scenario(disturbance=CALM, trajectory=_hold((1.0, 0.0, 2.0)),
+                    initial=q.InitialState(position=(0.0, 0.0, 2.0), attitude=(0, 0, 0)),
+                    simulation=q.SimulationSettings(duration=2.0))
+    r = q.simulate(sc, name)
+    df = r.to_pandas()
+    for col, unit in spec.diagnostics:
+        assert col in df.columns and df.attrs["units"][col] == unit
+    names = [c for c, _ in spec.diagnostics]
+    if names:  # a 1 m step moves at least one of them
+        assert np.abs(df[names].to_numpy()).max() > 0
+    unused = [c for c in df.columns if c.startswith("diag_")]
+    assert len(unused) == 12 - len(names) and np.all(df[unused].to_numpy() == 0)

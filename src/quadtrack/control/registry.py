@@ -54,6 +54,9 @@ class ControllerSpec:
         Its gains dataclass (with ``pack()``).
     module : str
         The module of its kernels (whose docstring cites the source).
+    diagnostics : tuple of (name, unit)
+        The internal signals the engine records for it (at most 12 columns, written by
+        :func:`diagnostics_into`).
     """
 
     name: str
@@ -64,7 +67,14 @@ class ControllerSpec:
     uses_estimate: bool
     gains: type = bs_gains.BacksteppingGains
     module: str = "quadtrack.control.backstepping"
+    diagnostics: tuple[tuple[str, str], ...] = ()
 
+
+#: RAS-BSC's recorded internals: the saturation deficits and the auxiliary systems of (33), (46).
+_BS_DIAG = (("dF_x", "m/s^2"), ("dF_y", "m/s^2"), ("dF_z", "m/s^2"), ("dU2_u2", "N"),
+            ("dU2_u3", "N"), ("dU2_u4", "N"), ("zeta1_x", "m/s"), ("zeta1_y", "m/s"),
+            ("zeta1_z", "m/s"), ("zeta2_phi", "rad/s"), ("zeta2_theta", "rad/s"),
+            ("zeta2_psi", "rad/s"))
 
 _PAPER = ("Xuan-Mung & Hong, Robust Backstepping Trajectory Tracking Control of a Quadrotor with "
           "Input Saturation via Extended State Observer, Appl. Sci. 9 (2019)")
@@ -74,14 +84,15 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
     ControllerSpec("BSC", bs.KIND_BSC,
                    "ablation of RAS-BSC: backstepping (25)-(46) without ESO terms",
                    f"{_PAPER}; the paper's BSC is Zuo (2010), not modelled", (
-                       "position", "attitude", "velocity", "angular_rate"), False),
+                       "position", "attitude", "velocity", "angular_rate"), False,
+                   diagnostics=_BS_DIAG),
     ControllerSpec("RA-BSC", bs.KIND_RA_BSC,
                    "ablation of RAS-BSC: ESO-based backstepping without zeta1, zeta2",
                    f"{_PAPER}; the paper's RA-BSC is Shao, Liu & Wang (2018), not modelled",
-                   ("position", "attitude"), True),
+                   ("position", "attitude"), True, diagnostics=_BS_DIAG),
     ControllerSpec("RAS-BSC", bs.KIND_RAS_BSC,
                    "ESO-based backstepping with input-saturation compensation (23)-(46)",
-                   _PAPER, ("position", "attitude"), True),
+                   _PAPER, ("position", "attitude"), True, diagnostics=_BS_DIAG),
     ControllerSpec("SE3", 3, "geometric tracking control on SE(3)",
                    "Lee, Leok & McClamroch, Geometric tracking control of a quadrotor UAV on "
                    "SE(3), IEEE CDC 2010", ("position", "attitude", "velocity", "angular_rate"),
@@ -91,11 +102,15 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    "PX4 multicopter control architecture; Brescianini, Hehn & D'Andrea, "
                    "Nonlinear quadrocopter attitude control, ETH Zurich 2013",
                    ("position", "attitude", "velocity", "angular_rate"), False, pid.PIDGains,
-                   "quadtrack.control.pid"),
+                   "quadtrack.control.pid", (("vel_int_x", "m"), ("vel_int_y", "m"),
+                                             ("vel_int_z", "m"), ("rate_int_x", "rad"),
+                                             ("rate_int_y", "rad"), ("rate_int_z", "rad"))),
     ControllerSpec("ADRC", 5, "linear ADRC (bandwidth-parameterised LESO + PD) in a position / "
                    "attitude cascade", "Gao, Scaling and bandwidth-parameterization based "
                    "controller tuning, ACC 2003", ("position", "attitude"), False, adrc.ADRCGains,
-                   "quadtrack.control.adrc"),
+                   "quadtrack.control.adrc", (("f_x", "m/s^2"), ("f_y", "m/s^2"),
+                                              ("f_z", "m/s^2"), ("f_phi", "rad/s^2"),
+                                              ("f_theta", "rad/s^2"), ("f_psi", "rad/s^2"))),
 )
 KIND_SE3 = 3
 KIND_PID = 4
@@ -175,3 +190,27 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
         pid.pid_commit(u_app, cs, gp, aux, dt)
     else:
         adrc.adrc_commit(u_app, cs, gp, cvp, aux, dt)
+
+
+@kernel(inline=True)
+def diagnostics_into(kind, cs, diag, before_commit):
+    """The declared diagnostics of controller ``kind`` into ``diag`` (12): called before its
+    commit (signals of the period's start, e.g. zeta) and after it (e.g. the deficits)."""
+    if kind <= bs.KIND_RAS_BSC:
+        if before_commit:
+            for i in range(3):
+                diag[6 + i] = cs[bs.CS_ZETA1 + i]
+                diag[9 + i] = cs[bs.CS_ZETA2 + i]
+        else:
+            for i in range(3):
+                diag[i] = cs[bs.CS_DF + i]
+                diag[3 + i] = cs[bs.CS_DU2 + i]
+    elif kind == KIND_PID:
+        if not before_commit:
+            for i in range(3):
+                diag[i] = cs[pid.CS_VI + i]
+                diag[3 + i] = cs[pid.CS_WI + i]
+    elif kind == KIND_ADRC:
+        if not before_commit:
+            for c in range(6):
+                diag[c] = cs[adrc.CS_Z + 3 * c + 2]

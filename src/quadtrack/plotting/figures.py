@@ -213,6 +213,8 @@ def fig17(results):
                 _stage2(a, results)
                 win = (0, _first_ref(results).scenario.simulation.duration) if col == 0 else (0, 1)
                 for c, r in _ordered(results):
+                    if cols[0] not in r.columns:  # a controller without these internals
+                        continue
                     n = np.sqrt(sum(r[k] ** 2 for k in cols))
                     a.plot(*envelope(*_window(r.t, n, *win)), color=COLORS.get(c),
                            lw=LINEWIDTH.get(c, 1.2), label=c)

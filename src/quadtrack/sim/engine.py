@@ -12,12 +12,12 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack.actuation.saturation import input_limits, rotor_input_box
 from quadtrack.analysis.streaming import ACC_SIZE, metric_settings_array, metrics_from_accumulator
-from quadtrack.control.registry import CONTROLLER_NAMES, pack_gains
+from quadtrack.control.registry import CONTROLLER_NAMES, controller_spec, pack_gains
 from quadtrack.errors import InputError
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario, SimulationSettings
 from quadtrack.sensors.model import SENSORS as SENSOR_NAMES
-from quadtrack.sim.layout import N_COLUMNS
+from quadtrack.sim.layout import N_COLUMNS, controller_columns, controller_units
 from quadtrack.sim.loop import B_SIZE, Workspace, closed_loop
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import STATUS_NAMES, STATUS_TEXT
@@ -215,9 +215,11 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     n = STATE_SIZE if scenario.plant.model == "rigid_body" else 12
     streamed = (None if acc is None else
                 metrics_from_accumulator(acc, run.metrics, STATUS_NAMES[status]))
+    diag = controller_spec(controller).diagnostics
     return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
                      status=STATUS_NAMES[status], message=STATUS_TEXT[status], periods=periods,
-                     wall_time_s=wall, final_state=x[:n].copy(), streamed_metrics=streamed)
+                     wall_time_s=wall, final_state=x[:n].copy(), streamed_metrics=streamed,
+                     columns=controller_columns(diag), units=controller_units(diag))
 
 
 def kernels_cached() -> bool:

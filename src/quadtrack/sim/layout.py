@@ -58,6 +58,8 @@ C_ATT_DES = 17  # phi_des, theta_des
 C_ESO = 19  # 18
 C_UCMD = 37  # 4
 C_UAPP = 41  # 4
+C_DIAG = 45  # 12: the controller's declared diagnostics (RAS-BSC's names in COLUMNS)
+N_DIAG = 12
 C_DF = 45  # 3
 C_DU2 = 48  # 3
 C_ZETA1 = 51  # 3
@@ -77,3 +79,18 @@ assert COLUMNS[C_UCMD] == "u1_cmd" and COLUMNS[C_UAPP] == "u1" and COLUMNS[C_DF]
 assert COLUMNS[C_ZETA1] == "zeta1_x" and COLUMNS[C_X3] == "X3_x" and COLUMNS[C_ROTOR] == "F1"
 assert COLUMNS[C_MEAS] == "meas_x" and COLUMNS[C_OMEGA] == "rotor_speed_1"
 assert COLUMNS[C_TILT] == "tilt"
+
+
+def controller_columns(diagnostics: tuple[tuple[str, str], ...]) -> tuple[str, ...]:
+    """``COLUMNS`` with the diagnostic block named for a controller's ``(name, unit)``
+    diagnostics (slots it does not use are ``diag_<k>`` and stay zero)."""
+    names = [d[0] for d in diagnostics] + [f"diag_{k}" for k in range(len(diagnostics), N_DIAG)]
+    return COLUMNS[:C_DIAG] + tuple(names) + COLUMNS[C_DIAG + N_DIAG:]
+
+
+def controller_units(diagnostics: tuple[tuple[str, str], ...]) -> dict[str, str]:
+    """The unit of every column of :func:`controller_columns`."""
+    cols = controller_columns(diagnostics)
+    units = [UNITS[c] for c in COLUMNS[:C_DIAG]] + [d[1] for d in diagnostics] + [""] * (
+        N_DIAG - len(diagnostics)) + [UNITS[c] for c in COLUMNS[C_DIAG + N_DIAG:]]
+    return dict(zip(cols, units, strict=True))

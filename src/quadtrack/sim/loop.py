@@ -41,20 +41,14 @@ from quadtrack.actuation.rotors import (
 )
 from quadtrack.actuation.saturation import saturate_into
 from quadtrack.analysis.streaming import acc_reset, acc_update
-from quadtrack.control.backstepping import (
-    AUX_U,
-    AUX_X4BAR,
-    CS_DF,
-    CS_DU2,
-    CS_ZETA1,
-    CS_ZETA2,
-)
+from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
 from quadtrack.control.registry import (
     AUX_SIZE,
     CS_SIZE,
     controller_commit,
     controller_compute,
+    diagnostics_into,
     uses_estimate,
 )
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
@@ -79,8 +73,7 @@ from quadtrack.reference.trajectory import REF_P, REF_PSI, REF_SIZE, reference_i
 from quadtrack.sensors.model import N_CH, SS_SIZE, TRUTH_SIZE, sensors_init, sensors_update
 from quadtrack.sim.layout import (
     C_ATT_DES,
-    C_DF,
-    C_DU2,
+    C_DIAG,
     C_ESO,
     C_MEAS,
     C_OMEGA,
@@ -94,8 +87,7 @@ from quadtrack.sim.layout import (
     C_WIND,
     C_X3,
     C_X6,
-    C_ZETA1,
-    C_ZETA2,
+    N_DIAG,
 )
 from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK
 from quadtrack.vehicle.mixer import rotor_forces_into
@@ -117,8 +109,8 @@ _S_AUX = _S_CS + CS_SIZE
 _S_UAPP = _S_AUX + AUX_SIZE
 _S_UPLANT = _S_UAPP + 4
 _S_FALLOC = _S_UPLANT + 4
-_S_ZETA = _S_FALLOC + 4
-_S_D = _S_ZETA + 6
+_S_DIAG = _S_FALLOC + 4
+_S_D = _S_DIAG + N_DIAG
 _S_PH = _S_D + 6
 _S_ROT = _S_PH + PH_SIZE
 _S_TRUTH = _S_ROT + PH_SIZE
@@ -230,7 +222,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
     u_app = scratch[_S_UAPP:_S_UAPP + 4]
     u_plant = scratch[_S_UPLANT:_S_UPLANT + 4]
     F_alloc = scratch[_S_FALLOC:_S_FALLOC + 4]
-    zeta = scratch[_S_ZETA:_S_ZETA + 6]
+    diag = scratch[_S_DIAG:_S_DIAG + N_DIAG]
     d = scratch[_S_D:_S_D + 6]
     ph = scratch[_S_PH:_S_PH + PH_SIZE]
     rot = scratch[_S_ROT:_S_ROT + PH_SIZE]
@@ -317,11 +309,10 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
         if k == 0 and rotor_states:  # motors start spinning at the first command
             for i in range(4):
                 x[RB_ROTOR + i] = u_plant[i]
-        for i in range(3):
-            zeta[i] = cs[CS_ZETA1 + i]
-            zeta[3 + i] = cs[CS_ZETA2 + i]
+        diagnostics_into(kind, cs, diag, True)
         # 5. controller, second half
         controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
+        diagnostics_into(kind, cs, diag, False)
 
         # 6. record
         if streaming:
@@ -346,11 +337,8 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
             for i in range(4):
                 row[C_UCMD + i] = u_cmd[i]
                 row[C_UAPP + i] = u_app[i]
-            for i in range(3):
-                row[C_DF + i] = cs[CS_DF + i]
-                row[C_DU2 + i] = cs[CS_DU2 + i]
-                row[C_ZETA1 + i] = zeta[i]
-                row[C_ZETA2 + i] = zeta[3 + i]
+            for i in range(N_DIAG):
+                row[C_DIAG + i] = diag[i]
             disturbance_into(t, dp, d)
             for i in range(3):
                 row[C_X3 + i] = d[i] / m

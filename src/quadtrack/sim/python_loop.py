@@ -19,8 +19,8 @@ order (sensors, reference, controller, actuation, record, plant with its RK4 sub
 bounds), so a :class:`~quadtrack.FlightController` flown here reproduces
 :func:`quadtrack.simulate` exactly (a test). It is slower: about 20 µs per period plus the
 controller's own cost (``benchmarks/bench_python_controller.py``). Every period is recorded
-(``simulation.record_every`` is not used); columns a Python controller has no notion of (the
-ESO estimate, zeta, saturation deficits) are zero.
+(``simulation.record_every`` is not used); the ESO estimate columns and the diagnostic block
+(``diag_0..11``) are zero.
 """
 
 from __future__ import annotations
@@ -81,6 +81,8 @@ from quadtrack.sim.layout import (
     C_X3,
     C_X6,
     N_COLUMNS,
+    controller_columns,
+    controller_units,
 )
 from quadtrack.sim.loop import _crashed, _out_of_bounds, tilt_cosine, truth_into
 from quadtrack.sim.result import SimResult
@@ -236,4 +238,5 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
     nx = STATE_SIZE if scenario.plant.model == "rigid_body" else 12
     return SimResult(controller=f"{name} (Python)", scenario=scenario, data=rec[:n_rec].copy(),
                      status=STATUS_NAMES[status], message=STATUS_TEXT[status], periods=k,
-                     wall_time_s=wall, final_state=x[:nx].copy())
+                     wall_time_s=wall, final_state=x[:nx].copy(),
+                     columns=controller_columns(()), units=controller_units(()))

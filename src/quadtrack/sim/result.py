@@ -41,11 +41,14 @@ class SimResult:
         The plant state at the end of the run (12 entries for the paper's plant, 17 for the
         rigid body: ``[P, P', q, omega, Omega]``).
     columns : tuple of str
-        Names of the columns of ``data`` (:data:`quadtrack.sim.COLUMNS`).
+        Names of the columns of ``data``: :data:`quadtrack.sim.COLUMNS`, with the diagnostic
+        block named by the controller's declared diagnostics (``quadtrack controllers``).
     streamed_metrics : dict or None
         The metrics folded inside the loop at every control instant (the same definitions as
         :func:`quadtrack.run_metrics`); what ``run_metrics`` returns when the trace is thinned
         (``simulation.record_every > 1``).
+    units : dict or None
+        Unit of every column (default :data:`quadtrack.sim.UNITS`).
     """
 
     controller: str
@@ -58,6 +61,7 @@ class SimResult:
     final_state: np.ndarray | None = None
     columns: tuple[str, ...] = field(default=COLUMNS)
     streamed_metrics: dict | None = field(default=None, repr=False, compare=False)
+    units: dict | None = field(default=None, repr=False, compare=False)
 
     def __getitem__(self, name: str) -> np.ndarray:
         """Column ``name`` as a 1-D array (a view)."""
@@ -103,7 +107,8 @@ class SimResult:
         df = df.set_index("t")
         df.attrs["controller"] = self.controller
         df.attrs["status"] = self.status
-        df.attrs["units"] = {c: UNITS.get(c, "") for c in self.columns}
+        units = self.units or UNITS
+        df.attrs["units"] = {c: units.get(c, "") for c in self.columns}
         return df
 
     def save(self, path: str | Path, format: str | None = None) -> Path:
