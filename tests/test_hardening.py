@@ -361,6 +361,8 @@ def test_a_short_flight_says_why_its_stage_metrics_are_missing(capsys, tmp_path)
                  str(tmp_path / "o"), "--set", "simulation.duration=5"]) == 0
     out = capsys.readouterr().out
     assert "note: stage 2 window 50-150 s not reached" in out
+    # and a run says how its observer and filters start (the paper's scenario: from zero)
+    assert "start-up: observer from zero, filters from zero (options: preset 'matched')" in out
     m = q.run_metrics(q.simulate(q.paper_scenario().with_overrides(
         {"simulation.duration": 5.0}), "BSC"))
     assert m["status"] == "ok" and len(m["notes"]) == 2

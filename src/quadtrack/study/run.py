@@ -56,6 +56,15 @@ def format_metrics(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _preset_of(options) -> str:
+    """``options`` as the nearest preset and what differs from it."""
+    from quadtrack.control.options import PRESETS
+
+    name, diff = min(((n, options.differences(p)) for n, p in PRESETS.items()),
+                     key=lambda nd: len(nd[1]))
+    return f"preset {name!r}" + "".join(f", {k} = {v[0]!r}" for k, v in diff.items())
+
+
 def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
                  controllers: Sequence[str] | None = None, fmt: str = "parquet",
                  figures: bool = True, echo: Callable[[str], None] | None = print,
@@ -88,6 +97,12 @@ def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
         f"{scenario.actuation.model} actuation, sensors "
         f"{'on' if scenario.sensors.enabled else 'perfect'}, "
         f"wind {'calm' if scenario.wind.calm else 'on'})")
+    o = scenario.options
+    say("  start-up: " + ("observer and filters at the first measurement"
+                          if o.eso_init == "measured" and o.filter_init == "measured" else
+                          f"observer {'from zero' if o.eso_init == 'zero' else 'measured'}, "
+                          f"filters {'from zero' if o.filter_init == 'zero' else 'measured'}")
+        + f" (options: {_preset_of(o)})")
     compile_s = warm_up(say)
     t0 = time.perf_counter()
     results = run_study(scenario, echo=say)
