@@ -42,6 +42,7 @@ from quadtrack._math import wrap_angle
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
 from quadtrack.control.setpoints import limit_thrust_vector
 from quadtrack.errors import InputError
+from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
 
@@ -59,6 +60,7 @@ CS_STARTED = 43
 CS_SIZE = 44
 # Per-period outputs besides AUX_U and AUX_X4BAR.
 A_Y = 0  # the measured outputs the LESOs are corrected with (6)
+A_B3 = 6  # R e3 of the measured attitude (3), scratch of the commit
 AUX_SIZE = 25
 
 
@@ -160,17 +162,12 @@ def adrc_commit(u_app, cs, gp, cvp, aux, dt):
     """Advance the six LESOs over the period with what was applied (forward Euler)."""
     m = cvp[V_MASS]
     g = cvp[V_G]
-    phi, theta, psi = aux[A_Y + 3], aux[A_Y + 4], aux[A_Y + 5]
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    e3b0 = cf * st * cp + sf * sp  # R e3 of the measured attitude (ZYX)
-    e3b1 = cf * st * sp - sf * cp
-    e3b2 = cf * ct
+    # R e3 of the measured attitude (the thrust direction B1 of eq. (2)) into scratch
+    thrust_direction_into(aux[A_Y + 3], aux[A_Y + 4], aux[A_Y + 5], False, aux, A_B3)
     a_app = u_app[0] / m
     for c in range(6):
         if c < 3:
-            u = a_app * (e3b0 if c == 0 else (e3b1 if c == 1 else e3b2)) - (g if c == 2 else 0.0)
+            u = a_app * aux[A_B3 + c] - (g if c == 2 else 0.0)
         else:
             j = c - 3
             u = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j] * u_app[1 + j]

@@ -47,6 +47,8 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control.setpoints import desired_axes
+from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
 
@@ -149,12 +151,7 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
     R = aux[A_R:A_R + 9]
     Rd = aux[A_RD:A_RD + 9]
     _rot_zyx(y[3], y[4], y[5], R)
-    # body rates from the Euler-angle rates: W = E(Theta) Theta'
-    phi, theta = y[3], y[4]
-    dphi, dth, dpsi = rates[3], rates[4], rates[5]
-    w0 = dphi - math.sin(theta) * dpsi
-    w1 = math.cos(phi) * dth + math.sin(phi) * math.cos(theta) * dpsi
-    w2 = -math.sin(phi) * dth + math.cos(phi) * math.cos(theta) * dpsi
+    w0, w1, w2 = body_rates_from_euler_rates(y[3], y[4], rates[3], rates[4], rates[5])
     # desired force F_d = m (-kx e_x - kv e_v + g e3 + a_d)
     F0 = m * (-gp[S_KX] * (y[0] - ref[REF_P]) - gp[S_KV] * (rates[0] - ref[REF_V])
               + ref[REF_A])
@@ -167,18 +164,8 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
         b30, b31, b32 = F0 / nF, F1 / nF, F2 / nF
     else:
         b30, b31, b32 = 0.0, 0.0, 1.0
-    c1, s1 = math.cos(ref[REF_PSI]), math.sin(ref[REF_PSI])
-    # b2_d = b3_d x b1_c (normalised), b1_d = b2_d x b3_d
-    a0 = b31 * 0.0 - b32 * s1
-    a1 = b32 * c1 - b30 * 0.0
-    a2 = b30 * s1 - b31 * c1
-    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    if na < 1e-9:  # b3_d along b1_c (a 90 deg pitch command): keep the measured b2
-        a0, a1, a2, na = R[1], R[4], R[7], 1.0
-    b20, b21, b22 = a0 / na, a1 / na, a2 / na
-    b10 = b21 * b32 - b22 * b31
-    b11 = b22 * b30 - b20 * b32
-    b12 = b20 * b31 - b21 * b30
+    # b2_d = b3_d x b1_c (normalised), b1_d = b2_d x b3_d; along b1_c keep the measured b2
+    b10, b11, b12, b20, b21, b22 = desired_axes(b30, b31, b32, ref[REF_PSI], R[1], R[4], R[7])
     Rd[0], Rd[1], Rd[2] = b10, b20, b30
     Rd[3], Rd[4], Rd[5] = b11, b21, b31
     Rd[6], Rd[7], Rd[8] = b12, b22, b32

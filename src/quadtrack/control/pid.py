@@ -46,8 +46,9 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
-from quadtrack.control.setpoints import limit_thrust_vector
+from quadtrack.control.setpoints import desired_axes, limit_thrust_vector
 from quadtrack.errors import InputError
+from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
 
@@ -217,16 +218,7 @@ def pid_compute(y, rates, ref, cs, gp, cvp, umax, aux):
         b0, b1, b2 = 0.0, 0.0, 1.0
     u1 = m * n
     # attitude setpoint from b3 = F/|F| and psi_d (PX4's bodyzToAttitude): R_d = [b1 b2 b3]
-    psi_d = ref[REF_PSI]
-    c1, s1_ = math.cos(psi_d), math.sin(psi_d)
-    x0, x1, x2 = -b2 * s1_, b2 * c1, b0 * s1_ - b1 * c1  # b2_d = b3 x b1c
-    nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    if nx < 1e-9:
-        x0, x1, x2, nx = 0.0, 1.0, 0.0, 1.0
-    y0, y1, y2 = x0 / nx, x1 / nx, x2 / nx
-    z0 = y1 * b2 - y2 * b1  # b1_d = b2_d x b3
-    z1 = y2 * b0 - y0 * b2
-    z2 = y0 * b1 - y1 * b0
+    z0, z1, z2, _y0, _y1, y2 = desired_axes(b0, b1, b2, ref[REF_PSI], 0.0, 1.0, 0.0)
     phi_d = math.atan2(y2, b2)
     theta_d = -math.asin(min(1.0, max(-1.0, z2)))
     yaw_d = math.atan2(z1, z0)
@@ -260,12 +252,7 @@ def pid_compute(y, rates, ref, cs, gp, cvp, umax, aux):
     # error quaternion in the body frame: q_e = q^-1 q_sp; rate setpoint 2 K_a sign(w) vec
     g0, g1, g2, g3 = _qmul(q0, -q1, -q2, -q3, sp0, sp1, sp2, sp3)
     sgn = 1.0 if g0 >= 0.0 else -1.0
-    # body rates from the Euler-angle rates
-    phi, theta = y[3], y[4]
-    dphi, dth, dpsi = rates[3], rates[4], rates[5]
-    w0 = dphi - math.sin(theta) * dpsi
-    w1 = math.cos(phi) * dth + math.sin(phi) * math.cos(theta) * dpsi
-    w2 = -math.sin(phi) * dth + math.cos(phi) * math.cos(theta) * dpsi
+    w0, w1, w2 = body_rates_from_euler_rates(y[3], y[4], rates[3], rates[4], rates[5])
     ws = (2.0 * gp[P_KA] * sgn * g1, 2.0 * gp[P_KA + 1] * sgn * g2,
           2.0 * gp[P_KA + 2] * sgn * g3)
     wm = (w0, w1, w2)

@@ -1,6 +1,7 @@
-"""Shared setpoint kernels of the cascaded baselines (PID, ADRC): the thrust vector within its
-tilt and thrust limits, as PX4's position controller applies them (``ControlMath::limitTilt``,
-then the thrust magnitude)."""
+"""Shared setpoint kernels of the baselines: the thrust vector within its tilt and thrust limits,
+as PX4's position controller applies them (``ControlMath::limitTilt``, then the thrust
+magnitude), and the desired body axes from a thrust direction and a heading (PX4's
+``bodyzToAttitude``, the geometric law's ``R_d``)."""
 
 from __future__ import annotations
 
@@ -31,3 +32,20 @@ def limit_thrust_vector(a0, a1, a2, g, tilt_tan, tmax):
         s2 *= k
         n = tmax
     return s0, s1, s2, n
+
+
+@kernel(inline=True)
+def desired_axes(b30, b31, b32, psi, f0, f1, f2):
+    """Body x and y axes of the desired attitude whose z axis is the unit vector ``b3`` and whose
+    heading is ``psi``: ``b2 = b3 x b1_c / |b3 x b1_c|`` with ``b1_c = (cos psi, sin psi, 0)``,
+    ``b1 = b2 x b3``; ``f`` (a unit vector) stands in for ``b2`` when ``b3`` is along ``b1_c``.
+    Returns ``(b10, b11, b12, b20, b21, b22)``."""
+    c1, s1 = math.cos(psi), math.sin(psi)
+    a0 = -b32 * s1
+    a1 = b32 * c1
+    a2 = b30 * s1 - b31 * c1
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    if na < 1e-9:
+        a0, a1, a2, na = f0, f1, f2, 1.0
+    b20, b21, b22 = a0 / na, a1 / na, a2 / na
+    return (b21 * b32 - b22 * b31, b22 * b30 - b20 * b32, b20 * b31 - b21 * b30, b20, b21, b22)

@@ -177,6 +177,16 @@ def euler_rates_into(phi, theta, w0, w1, w2, out, o):
     out[o + 2] = (sf * w1 + cf * w2) / ct
 
 
+@kernel(inline=True)
+def body_rates_from_euler_rates(phi, theta, dphi, dtheta, dpsi):
+    """``omega = W(Theta)^-1 Theta'`` (ZYX): body rates of Euler-angle rates (the inverse of
+    :func:`euler_rates_into`)."""
+    w0 = dphi - math.sin(theta) * dpsi
+    w1 = math.cos(phi) * dtheta + math.sin(phi) * math.cos(theta) * dpsi
+    w2 = -math.sin(phi) * dtheta + math.cos(phi) * math.cos(theta) * dpsi
+    return w0, w1, w2
+
+
 def quaternion_wxyz_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
     """Unit quaternion ``[w, x, y, z]`` of the ZYX Euler angles (radians).
 
