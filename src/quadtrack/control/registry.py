@@ -214,3 +214,7 @@ def diagnostics_into(kind, cs, diag, before_commit):
         if not before_commit:
             for c in range(6):
                 diag[c] = cs[adrc.CS_Z + 3 * c + 2]
+
+
+# The compiled mirror above must say what the specs say.
+assert all(uses_estimate.py_func(c.kind) == c.uses_estimate for c in CONTROLLERS)

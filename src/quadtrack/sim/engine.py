@@ -136,16 +136,19 @@ def check_memory(scenario: Scenario, recorded_rows: int = 0) -> None:
                      "simulation.dt or record_every, or lower the latency")
 
 
-def pack(scenario: Scenario, controller: str) -> PackedRun:
+def pack(scenario: Scenario, controller: str, *, recorded_rows: int = 0) -> PackedRun:
     """Flatten a scenario into the arrays of the compiled loop.
 
     Parameters
     ----------
     scenario : Scenario
-    controller : {"RAS-BSC", "RA-BSC", "BSC"}
+    controller : str
+        A registered controller.
+    recorded_rows : int
+        Rows the caller will record; counted in the memory check made before allocating.
     """
     v.choice("controller", controller, CONTROLLER_NAMES)
-    check_memory(scenario)
+    check_memory(scenario, recorded_rows)
     sim = scenario.simulation
     bounds = np.empty(B_SIZE)
     bounds[:] = (sim.max_position, sim.max_speed, sim.max_rate)
@@ -204,8 +207,7 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     scenario = Scenario() if scenario is None else scenario
     every = scenario.simulation.record_every
     rows = scenario.simulation.n_steps // every + 1
-    check_memory(scenario, rows)
-    run = pack(scenario, controller)
+    run = pack(scenario, controller, recorded_rows=rows)
     rec = np.empty((rows, N_COLUMNS))
     x = run.x0.copy()
     acc = np.zeros(ACC_SIZE) if every > 1 else None  # metrics at the control rate

@@ -29,17 +29,7 @@ import numpy as np
 
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
-from quadtrack.actuation.rotors import (
-    AC_DESAT,
-    AC_FMAX,
-    AC_KF,
-    AC_KIND,
-    ACT_ROTORS,
-    allocate_into,
-    inputs_from_forces_into,
-    rotor_speed_commands_into,
-)
-from quadtrack.actuation.saturation import saturate_into
+from quadtrack.actuation.actuate import actuate_into
 from quadtrack.analysis.streaming import acc_reset, acc_update
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
@@ -242,7 +232,6 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
     ring_len = ring.shape[0]
     eso_applied = opts[O_ESO_APPLIED] != 0
     d2_accel = opts[O_D2_ACCEL] != 0
-    rotors = ac[AC_KIND] == ACT_ROTORS
     rigid = pc[PC_KIND] == PLANT_RIGID
     rotor_states = pc[PC_ROTORS] != 0.0
     m = vp[V_MASS]
@@ -286,26 +275,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
             if not math.isfinite(u_cmd[i]):
                 finite = False
         # 4. actuation
-        if not finite:
-            for i in range(4):
-                u_app[i] = 0.0
-                u_plant[i] = 0.0
-                F_alloc[i] = 0.0
-        elif rotors:
-            if allocate_into(u_cmd, ac[AC_FMAX], int(ac[AC_DESAT]), F_alloc):
-                for i in range(4):  # feasible: applied is exactly commanded
-                    u_app[i] = u_cmd[i]
-            else:
-                inputs_from_forces_into(F_alloc, u_app)
-            if rotor_states:
-                rotor_speed_commands_into(F_alloc, ac[AC_KF], u_plant)
-            else:
-                for i in range(4):
-                    u_plant[i] = u_app[i]
-        else:
-            saturate_into(u_cmd, umax_plant, u_app)
-            for i in range(4):
-                u_plant[i] = u_app[i]
+        actuate_into(u_cmd, finite, ac, umax_plant, rotor_states, F_alloc, u_app, u_plant)
         if k == 0 and rotor_states:  # motors start spinning at the first command
             for i in range(4):
                 x[RB_ROTOR + i] = u_plant[i]

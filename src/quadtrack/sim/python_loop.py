@@ -31,17 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from quadtrack.actuation.rotors import (
-    AC_DESAT,
-    AC_FMAX,
-    AC_KF,
-    AC_KIND,
-    ACT_ROTORS,
-    allocate_into,
-    inputs_from_forces_into,
-    rotor_speed_commands_into,
-)
-from quadtrack.actuation.saturation import saturate_into
+from quadtrack.actuation.actuate import actuate_into
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
 from quadtrack.errors import InputError
 from quadtrack.plant.integrate import STATE_SIZE, plant_advance
@@ -65,7 +55,7 @@ from quadtrack.reference.trajectory import (
 )
 from quadtrack.scenario.paper import Scenario
 from quadtrack.sensors.model import N_CH, SS_SIZE, TRUTH_SIZE, sensors_init, sensors_update
-from quadtrack.sim.engine import check_memory, pack
+from quadtrack.sim.engine import pack
 from quadtrack.sim.layout import (
     C_ATT_DES,
     C_MEAS,
@@ -119,8 +109,8 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
     if measurements not in ("all", "output"):
         raise InputError("measurements", measurements, "must be 'all' or 'output'")
     sim = scenario.simulation
-    check_memory(scenario, sim.n_steps + 1)
-    run = pack(scenario, "BSC")  # every block but the controller; its gains are unused
+    # every block but the controller (BSC's gains are packed and unused)
+    run = pack(scenario, "BSC", recorded_rows=sim.n_steps + 1)
     n, dt, n_sub = run.n_steps, run.dt, run.substeps
     vp, pc, ac, sc, dp, rp = run.vehicle, run.plant, run.actuation, run.sensors, \
         run.disturbance, run.reference
@@ -142,7 +132,6 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
     wa, wb = np.zeros(3), np.zeros(3)
     rec = np.zeros((n + 1, N_COLUMNS))
     wind = run.wind
-    rotors = ac[AC_KIND] == ACT_ROTORS
     rigid = pc[PC_KIND] == PLANT_RIGID
     rotor_states = pc[PC_ROTORS] != 0.0
     m = vp[V_MASS]
@@ -174,20 +163,7 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
                               meas[3:6].copy() if valid[3] else None, reference, **kw)
         u_cmd = np.array(getattr(out, "u", out), dtype=float).reshape(4)
         finite = bool(np.all(np.isfinite(u_cmd)))
-        if not finite:
-            u_app[:] = u_plant[:] = F_alloc[:] = 0.0
-        elif rotors:
-            if allocate_into(u_cmd, ac[AC_FMAX], int(ac[AC_DESAT]), F_alloc):
-                u_app[:] = u_cmd
-            else:
-                inputs_from_forces_into(F_alloc, u_app)
-            if rotor_states:
-                rotor_speed_commands_into(F_alloc, ac[AC_KF], u_plant)
-            else:
-                u_plant[:] = u_app
-        else:
-            saturate_into(u_cmd, run.umax_plant, u_app)
-            u_plant[:] = u_app
+        actuate_into(u_cmd, finite, ac, run.umax_plant, rotor_states, F_alloc, u_app, u_plant)
         if k == 0 and rotor_states:
             x[RB_ROTOR:RB_ROTOR + 4] = u_plant
         if finite:
