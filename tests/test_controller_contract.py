@@ -19,7 +19,7 @@ import quadtrack as q
 from quadtrack.actuation import input_limits
 from quadtrack.control.registry import CONTROLLERS, MEASUREMENTS, controller_spec
 from quadtrack.disturbance import SinusoidalDisturbance
-from quadtrack.plant import plant_step
+from quadtrack.plant import plant_step, specific_force
 from quadtrack.scenario.realism import PlantSettings
 
 NAMES = [c.name for c in CONTROLLERS]
@@ -31,10 +31,20 @@ def _hold(point, heading=0.0):
                                   rate=(0, 0, 0), offset=point, heading=heading)
 
 
-def _kw(spec, x):
+def _kw(spec, x, sf=None):
+    kw = {}
     if "velocity" in spec.measurements:
-        return {"velocity": x[3:6], "angular_rate": x[9:12]}
-    return {}
+        kw.update(velocity=x[3:6], angular_rate=x[9:12])
+    if "specific_force" in spec.measurements:
+        kw["specific_force"] = sf
+    return kw
+
+
+def _at_rest(x, g):
+    """The engine's accelerometer at t = 0: the vehicle held at rest, R' g e3."""
+    phi, theta = x[6], x[7]
+    return g * np.array([-np.sin(theta), np.sin(phi) * np.cos(theta),
+                         np.cos(phi) * np.cos(theta)])
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -96,15 +106,17 @@ def test_flight_controller_is_the_engine(name):
     x = np.array(sc.initial.state())
     lim = input_limits(sc.vehicle, sc.options)
     warnings.simplefilter("ignore")  # the paper's law says once that it ignores accelerations
+    sf = _at_rest(x, sc.vehicle.gravity)
     for k in range(len(ref.t)):
         t = k * sc.simulation.dt
         reference = sc.trajectory(t)
         np.testing.assert_array_equal(ref.data[k, 1:13], x)
-        cmd = fc.step(t, x[0:3], x[6:9], reference, **_kw(spec, x))
+        cmd = fc.step(t, x[0:3], x[6:9], reference, **_kw(spec, x, sf))
         np.testing.assert_array_equal(ref.inputs("commanded")[k], cmd.u)
         u = np.clip(cmd.u, -lim, lim)
         fc.apply(u)
         x = plant_step(x, u, t, sc.simulation.dt, sc.vehicle, sc.disturbance, sc.options)
+        sf = specific_force(x, u, t + sc.simulation.dt, sc.vehicle, sc.disturbance, sc.options)
 
 
 def test_controllers_command_lists_every_registered_controller(capsys):

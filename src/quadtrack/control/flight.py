@@ -57,6 +57,9 @@ from quadtrack.control.registry import (
     AUX_SIZE,
     CONTROLLER_NAMES,
     CS_SIZE,
+    IMU_F,
+    IMU_SIZE,
+    IMU_U,
     controller_commit,
     controller_compute,
     controller_spec,
@@ -75,7 +78,15 @@ from quadtrack.observer.eso import (
     eso_init_into,
     eso_step,
 )
-from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_PSIDOT, REF_SIZE, REF_V
+from quadtrack.reference.trajectory import (
+    REF_A,
+    REF_J,
+    REF_P,
+    REF_PSI,
+    REF_PSIDOT,
+    REF_SIZE,
+    REF_V,
+)
 from quadtrack.vehicle.params import V_ARM, V_CD, VehicleParams
 
 __all__ = ["Command", "FlightController"]
@@ -93,7 +104,7 @@ def _layout(*blocks: tuple[str, int]) -> tuple[dict[str, int], int]:
 # The one float buffer a FlightController keeps (inputs, persistent state, outputs).
 _L, B_SIZE = _layout(
     ("meas", 6), ("valid", 6), ("rates", 6), ("ref", REF_SIZE),  # inputs of this step
-    ("u_app", 4), ("u_del", 4),  # what the last period applied / delivered
+    ("u_app", 4), ("imu", IMU_SIZE),  # what the last period applied; specific force, delivered
     ("xh", H_SIZE), ("cs", CS_SIZE), ("aux", AUX_SIZE), ("y", 6), ("vy", 6),  # state
     ("xh_bak", H_SIZE), ("cs_bak", CS_SIZE), ("aux_bak", AUX_SIZE), ("y_bak", 6),
     ("out", 15),  # u (4), sat(u) (4), rotor forces (4), moments (3)
@@ -103,7 +114,9 @@ B_VALID = _L["valid"]
 B_RATES = _L["rates"]
 B_REF = _L["ref"]
 B_UAPP = _L["u_app"]
-B_UDEL = _L["u_del"]
+B_IMU = _L["imu"]
+B_SF = B_IMU + IMU_F
+B_UDEL = B_IMU + IMU_U
 B_XH = _L["xh"]
 B_CS = _L["cs"]
 B_AUX = _L["aux"]
@@ -150,6 +163,7 @@ def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
     ref = buf[B_REF:B_REF + REF_SIZE]
     u_app = buf[B_UAPP:B_UAPP + 4]
     u_del = buf[B_UDEL:B_UDEL + 4]
+    imu = buf[B_IMU:B_IMU + IMU_SIZE]
     xh = buf[B_XH:B_XH + H_SIZE]
     cs = buf[B_CS:B_CS + CS_SIZE]
     aux = buf[B_AUX:B_AUX + AUX_SIZE]
@@ -165,6 +179,9 @@ def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
     for i in range(6):
         if not math.isfinite(rates[i]):
             return -(B_RATES + i) - 1
+    for i in range(3):
+        if not math.isfinite(imu[IMU_F + i]):
+            return -(B_SF + i) - 1
     for i in range(H_SIZE):
         buf[B_XH_BAK + i] = xh[i]
     for i in range(CS_SIZE):
@@ -190,7 +207,7 @@ def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
         elif est:
             y[i] = xh[H_X1 + i] if i < 3 else xh[H_X4 + i - 3]
         vy[i] = valid[i]
-    controller_compute(kind, y, rates, xh, ref, cs, gp, vp, limits, opts, period, aux)
+    controller_compute(kind, y, rates, xh, ref, imu, cs, gp, vp, limits, opts, period, aux)
     ok = True
     for i in range(4):
         u = aux[AUX_U + i]
@@ -339,8 +356,10 @@ class FlightController:
                        for i in range(6)}
         self._names.update({B_RATES + i: f"velocity[{i}]" if i < 3 else f"angular_rate[{i - 3}]"
                             for i in range(6)})
+        self._names.update({B_SF + i: f"specific_force[{i}]" for i in range(3)})
         for key, o, n in (("position", REF_P, 3), ("velocity", REF_V, 3),
-                          ("acceleration", REF_A, 3), ("heading", REF_PSI, 1),
+                          ("acceleration", REF_A, 3), ("jerk", REF_J, 3),
+                          ("heading", REF_PSI, 1),
                           ("heading_rate", REF_PSIDOT, 1)):
             for i in range(n):
                 self._names[B_REF + o + i] = f"reference.{key}" + (f"[{i}]" if n > 1 else "")
@@ -382,7 +401,7 @@ class FlightController:
     # -- the loop -----------------------------------------------------------------------------
 
     def step(self, t: float, position, attitude, reference: Mapping[str, Any] | np.ndarray, *,
-             velocity=None, angular_rate=None) -> Command:
+             velocity=None, angular_rate=None, specific_force=None) -> Command:
         """Answer one measurement with a command.
 
         Parameters
@@ -398,11 +417,17 @@ class FlightController:
         reference : mapping
             ``position`` (3) [m], ``velocity`` (3) [m/s], ``heading`` [rad]; ``acceleration``
             (3) [m/s^2] and ``heading_rate`` [rad/s] are used with ``options.feedforward =
-            "reference"`` (a warning says so once if given otherwise). A trajectory's
-            ``__call__(t)`` output fits.
+            "reference"`` (a warning says so once if given otherwise); ``jerk`` (3) [m/s^3]
+            feeds INDI's rate feed-forward (missing: zero). A trajectory's ``__call__(t)``
+            output fits.
         velocity, angular_rate : array_like (3,), optional
             Measured ``P'`` and ``Theta'`` (Euler-angle rates); required by the controllers
-            that measure them (BSC, SE3, PID: ``quadtrack controllers``), ignored by the others.
+            that measure them (BSC, SE3, PID, INDI: ``quadtrack controllers``), ignored by the
+            others.
+        specific_force : array_like (3,), optional
+            The accelerometer's body-frame specific force ``R' (P'' + g e3)`` [m/s^2]
+            (:func:`quadtrack.plant.specific_force`); required by INDI, which also reads the
+            input the rotors delivered from :meth:`apply`'s ``u_delivered``.
 
         Raises
         ------
@@ -433,6 +458,11 @@ class FlightController:
                                  f"{self.controller} needs measured velocity and angular_rate")
             self._put3("velocity", velocity, B_RATES, -1)
             self._put3("angular_rate", angular_rate, B_RATES + 3, -1)
+        if "specific_force" in self._spec.measurements:
+            if specific_force is None:
+                raise InputError("specific_force", None,
+                                 f"{self.controller} needs the measured specific force")
+            self._put3("specific_force", specific_force, B_SF, -1)
         self._put_reference(reference)
         period = self.dt if (first or self.timing == "fixed") else t - self._t
         self._flags[F_FIRST] = 1 if first else 0
@@ -463,7 +493,7 @@ class FlightController:
             ``zeta2`` see. Default: the controller's model of its limits applied to the command.
         u_delivered : array_like (4,), optional
             ``u1..u4`` the rotors really delivered (eq. (1) of the rotor forces): what the ESO is
-            driven with. Default: ``u_applied``.
+            driven with, and what INDI's increments start from. Default: ``u_applied``.
         """
         if not self._have_cmd:
             raise InputError("apply", None, "call step() first")
@@ -511,6 +541,7 @@ class FlightController:
         except KeyError as err:
             raise InputError(f"reference.{err.args[0]}", None, "is required") from None
         acc = reference.get("acceleration")
+        jerk = reference.get("jerk")
         rate = reference.get("heading_rate")
         self._put3("reference.position", p, B_REF + REF_P, -1)
         self._put3("reference.velocity", vel, B_REF + REF_V, -1)
@@ -518,6 +549,10 @@ class FlightController:
             self._put3("reference.acceleration", acc, B_REF + REF_A, -1)
         else:
             buf[B_REF + REF_A:B_REF + REF_A + 3] = 0.0
+        if jerk is not None:
+            self._put3("reference.jerk", jerk, B_REF + REF_J, -1)
+        else:
+            buf[B_REF + REF_J:B_REF + REF_J + 3] = 0.0
         try:
             buf[B_REF + REF_PSI] = psi
         except (TypeError, ValueError):

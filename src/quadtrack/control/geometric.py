@@ -47,7 +47,7 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
-from quadtrack.control.setpoints import desired_axes
+from quadtrack.control.setpoints import desired_axes, rotation_zyx
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
@@ -128,18 +128,7 @@ class SE3Gains:
 @kernel(inline=True)
 def _rot_zyx(phi, theta, psi, R):
     """Body-to-world rotation of ZYX Euler angles into ``R`` (row-major, 9)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    R[0] = ct * cp
-    R[1] = sf * st * cp - cf * sp
-    R[2] = cf * st * cp + sf * sp
-    R[3] = ct * sp
-    R[4] = sf * st * sp + cf * cp
-    R[5] = cf * st * sp - sf * cp
-    R[6] = -st
-    R[7] = sf * ct
-    R[8] = cf * ct
+    R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8] = rotation_zyx(phi, theta, psi)
 
 
 @kernel

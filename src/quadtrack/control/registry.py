@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from quadtrack._jit import kernel
-from quadtrack.control import adrc, pid
+from quadtrack.control import adrc, indi, pid
 from quadtrack.control import backstepping as bs
 from quadtrack.control import gains as bs_gains
 from quadtrack.control import geometric as se3
@@ -28,7 +28,13 @@ __all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "ControllerGains", "ControllerSpec
            "controller_spec", "pack_gains"]
 
 #: What a controller can ask the sensors for.
-MEASUREMENTS = ("position", "attitude", "velocity", "angular_rate")
+MEASUREMENTS = ("position", "attitude", "velocity", "angular_rate", "specific_force",
+                "rotor_speeds")
+#: Layout of the ``imu`` block handed to the controllers: body specific force (3) and the input
+#: the rotors deliver (4).
+IMU_F = indi.IMU_F
+IMU_U = indi.IMU_U
+IMU_SIZE = indi.IMU_SIZE
 
 
 @dataclass(frozen=True)
@@ -111,10 +117,21 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    "quadtrack.control.adrc", (("f_x", "m/s^2"), ("f_y", "m/s^2"),
                                               ("f_z", "m/s^2"), ("f_phi", "rad/s^2"),
                                               ("f_theta", "rad/s^2"), ("f_psi", "rad/s^2"))),
+    ControllerSpec("INDI", 6, "incremental nonlinear dynamic inversion: INDI thrust vector and "
+                   "moments from filtered specific force and angular acceleration",
+                   "Smeur, Chu & de Croon, Adaptive incremental nonlinear dynamic inversion for "
+                   "attitude control of micro air vehicles, JGCD 2016; Tal & Karaman, Accurate "
+                   "tracking of aggressive quadrotor trajectories using INDI and differential "
+                   "flatness, IEEE TCST 2021",
+                   ("position", "attitude", "velocity", "angular_rate", "specific_force",
+                    "rotor_speeds"), False, indi.INDIGains, "quadtrack.control.indi",
+                   (("fext_x", "m/s^2"), ("fext_y", "m/s^2"), ("fext_z", "m/s^2"),
+                    ("dw_x", "rad/s^2"), ("dw_y", "rad/s^2"), ("dw_z", "rad/s^2"))),
 )
 KIND_SE3 = 3
 KIND_PID = 4
 KIND_ADRC = 5
+KIND_INDI = 6
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -127,11 +144,13 @@ class ControllerGains:
     SE3 : SE3Gains
     PID : PIDGains
     ADRC : ADRCGains
+    INDI : INDIGains
     """
 
     SE3: se3.SE3Gains = field(default_factory=se3.SE3Gains)
     PID: pid.PIDGains = field(default_factory=pid.PIDGains)
     ADRC: adrc.ADRCGains = field(default_factory=adrc.ADRCGains)
+    INDI: indi.INDIGains = field(default_factory=indi.INDIGains)
 
 
 def pack_gains(name: str, scenario: Any) -> np.ndarray:
@@ -142,8 +161,8 @@ def pack_gains(name: str, scenario: Any) -> np.ndarray:
 
 
 #: Sizes of the state and per-period buffers that fit every controller.
-CS_SIZE = max(bs.CS_SIZE, se3.CS_SIZE, pid.CS_SIZE, adrc.CS_SIZE)
-AUX_SIZE = max(bs.AUX_SIZE, se3.AUX_SIZE, pid.AUX_SIZE, adrc.AUX_SIZE)
+CS_SIZE = max(bs.CS_SIZE, se3.CS_SIZE, pid.CS_SIZE, adrc.CS_SIZE, indi.CS_SIZE)
+AUX_SIZE = max(bs.AUX_SIZE, se3.AUX_SIZE, pid.AUX_SIZE, adrc.AUX_SIZE, indi.AUX_SIZE)
 #: Controller names, indexed by kind.
 CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)
 assert all(c.kind == i for i, c in enumerate(CONTROLLERS))
@@ -165,18 +184,27 @@ def uses_estimate(kind):
 
 
 @kernel(inline=True)
-def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux):
+def uses_specific_force(kind):
+    """Whether controller ``kind`` reads the accelerometer and the delivered input (``imu``)."""
+    return kind == KIND_INDI
+
+
+@kernel(inline=True)
+def controller_compute(kind, y, rates, xh, ref, imu, cs, gp, cvp, umax, opts, dt, aux):
     """First half of a period for controller ``kind``: the commanded input into
     ``aux[AUX_U:AUX_U+4]`` (every controller writes it there, and its desired attitude at
-    ``AUX_X4BAR``)."""
+    ``AUX_X4BAR``). ``y``: measured ``[P, Theta]`` (6); ``rates``: ``[P', Theta']`` (6);
+    ``xh``: the ESO estimate; ``ref``: the reference (``REF_*``); ``imu``: layout ``IMU_*``."""
     if kind <= bs.KIND_RAS_BSC:
         bs.controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux)
     elif kind == KIND_SE3:
         se3.se3_compute(y, rates, ref, cs, gp, cvp, dt, aux)
     elif kind == KIND_PID:
         pid.pid_compute(y, rates, ref, cs, gp, cvp, umax, aux)
-    else:
+    elif kind == KIND_ADRC:
         adrc.adrc_compute(y, ref, cs, gp, cvp, umax, aux)
+    else:
+        indi.indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, aux)
 
 
 @kernel(inline=True)
@@ -188,8 +216,10 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
         se3.se3_commit(cs, aux)
     elif kind == KIND_PID:
         pid.pid_commit(u_app, cs, gp, aux, dt)
-    else:
+    elif kind == KIND_ADRC:
         adrc.adrc_commit(u_app, cs, gp, cvp, aux, dt)
+    else:
+        indi.indi_commit(cs, aux)
 
 
 @kernel(inline=True)
@@ -214,7 +244,14 @@ def diagnostics_into(kind, cs, diag, before_commit):
         if not before_commit:
             for c in range(6):
                 diag[c] = cs[adrc.CS_Z + 3 * c + 2]
+    elif kind == KIND_INDI:
+        if not before_commit:
+            for i in range(3):
+                diag[i] = cs[indi.CS_FEXT + i]
+                diag[3 + i] = cs[indi.CS_DW + i]
 
 
-# The compiled mirror above must say what the specs say.
+# The compiled mirrors above must say what the specs say.
 assert all(uses_estimate.py_func(c.kind) == c.uses_estimate for c in CONTROLLERS)
+assert all(uses_specific_force.py_func(c.kind) == ("specific_force" in c.measurements)
+           for c in CONTROLLERS)

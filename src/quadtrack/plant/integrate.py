@@ -3,9 +3,14 @@
 The disturbance is evaluated at the three RK4 nodes from phasors (exact angle addition) and the
 wind is interpolated linearly between the ends of the step. The rigid body's quaternion is
 renormalised after each step.
+
+:func:`specific_force_into` is what an accelerometer measures of either plant: the body-frame
+specific force ``R' (P'' + g e3)`` at a state with the input held.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -13,6 +18,7 @@ from quadtrack._jit import kernel
 from quadtrack.disturbance.sinusoid import (
     D_ONSET,
     PH_SIZE,
+    disturbance_into,
     phasor_advance,
     phasor_anchor,
     phasor_rotation,
@@ -20,14 +26,16 @@ from quadtrack.disturbance.sinusoid import (
 )
 from quadtrack.plant.paper import X_SIZE, paper_plant_deriv_into
 from quadtrack.plant.rigid_body import (
+    PC_GROUND,
     PC_KIND,
     PLANT_RIGID,
     RB_SIZE,
     normalize_quaternion,
     rigid_body_deriv_into,
 )
+from quadtrack.vehicle.params import V_G
 
-__all__ = ["plant_step"]
+__all__ = ["plant_step", "specific_force"]
 
 #: Size of the state buffer that fits either plant.
 STATE_SIZE = RB_SIZE
@@ -40,6 +48,32 @@ def plant_deriv_into(x, u, d, wind, vp, pc, opts, F, out):
         rigid_body_deriv_into(x, u, d, wind, vp, pc, opts, F, out)
     else:
         paper_plant_deriv_into(x, u, d, wind, vp, opts, out)
+
+
+@kernel
+def specific_force_into(t, x, u, vp, dp, wind, pc, opts, work, phi, theta, psi, out, o):
+    """Body-frame specific force ``R' (P'' + g e3)`` [m/s^2] into ``out[o:o+3]``: ``P''`` is the
+    plant's derivative at state ``x`` and time ``t`` with input ``u`` held and wind ``wind``;
+    ``R`` is the ZYX rotation of ``(phi, theta, psi)``. On the ground plane, with the thrust too
+    small to lift, the ground's normal force holds the vehicle (``P'' = 0``). ``work`` is
+    ``(8, STATE_SIZE)`` scratch."""
+    d = work[5, 0:6]
+    F = work[5, 9:13]
+    der = work[0]
+    disturbance_into(t, dp, d)
+    plant_deriv_into(x, u, d, wind, vp, pc, opts, F, der)
+    s0, s1, s2 = der[3], der[4], der[5] + vp[V_G]
+    if x[2] <= pc[PC_GROUND] and der[5] < 0.0:
+        s0, s1, s2 = 0.0, 0.0, vp[V_G]
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    # R' s with R = Rz(psi) Ry(theta) Rx(phi): rows of R' are the columns of R
+    out[o] = ct * cp * s0 + ct * sp * s1 - st * s2
+    out[o + 1] = ((sf * st * cp - cf * sp) * s0 + (sf * st * sp + cf * cp) * s1
+                  + sf * ct * s2)
+    out[o + 2] = ((cf * st * cp + sf * sp) * s0 + (cf * st * sp - sf * cp) * s1
+                  + cf * ct * s2)
 
 
 @kernel(inline=True)
@@ -144,3 +178,32 @@ def plant_step(x, u_applied, t: float, dt: float, vehicle, disturbance, options,
                    w, w, pc, options.pack(), np.zeros((8, STATE_SIZE)), np.zeros(PH_SIZE),
                    np.zeros(PH_SIZE), np.zeros(3), np.zeros(3))
     return xs[:n]
+
+
+@kernel
+def _specific_force(t, x, u, vp, dp, wind, pc, opts, work, phi, theta, psi, out):
+    specific_force_into(t, x, u, vp, dp, wind, pc, opts, work, phi, theta, psi, out, 0)
+
+
+def specific_force(x, u_applied, t: float, vehicle, disturbance, options, plant=None,
+                   wind=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """What an accelerometer measures at state ``x``: the body-frame specific force
+    ``R' (P'' + g e3)`` [m/s^2] with ``u_applied`` held (the engine's accelerometer truth).
+
+    Parameters are those of :func:`plant_step`; ``t`` is the time of the state.
+    """
+    from quadtrack.plant.rigid_body import euler_from_quaternion_wxyz
+    from quadtrack.scenario.realism import ActuationSettings, MismatchSettings, PlantSettings
+
+    plant = plant or PlantSettings()
+    rigid = plant.model == "rigid_body"
+    n = RB_SIZE if rigid else X_SIZE
+    xs = np.zeros(STATE_SIZE)
+    xs[:n] = np.asarray(x, dtype=float).reshape(n)
+    att = euler_from_quaternion_wxyz(xs[6:10]) if rigid else xs[6:9]
+    out = np.zeros(3)
+    pc = plant.pack(ActuationSettings(), MismatchSettings())
+    _specific_force(float(t), xs, np.asarray(u_applied, dtype=float).reshape(4), vehicle.pack(),
+                    disturbance.pack(), np.asarray(wind, dtype=float), pc, options.pack(),
+                    np.zeros((8, STATE_SIZE)), float(att[0]), float(att[1]), float(att[2]), out)
+    return out

@@ -226,7 +226,7 @@ class MinSnapTrajectory:
         return a
 
     def __call__(self, t) -> dict[str, np.ndarray]:
-        """Position, velocity, acceleration ``(..., 3)`` and heading at time(s) ``t``."""
+        """Position, velocity, acceleration, jerk ``(..., 3)`` and heading at time(s) ``t``."""
         t = np.asarray(t, dtype=float)
         times = self.times
         seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(self.durations) - 1)
@@ -239,7 +239,11 @@ class MinSnapTrajectory:
         vel = np.sum(C[..., 1:] * powers[1:] * tt ** (powers[1:] - 1), axis=-1) / T[..., None]
         acc = np.sum(C[..., 2:] * (powers[2:] * (powers[2:] - 1)) * tt ** (powers[2:] - 2),
                      axis=-1) / T[..., None] ** 2
+        p3 = powers[3:]
+        jerk = np.sum(C[..., 3:] * (p3 * (p3 - 1) * (p3 - 2)) * tt ** (p3 - 3),
+                      axis=-1) / T[..., None] ** 3
         moving = ((t > times[0]) & (t < times[-1]))[..., None]
         return {"position": pos, "velocity": np.where(moving, vel, 0.0),
                 "acceleration": np.where(moving, acc, 0.0),
+                "jerk": np.where(moving, jerk, 0.0),
                 "heading": np.full(t.shape, self.heading)}

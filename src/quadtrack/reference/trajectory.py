@@ -44,7 +44,8 @@ REF_V = 3  # dP_d/dt (3)
 REF_A = 6  # d2P_d/dt2 (3)
 REF_PSI = 9
 REF_PSIDOT = 10
-REF_SIZE = 11
+REF_J = 11  # d3P_d/dt3 (3), the jerk (for the baselines' rate feed-forward)
+REF_SIZE = 14
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -97,7 +98,8 @@ class SinusoidalTrajectory:
         return a
 
     def __call__(self, t) -> dict[str, np.ndarray]:
-        """Position, velocity, acceleration [shape (..., 3)] and heading at time(s) ``t``."""
+        """Position, velocity, acceleration, jerk [shape (..., 3)] and heading at time(s)
+        ``t``."""
         t = np.asarray(t, dtype=float)
         tt = t[..., None]
         A, w = np.array(self.amplitude), np.array(self.frequency)
@@ -107,6 +109,7 @@ class SinusoidalTrajectory:
             "position": A * np.sin(arg) + r * tt + c,
             "velocity": A * w * np.cos(arg) + r,
             "acceleration": -A * w * w * np.sin(arg),
+            "jerk": -A * w * w * w * np.cos(arg),
             "heading": self.heading + self.heading_rate * t,
         }
 
@@ -139,13 +142,16 @@ def _piecewise_into(t, rp, out):
         p = 0.0
         dp = 0.0
         ddp = 0.0
-        for j in range(7, -1, -1):  # Horner, value and two derivatives in tau
+        dddp = 0.0
+        for j in range(7, -1, -1):  # Horner, value and three derivatives in tau
+            dddp = dddp * tau + 3.0 * ddp
             ddp = ddp * tau + 2.0 * dp
             dp = dp * tau + p
             p = p * tau + rp[o + j]
         out[REF_P + i] = p
         out[REF_V + i] = 0.0 if hold else dp / T
         out[REF_A + i] = 0.0 if hold else ddp / (T * T)
+        out[REF_J + i] = 0.0 if hold else dddp / (T * T * T)
     out[REF_PSI] = rp[RP_PSI0] + rp[RP_PSIRATE] * t
     out[REF_PSIDOT] = rp[RP_PSIRATE]
 
@@ -165,5 +171,6 @@ def reference_into(t, rp, out):
         out[REF_P + i] = A * s + rp[R_RATE + i] * t + rp[R_OFFSET + i]
         out[REF_V + i] = A * w * c + rp[R_RATE + i]
         out[REF_A + i] = -A * w * w * s
+        out[REF_J + i] = -A * w * w * w * c
     out[REF_PSI] = rp[R_PSI0] + rp[R_PSIRATE] * t
     out[REF_PSIDOT] = rp[R_PSIRATE]

@@ -1,5 +1,5 @@
 """Sensors as Section 6.1 assumes them: GPS horizontal position, barometric altitude, INS attitude
-(and, for the full-state baseline BSC, GPS velocity and gyro rates).
+(and, for the baselines that measure more, GPS velocity, gyro rates and the accelerometer).
 
 Each sensor samples the true state at its own rate, ``latency`` seconds late (rounded to control
 periods), adds white Gaussian noise and a constant bias, and holds the sample until the next one.
@@ -18,7 +18,12 @@ baro           50 Hz     0.10 m                        0.02 s      z
 ins            250 Hz    0.1 deg roll/pitch, 0.3 yaw   0.005 s     phi, theta, psi
 gps_velocity   10 Hz     0.05 m/s                      0.10 s      vx, vy, vz
 gyro           400 Hz    0.1 deg/s                     0.0025 s    body p, q, r
+accel          400 Hz    0.1 m/s^2                     0.0025 s    body specific force
 =============  ========  ============================  ==========  =========
+
+The accelerometer measures the specific force ``R' (P'' + g e3)`` in body axes (on the ground,
+the normal force too); its noise stands for the white noise of a consumer MEMS part plus the
+frame's vibration, which dominates on a real airframe. Only INDI uses it.
 
 The noise is the sample-to-sample (white) part; a GPS's slowly wandering error (metres, minutes)
 is better modelled as a ``bias``.
@@ -38,17 +43,25 @@ from quadtrack.errors import InputError
 __all__ = ["FaultSpec", "SensorSettings", "SensorSpec"]
 
 #: Sensor groups, in kernel order, with their channels (truth indices below).
-SENSORS = ("gps_position", "baro", "ins", "gps_velocity", "gyro")
+SENSORS = ("gps_position", "baro", "ins", "gps_velocity", "gyro", "accel")
 CHANNELS = {"gps_position": (0, 1), "baro": (2,), "ins": (3, 4, 5), "gps_velocity": (6, 7, 8),
-            "gyro": (9, 10, 11)}
-# Truth vector: P (0:3), Theta (3:6), P' (6:9), body rates (9:12).
-TRUTH_SIZE = 12
-N_CH = 12
+            "gyro": (9, 10, 11), "accel": (12, 13, 14)}
+# Truth vector: P (0:3), Theta (3:6), P' (6:9), body rates (9:12), body specific force (12:15).
+T_P = 0
+T_ATT = 3
+T_V = 6
+T_W = 9
+T_F = 12
+TRUTH_SIZE = 15
+N_CH = 15
+#: Channels drawn from the noise generator first, in the order of quadtrack 0.2 (so that adding
+#: a sensor after them leaves the draws of these unchanged).
+_N_CH_V02 = 12
 FAULT_KINDS = ("dropout", "freeze", "bias_jump")
 
 # Packed configuration ``sc``: per group (stride 4) then per channel (stride 2).
 SC_ENABLED = 0  # 1: sensor model on, 0: perfect measurement of every channel
-SC_GROUP = 1  # per group: period [s], latency [steps], first sample time [s], unused
+SC_GROUP = 1  # per group: period [s], latency [steps], first channel, number of channels
 SC_CH = SC_GROUP + 4 * len(SENSORS)  # per channel: sigma, bias
 SC_SIZE = SC_CH + 2 * N_CH
 # Fault table rows: group, kind, t_start, t_end, magnitude (3).
@@ -92,7 +105,7 @@ class FaultSpec:
     Parameters
     ----------
     sensor : str
-        One of ``gps_position, baro, ins, gps_velocity, gyro``.
+        One of ``gps_position, baro, ins, gps_velocity, gyro, accel``.
     kind : {"dropout", "freeze", "bias_jump"}
     start, end : float
         Time window [s] (``bias_jump`` stays from ``start`` until ``end``).
@@ -131,7 +144,7 @@ class SensorSettings:
     enabled : bool
     seed : int
         Seed of the noise generator.
-    gps_position, baro, ins, gps_velocity, gyro : SensorSpec
+    gps_position, baro, ins, gps_velocity, gyro, accel : SensorSpec
     faults : tuple of FaultSpec
     """
 
@@ -147,6 +160,8 @@ class SensorSettings:
         rate_hz=10.0, noise_std=(0.05, 0.05, 0.05), latency_s=0.1))
     gyro: SensorSpec = field(default_factory=lambda: SensorSpec(
         rate_hz=400.0, noise_std=(_deg(0.1), _deg(0.1), _deg(0.1)), latency_s=0.0025))
+    accel: SensorSpec = field(default_factory=lambda: SensorSpec(
+        rate_hz=400.0, noise_std=(0.1, 0.1, 0.1), latency_s=0.0025))
     faults: tuple[FaultSpec, ...] = ()
 
     def __post_init__(self) -> None:
@@ -171,6 +186,8 @@ class SensorSettings:
             spec: SensorSpec = getattr(self, name)
             sc[SC_GROUP + 4 * g] = 1.0 / spec.rate_hz
             sc[SC_GROUP + 4 * g + 1] = round(spec.latency_s / dt)
+            sc[SC_GROUP + 4 * g + 2] = CHANNELS[name][0]
+            sc[SC_GROUP + 4 * g + 3] = len(CHANNELS[name])
             for j, ch in enumerate(CHANNELS[name]):
                 sc[SC_CH + 2 * ch] = spec.noise_std[j]
                 sc[SC_CH + 2 * ch + 1] = spec.bias[j]
@@ -182,10 +199,13 @@ class SensorSettings:
         return sc, ft
 
     def noise(self, n_steps: int) -> np.ndarray:
-        """Standard-normal draws, one per control instant and channel (``(n_steps + 1, 12)``)."""
+        """Standard-normal draws, one per control instant and channel (``(n_steps + 1, 15)``);
+        the first twelve channels are drawn first, as before the accelerometer existed."""
         if not self.enabled:
             return np.zeros((1, N_CH))
-        return np.random.default_rng(self.seed).standard_normal((n_steps + 1, N_CH))
+        rng = np.random.default_rng(self.seed)
+        first = rng.standard_normal((n_steps + 1, _N_CH_V02))
+        return np.hstack([first, rng.standard_normal((n_steps + 1, N_CH - _N_CH_V02))])
 
     def max_latency_steps(self, dt: float) -> int:
         """Longest latency in control periods."""
@@ -213,8 +233,9 @@ def sensors_init(ss):
 def sensors_update(k, t, ring, ring_len, sc, noise, faults, ss, meas, valid):
     """Sample every sensor that is due at instant ``k`` and write what the controller sees.
 
-    ``ring`` (``ring_len`` x 12) holds the true state of the last instants (row ``k % ring_len``
-    is now). ``meas`` (12) receives the held values, ``valid`` (12) 1.0/0.0 per channel.
+    ``ring`` (``ring_len`` x ``TRUTH_SIZE``) holds the true state of the last instants (row
+    ``k % ring_len`` is now). ``meas`` (``N_CH``) receives the held values, ``valid`` (``N_CH``)
+    1.0/0.0 per channel.
     """
     now = k % ring_len
     if sc[SC_ENABLED] == 0.0:
@@ -222,9 +243,9 @@ def sensors_update(k, t, ring, ring_len, sc, noise, faults, ss, meas, valid):
             meas[c] = ring[now, c]
             valid[c] = 1.0
         return
-    for g in range(5):
-        c0 = 0 if g == 0 else (2 if g == 1 else (3 if g == 2 else (6 if g == 3 else 9)))
-        nc = 2 if g == 0 else (1 if g == 1 else 3)
+    for g in range(len(SENSORS)):
+        c0 = int(sc[SC_GROUP + 4 * g + 2])
+        nc = int(sc[SC_GROUP + 4 * g + 3])
         dropout = False
         frozen = False
         jump0 = 0.0

@@ -16,6 +16,7 @@ from quadtrack.control.registry import CONTROLLER_NAMES, controller_spec, pack_g
 from quadtrack.errors import InputError
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario, SimulationSettings
+from quadtrack.sensors.model import N_CH, TRUTH_SIZE
 from quadtrack.sensors.model import SENSORS as SENSOR_NAMES
 from quadtrack.sim.layout import N_COLUMNS, controller_columns, controller_units
 from quadtrack.sim.loop import B_SIZE, Workspace, closed_loop
@@ -109,11 +110,11 @@ def run_memory(scenario: Scenario, recorded_rows: int = 0) -> int:
     n = sim.n_steps + 1
     b = 8 * (recorded_rows * N_COLUMNS)
     if scenario.sensors.enabled:
-        b += 8 * n * 12
+        b += 8 * n * N_CH
     if not scenario.wind.calm:
         b += 8 * n * 3 * 4  # the series and the turbulence filter's work arrays
     lat = max(getattr(scenario.sensors, name).latency_s for name in SENSOR_NAMES)
-    b += 8 * 12 * (lat / sim.dt + 2)
+    b += 8 * TRUTH_SIZE * (lat / sim.dt + 2)
     return int(b)
 
 
@@ -125,7 +126,7 @@ def check_memory(scenario: Scenario, recorded_rows: int = 0) -> None:
     sim = scenario.simulation
     lat_name = max(SENSOR_NAMES, key=lambda n: getattr(scenario.sensors, n).latency_s)
     lat = getattr(scenario.sensors, lat_name).latency_s
-    if 8 * 12 * lat / sim.dt > need / 2:
+    if 8 * TRUTH_SIZE * lat / sim.dt > need / 2:
         field, value, what = f"sensors.{lat_name}.latency_s", lat, f"{lat / sim.dt:.3g} periods"
     else:
         field, value = "simulation.duration", sim.duration

@@ -5,7 +5,9 @@ Per control period ``k`` (``t_k = k dt``, 400 Hz in the paper):
 1. sensors: sample what is due from the true state (perfect in the paper model) and hold it;
 2. reference at ``t_k``;
 3. controller, first half: commanded ``u`` from the measurement, the ESO estimate and the
-   reference (a channel without a valid measurement is replaced by the ESO's prediction);
+   reference (a channel without a valid measurement is replaced by the ESO's prediction); the
+   controllers that read the accelerometer (INDI) also get the input the rotors deliver now:
+   eq. (1) of ``k_f Omega^2`` with rotor states, else the last period's applied input;
 4. actuation: per-channel ``u_app = sat(u)`` (eqs. (3)-(4)), or rotor allocation within
    ``[0, Fmax]`` with ``u_app`` = eq. (1) of the allocated forces;
 5. controller, second half: ``zeta1``, ``zeta2`` and the filters advance with ``u_app``;
@@ -13,7 +15,9 @@ Per control period ``k`` (``t_k = k dt``, 400 Hz in the paper):
 7. ESO: advance to ``t_{k+1}`` with the measurement and ``u_app`` held (only for the
    controllers that fly on it; the ``est_*`` columns of the others keep the initial estimate);
 8. plant: ``n_sub`` classical RK4 substeps over ``[t_k, t_{k+1}]`` with its input held
-   (zero-order hold): ``u_app``, or the rotor speed commands.
+   (zero-order hold): ``u_app``, or the rotor speed commands; then, for the controllers that
+   read it, the specific force at ``t_{k+1}`` (the accelerometer's truth; at ``t_0`` the
+   vehicle is taken as held at rest, ``R' g e3``).
 
 The loop stops early, keeping what it recorded, if the plant state leaves its bounds, the vehicle
 crashes (tilt past ``plant.crash_tilt_deg``, out of its box, into the ground plane faster than
@@ -36,14 +40,18 @@ from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
 from quadtrack.control.registry import (
     AUX_SIZE,
     CS_SIZE,
+    IMU_F,
+    IMU_SIZE,
+    IMU_U,
     controller_commit,
     controller_compute,
     diagnostics_into,
     uses_estimate,
+    uses_specific_force,
 )
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
 from quadtrack.observer.eso import H_SIZE, H_X1, H_X4, eso_init_into, eso_step
-from quadtrack.plant.integrate import STATE_SIZE, plant_advance
+from quadtrack.plant.integrate import STATE_SIZE, plant_advance, specific_force_into
 from quadtrack.plant.rigid_body import (
     PC_BOX_MAX,
     PC_BOX_MIN,
@@ -60,7 +68,14 @@ from quadtrack.plant.rigid_body import (
     ground_contact,
 )
 from quadtrack.reference.trajectory import REF_P, REF_PSI, REF_SIZE, reference_into
-from quadtrack.sensors.model import N_CH, SS_SIZE, TRUTH_SIZE, sensors_init, sensors_update
+from quadtrack.sensors.model import (
+    N_CH,
+    SS_SIZE,
+    T_F,
+    TRUTH_SIZE,
+    sensors_init,
+    sensors_update,
+)
 from quadtrack.sim.layout import (
     C_ATT_DES,
     C_DIAG,
@@ -80,8 +95,8 @@ from quadtrack.sim.layout import (
     N_DIAG,
 )
 from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK
-from quadtrack.vehicle.mixer import rotor_forces_into
-from quadtrack.vehicle.params import V_J, V_MASS
+from quadtrack.vehicle.mixer import inputs_from_forces, rotor_forces_into
+from quadtrack.vehicle.params import V_G, V_J, V_MASS
 
 # Bounds beyond which a run is declared diverged (layout of the ``bounds`` argument).
 B_POSITION = 0  # max |P| [m]
@@ -110,7 +125,8 @@ _S_SS = _S_VALID + N_CH
 _S_WA = _S_SS + SS_SIZE
 _S_WB = _S_WA + 3
 _S_STATE = _S_WB + 3  # Euler angles and rates of the true state (6)
-SCRATCH_SIZE = _S_STATE + 6
+_S_IMU = _S_STATE + 6
+SCRATCH_SIZE = _S_IMU + IMU_SIZE
 
 
 class Workspace:
@@ -153,6 +169,33 @@ def truth_into(x, pc, truth, state):
             state[3 + i] = x[9 + i]
     for i in range(3):
         state[i] = truth[3 + i]
+
+
+@kernel(inline=True)
+def at_rest_specific_force(truth, g):
+    """The accelerometer's truth of a vehicle held at rest: ``R' g e3`` (the last row of R)."""
+    phi, theta = truth[3], truth[4]
+    truth[T_F] = -math.sin(theta) * g
+    truth[T_F + 1] = math.sin(phi) * math.cos(theta) * g
+    truth[T_F + 2] = math.cos(phi) * math.cos(theta) * g
+
+
+@kernel(inline=True)
+def delivered_input_into(x, pc, u_app, imu):
+    """The input the rotors deliver now into ``imu[IMU_U:IMU_U+4]``: eq. (1) of ``k_f Omega^2``
+    of the rotor states, else the applied input still held from the last period."""
+    if pc[PC_ROTORS] != 0.0:
+        kf = pc[PC_KF]
+        w0, w1, w2, w3 = x[RB_ROTOR], x[RB_ROTOR + 1], x[RB_ROTOR + 2], x[RB_ROTOR + 3]
+        u1, u2, u3, u4 = inputs_from_forces(kf * w0 * w0, kf * w1 * w1, kf * w2 * w2,
+                                            kf * w3 * w3)
+        imu[IMU_U] = u1
+        imu[IMU_U + 1] = u2
+        imu[IMU_U + 2] = u3
+        imu[IMU_U + 3] = u4
+    else:
+        for i in range(4):
+            imu[IMU_U + i] = u_app[i]
 
 
 @kernel(inline=True)
@@ -223,6 +266,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
     wa = scratch[_S_WA:_S_WA + 3]
     wb = scratch[_S_WB:_S_WB + 3]
     state = scratch[_S_STATE:_S_STATE + 6]
+    imu = scratch[_S_IMU:_S_IMU + IMU_SIZE]
     for i in range(SCRATCH_SIZE):
         scratch[i] = 0.0
     sensors_init(ss)
@@ -237,9 +281,12 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
     m = vp[V_MASS]
     valid_y = valid[0:6]
     est = uses_estimate(kind)
+    need_f = uses_specific_force(kind)
 
     phasor_rotation(dp, 0.5 * dt / n_sub, rot)  # constant over the run
     truth_into(x, pc, truth, state)  # afterwards kept current by the end of every period
+    if need_f:
+        at_rest_specific_force(truth, vp[V_G])
     status = OK
     n_rec = 0
     k = 0
@@ -266,9 +313,14 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
         else:
             for i in range(3):
                 rates[3 + i] = meas[9 + i]
+        if need_f:
+            for i in range(3):
+                imu[IMU_F + i] = meas[T_F + i]
+            delivered_input_into(x, pc, u_app, imu)
         # 2-3. reference, controller
         reference_into(t, rp, ref)
-        controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax_model, opts, dt, aux)
+        controller_compute(kind, y, rates, xh, ref, imu, cs, gp, cvp, umax_model, opts, dt,
+                           aux)
         u_cmd = aux[AUX_U:AUX_U + 4]
         finite = True
         for i in range(4):
@@ -343,6 +395,9 @@ def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, op
         plant_advance(t, dt, n_sub, x, u_plant, vp, dp, w0, w1, pc, opts, work_p, ph, rot, wa, wb)
         hit_ground = ground_contact(x, pc)  # the ground holds the vehicle, or it crashed
         truth_into(x, pc, truth, state)
+        if need_f:
+            specific_force_into(t + dt, x, u_plant, vp, dp, w1, pc, opts, work_p, state[0],
+                                state[1], state[2], truth, T_F)
         if _out_of_bounds(x, truth, state, bounds):
             status = DIVERGED
             k += 1

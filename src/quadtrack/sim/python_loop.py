@@ -46,6 +46,7 @@ from quadtrack.plant.rigid_body import (
 )
 from quadtrack.reference.trajectory import (
     REF_A,
+    REF_J,
     REF_P,
     REF_PSI,
     REF_PSIDOT,
@@ -156,6 +157,7 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
         reference = {"position": ref[REF_P:REF_P + 3].copy(),
                      "velocity": ref[REF_V:REF_V + 3].copy(),
                      "acceleration": ref[REF_A:REF_A + 3].copy(),
+                     "jerk": ref[REF_J:REF_J + 3].copy(),
                      "heading": float(ref[REF_PSI]), "heading_rate": float(ref[REF_PSIDOT])}
         kw = ({"velocity": meas[6:9].copy(), "angular_rate": rates[3:6].copy()}
               if all_meas else {})

@@ -62,3 +62,9 @@ def rotor_forces_into(u, out, o):
     out[o + 1] = 0.25 * u[0] + 0.5 * u[1] + 0.25 * u[3]
     out[o + 2] = 0.25 * u[0] + 0.5 * u[2] - 0.25 * u[3]
     out[o + 3] = 0.25 * u[0] - 0.5 * u[1] + 0.25 * u[3]
+
+
+@kernel(inline=True)
+def inputs_from_forces(F0, F1, F2, F3):
+    """Compiled eq. (1): ``(u1, u2, u3, u4)`` of the rotor forces."""
+    return F0 + F1 + F2 + F3, F1 - F3, F2 - F0, -F0 + F1 - F2 + F3
