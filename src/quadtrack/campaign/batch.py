@@ -21,7 +21,7 @@ from quadtrack.analysis.streaming import ACC_SIZE, MS_SIZE, metrics_from_accumul
 from quadtrack.errors import InputError
 from quadtrack.sim.engine import PackedRun, pack
 from quadtrack.sim.layout import N_COLUMNS
-from quadtrack.sim.loop import SCRATCH_SIZE, closed_loop
+from quadtrack.sim.loop import Buffers, RunArrays, buffers, closed_loop
 from quadtrack.sim.status import STATUS_NAMES
 
 __all__ = ["RunResult", "fly_batch", "run_chunk"]
@@ -41,15 +41,17 @@ class RunResult:
 
 
 @kernel(parallel=True)
-def _batch(kinds, x0s, n_steps, dts, n_subs, vps, cvps, umaxp, umaxm, opts, dps, rps, gps, eps,
-           bounds, pcs, acs, scs, faults, noise, wind, ms, accs, recs, scratch, work_p, work_e,
-           rings, ring_lens, status, periods):
+def _batch(kinds, x0s, n_steps, dts, n_subs, runs, accs, recs, bufs, ring_lens, status,
+           periods):
     for r in prange(kinds.shape[0]):
-        st, _, per = closed_loop(kinds[r], x0s[r], n_steps[r], dts[r], n_subs[r], vps[r], cvps[r],
-                                 umaxp[r], umaxm[r], opts[r], dps[r], rps[r], gps[r], eps[r],
-                                 bounds[r], pcs[r], acs[r], scs[r], faults[r], noise[r], wind[r],
-                                 ms[r], accs[r], recs[r], n_steps[r] + 1, scratch[r], work_p[r],
-                                 work_e[r], rings[r, :ring_lens[r]])
+        run = RunArrays(runs.vehicle[r], runs.model[r], runs.umax_plant[r], runs.umax_model[r],
+                        runs.options[r], runs.disturbance[r], runs.reference[r], runs.gains[r],
+                        runs.eso[r], runs.bounds[r], runs.plant[r], runs.actuation[r],
+                        runs.sensors[r], runs.faults[r], runs.noise[r], runs.wind[r],
+                        runs.metrics[r])
+        buf = Buffers(bufs.scratch[r], bufs.plant[r], bufs.eso[r], bufs.ring[r, :ring_lens[r]])
+        st, _, per = closed_loop(kinds[r], x0s[r], n_steps[r], dts[r], n_subs[r], run, accs[r],
+                                 recs[r], n_steps[r] + 1, buf)
         status[r] = st
         periods[r] = per
 
@@ -62,47 +64,30 @@ def _stack(arrays: Sequence[np.ndarray], fill: float = 0.0) -> np.ndarray:
     return out
 
 
+#: Padding of the arrays whose length differs between runs (faults: an unused row is -1).
+_FILL = {"faults": -1.0}
+
+
 def fly_batch(runs: Sequence[PackedRun]) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Fly packed runs in parallel; returns ``(status, periods, accumulators, seconds)``."""
     R = len(runs)
     if R == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, ACC_SIZE)), 0.0
-    faults = _stack([r.faults for r in runs], fill=-1.0)
-    noise = _stack([r.noise for r in runs])
-    wind = _stack([r.wind for r in runs])
+    # every per-run array stacked along a leading run axis (padded where lengths differ: the
+    # controllers' gains, faults, noise and wind)
+    stacked = RunArrays(*(_stack([getattr(r, name) for r in runs], _FILL.get(name, 0.0))
+                          for name in RunArrays._fields))
     ring_lens = np.array([r.ring_len for r in runs], dtype=np.int64)
-    args = (
-        np.array([r.kind for r in runs], dtype=np.int64),
-        np.stack([r.x0 for r in runs]),
-        np.array([r.n_steps for r in runs], dtype=np.int64),
-        np.array([r.dt for r in runs]),
-        np.array([r.substeps for r in runs], dtype=np.int64),
-        np.stack([r.vehicle for r in runs]),
-        np.stack([r.model for r in runs]),
-        np.stack([r.umax_plant for r in runs]),
-        np.stack([r.umax_model for r in runs]),
-        np.stack([r.options for r in runs]),
-        np.stack([r.disturbance for r in runs]),
-        _stack([r.reference for r in runs]),
-        _stack([r.gains for r in runs]),  # controllers' gains differ in length
-        np.stack([r.eso for r in runs]),
-        np.stack([r.bounds for r in runs]),
-        np.stack([r.plant for r in runs]),
-        np.stack([r.actuation for r in runs]),
-        np.stack([r.sensors for r in runs]),
-        faults, noise, wind,
-        np.stack([r.metrics for r in runs]),
-    )
     accs = np.zeros((R, ACC_SIZE))
     recs = np.zeros((R, 1, N_COLUMNS))
-    scratch = np.zeros((R, SCRATCH_SIZE))
-    work_p = np.zeros((R, 8, runs[0].x0.shape[0]))
-    work_e = np.zeros((R, 5, 18))
-    rings = np.zeros((R, int(ring_lens.max()), 12))
+    bufs = buffers(int(ring_lens.max()), runs=R)
     status = np.zeros(R, dtype=np.int64)
     periods = np.zeros(R, dtype=np.int64)
     t0 = time.perf_counter()
-    _batch(*args, accs, recs, scratch, work_p, work_e, rings, ring_lens, status, periods)
+    _batch(np.array([r.kind for r in runs], dtype=np.int64), np.stack([r.x0 for r in runs]),
+           np.array([r.n_steps for r in runs], dtype=np.int64), np.array([r.dt for r in runs]),
+           np.array([r.substeps for r in runs], dtype=np.int64), stacked, accs, recs, bufs,
+           ring_lens, status, periods)
     return status, periods, accs, time.perf_counter() - t0
 
 

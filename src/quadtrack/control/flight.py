@@ -78,6 +78,7 @@ from quadtrack.observer.eso import (
     eso_init_into,
     eso_step,
 )
+from quadtrack.observer.eso import WORK_ROWS as ESO_WORK_ROWS
 from quadtrack.reference.trajectory import (
     REF_A,
     REF_J,
@@ -363,7 +364,7 @@ class FlightController:
                           ("heading_rate", REF_PSIDOT, 1)):
             for i in range(n):
                 self._names[B_REF + o + i] = f"reference.{key}" + (f"[{i}]" if n > 1 else "")
-        self._work = np.zeros((5, H_SIZE))
+        self._work = np.zeros((ESO_WORK_ROWS, H_SIZE))
         self._buf = np.zeros(B_SIZE)
         self._flags = np.zeros(F_SIZE, dtype=np.int64)
         self._ref_cache: tuple[Any, ...] | None = None

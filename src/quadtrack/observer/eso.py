@@ -98,12 +98,16 @@ def eso_init_into(y, opts, xh):
             xh[H_X4 + i] = y[3 + i]
 
 
+#: Rows of the ``eso_step`` work array (``WORK_ROWS`` x ``H_SIZE``): k1..k4 and a trial state.
+WORK_ROWS = 5
+
+
 @kernel
 def eso_step(xh, y, valid, u, vp, ep, opts, dt, work):
     """Advance the ESO over one control period with ``y`` and ``u`` held (in place).
 
-    ``valid`` (6) flags the measured channels. ``work`` is a ``(5, 18)`` scratch array. Forward
-    Euler or classical RK4 per option ``eso_integration``.
+    ``valid`` (6) flags the measured channels. ``work`` is a ``(WORK_ROWS, H_SIZE)`` scratch
+    array. Forward Euler or classical RK4 per option ``eso_integration``.
     """
     k1 = work[0]
     eso_deriv_into(xh, y, valid, u, vp, ep, opts, k1)

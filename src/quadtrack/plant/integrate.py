@@ -39,6 +39,9 @@ __all__ = ["plant_step", "specific_force"]
 
 #: Size of the state buffer that fits either plant.
 STATE_SIZE = RB_SIZE
+#: Rows of the integrator's work array (``WORK_ROWS`` x ``STATE_SIZE``): k1..k4, a trial state,
+#: and a row for the disturbance (0:6), the mid-step wind (6:9) and the rotor forces (9:13).
+WORK_ROWS = 6
 
 
 @kernel(inline=True)
@@ -56,7 +59,7 @@ def specific_force_into(t, x, u, vp, dp, wind, pc, opts, work, phi, theta, psi, 
     plant's derivative at state ``x`` and time ``t`` with input ``u`` held and wind ``wind``;
     ``R`` is the ZYX rotation of ``(phi, theta, psi)``. On the ground plane, with the thrust too
     small to lift, the ground's normal force holds the vehicle (``P'' = 0``). ``work`` is
-    ``(8, STATE_SIZE)`` scratch."""
+    ``(WORK_ROWS, STATE_SIZE)`` scratch."""
     d = work[5, 0:6]
     F = work[5, 9:13]
     der = work[0]
@@ -80,7 +83,7 @@ def specific_force_into(t, x, u, vp, dp, wind, pc, opts, work, phi, theta, psi, 
 def rk4_step(t, h, x, u, vp, dp, rot, ph, wa, wb, pc, opts, work):
     """One classical RK4 step over ``[t, t+h]`` (in place). ``ph`` holds the disturbance phasors
     at ``t`` on entry and ``t + h`` on exit; ``wa``, ``wb`` are the wind at the two ends;
-    ``work`` is ``(8, STATE_SIZE)`` scratch."""
+    ``work`` is ``(WORK_ROWS, STATE_SIZE)`` scratch."""
     n = RB_SIZE if pc[PC_KIND] == PLANT_RIGID else X_SIZE
     k1, k2, k3, k4, xt = work[0], work[1], work[2], work[3], work[4]
     d = work[5, 0:6]
@@ -175,7 +178,7 @@ def plant_step(x, u_applied, t: float, dt: float, vehicle, disturbance, options,
     xs[:n] = x
     w = np.asarray(wind, dtype=float)
     _plant_advance(float(t), float(dt), int(substeps), xs, u, vehicle.pack(), disturbance.pack(),
-                   w, w, pc, options.pack(), np.zeros((8, STATE_SIZE)), np.zeros(PH_SIZE),
+                   w, w, pc, options.pack(), np.zeros((WORK_ROWS, STATE_SIZE)), np.zeros(PH_SIZE),
                    np.zeros(PH_SIZE), np.zeros(3), np.zeros(3))
     return xs[:n]
 
@@ -190,7 +193,22 @@ def specific_force(x, u_applied, t: float, vehicle, disturbance, options, plant=
     """What an accelerometer measures at state ``x``: the body-frame specific force
     ``R' (P'' + g e3)`` [m/s^2] with ``u_applied`` held (the engine's accelerometer truth).
 
-    Parameters are those of :func:`plant_step`; ``t`` is the time of the state.
+    Parameters
+    ----------
+    x : array_like
+        The plant state, as for :func:`plant_step`.
+    u_applied : array_like, shape (4,)
+        The input held on the plant [N] (rotor speed commands on a plant with rotor states).
+    t : float
+        Time of the state [s] (for the disturbance).
+    vehicle : VehicleParams
+    disturbance : SinusoidalDisturbance
+    options : PaperOptions
+    plant : PlantSettings, optional
+        Which plant (default: the paper's model (2)); its ground plane carries a vehicle
+        resting on it.
+    wind : array_like, shape (3,)
+        Wind velocity [m/s].
     """
     from quadtrack.plant.rigid_body import euler_from_quaternion_wxyz
     from quadtrack.scenario.realism import ActuationSettings, MismatchSettings, PlantSettings
@@ -205,5 +223,6 @@ def specific_force(x, u_applied, t: float, vehicle, disturbance, options, plant=
     pc = plant.pack(ActuationSettings(), MismatchSettings())
     _specific_force(float(t), xs, np.asarray(u_applied, dtype=float).reshape(4), vehicle.pack(),
                     disturbance.pack(), np.asarray(wind, dtype=float), pc, options.pack(),
-                    np.zeros((8, STATE_SIZE)), float(att[0]), float(att[1]), float(att[2]), out)
+                    np.zeros((WORK_ROWS, STATE_SIZE)), float(att[0]), float(att[1]),
+                    float(att[2]), out)
     return out

@@ -19,7 +19,7 @@ from quadtrack.scenario.paper import Scenario, SimulationSettings
 from quadtrack.sensors.model import N_CH, TRUTH_SIZE
 from quadtrack.sensors.model import SENSORS as SENSOR_NAMES
 from quadtrack.sim.layout import N_COLUMNS, controller_columns, controller_units
-from quadtrack.sim.loop import B_SIZE, Workspace, closed_loop
+from quadtrack.sim.loop import B_SIZE, Buffers, RunArrays, buffers, closed_loop
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import STATUS_NAMES, STATUS_TEXT
 
@@ -54,24 +54,21 @@ class PackedRun:
     metrics: np.ndarray
     ring_len: int
 
-    def args(self, x: np.ndarray):
-        """Positional arguments of :func:`~quadtrack.sim.loop.closed_loop` before ``acc``."""
-        return (self.kind, x, self.n_steps, self.dt, self.substeps, self.vehicle, self.model,
-                self.umax_plant, self.umax_model, self.options, self.disturbance,
-                self.reference, self.gains, self.eso, self.bounds, self.plant, self.actuation,
-                self.sensors, self.faults, self.noise, self.wind, self.metrics)
+    def arrays(self) -> RunArrays:
+        """The constant arrays of :func:`~quadtrack.sim.loop.closed_loop`."""
+        return RunArrays(*(getattr(self, name) for name in RunArrays._fields))
 
-    def workspace(self) -> Workspace:
+    def workspace(self) -> Buffers:
         """Fresh buffers sized for this run."""
-        return Workspace(self.ring_len)
+        return buffers(self.ring_len)
 
     def fly(self, x: np.ndarray, rec: np.ndarray, rec_every: int,
-            acc: np.ndarray | None = None, workspace: Workspace | None = None):
+            acc: np.ndarray | None = None, workspace: Buffers | None = None):
         """Run the compiled loop from state ``x`` (updated in place); returns ``(status,
         rows_written, periods_completed)``. ``acc`` receives the streamed metrics."""
         ws = workspace or self.workspace()
-        return closed_loop(*self.args(x), np.empty(0) if acc is None else acc, rec, rec_every,
-                           *ws.args())
+        return closed_loop(self.kind, x, self.n_steps, self.dt, self.substeps, self.arrays(),
+                           np.empty(0) if acc is None else acc, rec, rec_every, ws)
 
 
 def controller_input_limits(scenario: Scenario) -> np.ndarray:

@@ -28,6 +28,7 @@ then never applied).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,8 +51,13 @@ from quadtrack.control.registry import (
     uses_specific_force,
 )
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
-from quadtrack.observer.eso import H_SIZE, H_X1, H_X4, eso_init_into, eso_step
-from quadtrack.plant.integrate import STATE_SIZE, plant_advance, specific_force_into
+from quadtrack.observer.eso import H_SIZE, H_X1, H_X4, WORK_ROWS, eso_init_into, eso_step
+from quadtrack.plant.integrate import (
+    STATE_SIZE,
+    plant_advance,
+    specific_force_into,
+)
+from quadtrack.plant.integrate import WORK_ROWS as PLANT_WORK_ROWS
 from quadtrack.plant.rigid_body import (
     PC_BOX_MAX,
     PC_BOX_MIN,
@@ -129,26 +135,59 @@ _S_IMU = _S_STATE + 6
 SCRATCH_SIZE = _S_IMU + IMU_SIZE
 
 
-class Workspace:
-    """Buffers for one closed loop (kernels never allocate); reusable run after run.
+class RunArrays(NamedTuple):
+    """The constant arrays of one closed loop, built by :func:`quadtrack.sim.engine.pack`.
+
+    Each is a flat float64 array in its owner's packed layout unless said otherwise.
+    """
+
+    vehicle: np.ndarray  #: the true plant's vehicle (``V_*``)
+    model: np.ndarray  #: the controller's nominal vehicle (``V_*``)
+    umax_plant: np.ndarray  #: the plant's input limits (4)
+    umax_model: np.ndarray  #: the controller's model of them (4)
+    options: np.ndarray  #: PaperOptions (``O_*``)
+    disturbance: np.ndarray  #: disturbance (60) (``D_*``)
+    reference: np.ndarray  #: trajectory (``R_*`` / ``RP_*``)
+    gains: np.ndarray  #: the controller's packed gains
+    eso: np.ndarray  #: ESO bandwidths
+    bounds: np.ndarray  #: divergence bounds (``B_*``)
+    plant: np.ndarray  #: plant configuration (``PC_*``)
+    actuation: np.ndarray  #: actuation configuration
+    sensors: np.ndarray  #: sensor configuration (``SC_*``)
+    faults: np.ndarray  #: sensor faults (rows of ``F_COLS``), 2-D
+    noise: np.ndarray  #: standard-normal draws (``n_steps + 1`` x ``N_CH``), 2-D
+    wind: np.ndarray  #: wind velocity per instant (rows x 3), 2-D
+    metrics: np.ndarray  #: metric settings of the streamed accumulator (``MS_*``)
+
+
+class Buffers(NamedTuple):
+    """Scratch of one closed loop (kernels never allocate); reusable run after run."""
+
+    scratch: np.ndarray  #: ``SCRATCH_SIZE``
+    plant: np.ndarray  #: the plant integrator's work rows (``PLANT_WORK_SHAPE``)
+    eso: np.ndarray  #: the ESO's work rows (``ESO_WORK_SHAPE``)
+    ring: np.ndarray  #: sensor history, ``ring_len`` x ``TRUTH_SIZE``
+
+
+#: Shapes of the work buffers, declared once.
+PLANT_WORK_SHAPE = (PLANT_WORK_ROWS, STATE_SIZE)
+ESO_WORK_SHAPE = (WORK_ROWS, H_SIZE)
+
+
+def buffers(ring_len: int = 1, runs: int | None = None) -> Buffers:
+    """Fresh :class:`Buffers` for one run, or stacked for ``runs`` runs (a leading axis).
 
     Parameters
     ----------
     ring_len : int
         Rows of the sensor history (longest sensor latency in control periods, plus one).
+    runs : int, optional
+        Stack that many (for the batch engine).
     """
-
-    __slots__ = ("eso", "plant", "ring", "scratch")
-
-    def __init__(self, ring_len: int = 1) -> None:
-        self.scratch = np.zeros(SCRATCH_SIZE)
-        self.plant = np.zeros((8, STATE_SIZE))
-        self.eso = np.zeros((5, H_SIZE))
-        self.ring = np.zeros((max(1, ring_len), TRUTH_SIZE))
-
-    def args(self):
-        """The trailing arguments of :func:`closed_loop`."""
-        return self.scratch, self.plant, self.eso, self.ring
+    lead = () if runs is None else (runs,)
+    return Buffers(np.zeros((*lead, SCRATCH_SIZE)), np.zeros((*lead, *PLANT_WORK_SHAPE)),
+                   np.zeros((*lead, *ESO_WORK_SHAPE)),
+                   np.zeros((*lead, max(1, ring_len), TRUTH_SIZE)))
 
 
 @kernel(inline=True)
@@ -233,19 +272,20 @@ def _crashed(x, pc):
 
 
 @kernel
-def closed_loop(kind, x, n_steps, dt, n_sub, vp, cvp, umax_plant, umax_model, opts, dp, rp, gp,
-                ep, bounds, pc, ac, sc, faults, noise, wind, ms, acc, rec, rec_every, scratch,
-                work_p, work_e, ring):
-    """Fly one closed loop for ``n_steps`` control periods (plus the final instant).
+def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
+    """Fly one closed loop of controller ``kind`` for ``n_steps`` control periods of ``dt``
+    (plus the final instant), the plant in ``n_sub`` RK4 substeps each.
 
     ``x`` (``STATE_SIZE``) is the initial plant state and is left holding the last state
-    reached. ``vp``/``cvp``: true and nominal vehicle; ``pc``, ``ac``: plant and actuation
-    configuration; ``sc``, ``faults``, ``noise``: sensors; ``wind`` (``n_steps + 1`` x 3).
-    Metrics of every instant are folded into ``acc`` (``ACC_SIZE``; skipped when empty) with the
-    settings ``ms``. Rows are written to ``rec`` every ``rec_every`` periods. ``scratch``,
-    ``work_p``, ``work_e``, ``ring`` are the buffers of a :class:`Workspace`. Returns
-    ``(status, rows_written, periods_completed)``.
+    reached. ``run`` is a :class:`RunArrays`, ``buf`` a :class:`Buffers`. Metrics of every
+    instant are folded into ``acc`` (``ACC_SIZE``; skipped when empty). Rows are written to
+    ``rec`` every ``rec_every`` periods. Returns ``(status, rows_written, periods_completed)``.
     """
+    vp, cvp, umax_plant, umax_model = run.vehicle, run.model, run.umax_plant, run.umax_model
+    opts, dp, rp, gp, ep = run.options, run.disturbance, run.reference, run.gains, run.eso
+    bounds, pc, ac, sc, faults = run.bounds, run.plant, run.actuation, run.sensors, run.faults
+    noise, wind, ms = run.noise, run.wind, run.metrics
+    scratch, work_p, work_e, ring = buf.scratch, buf.plant, buf.eso, buf.ring
     y = scratch[_S_Y:_S_Y + 6]
     rates = scratch[_S_RATES:_S_RATES + 6]
     ref = scratch[_S_REF:_S_REF + REF_SIZE]

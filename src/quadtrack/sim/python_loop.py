@@ -75,7 +75,13 @@ from quadtrack.sim.layout import (
     controller_columns,
     controller_units,
 )
-from quadtrack.sim.loop import _crashed, _out_of_bounds, tilt_cosine, truth_into
+from quadtrack.sim.loop import (
+    PLANT_WORK_SHAPE,
+    _crashed,
+    _out_of_bounds,
+    tilt_cosine,
+    truth_into,
+)
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK, STATUS_NAMES, STATUS_TEXT
 from quadtrack.vehicle.mixer import rotor_forces_into
@@ -128,7 +134,7 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
     u_plant = np.zeros(4)
     F_alloc = np.zeros(4)
     d = np.zeros(6)
-    work_p = np.zeros((8, STATE_SIZE))
+    work_p = np.zeros(PLANT_WORK_SHAPE)
     ph, rot = np.zeros(PH_SIZE), np.zeros(PH_SIZE)
     wa, wb = np.zeros(3), np.zeros(3)
     rec = np.zeros((n + 1, N_COLUMNS))
