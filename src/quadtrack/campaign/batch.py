@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 from numba import prange
 
@@ -84,10 +85,15 @@ def fly_batch(runs: Sequence[PackedRun]) -> tuple[np.ndarray, np.ndarray, np.nda
     status = np.zeros(R, dtype=np.int64)
     periods = np.zeros(R, dtype=np.int64)
     t0 = time.perf_counter()
-    _batch(np.array([r.kind for r in runs], dtype=np.int64), np.stack([r.x0 for r in runs]),
-           np.array([r.n_steps for r in runs], dtype=np.int64), np.array([r.dt for r in runs]),
-           np.array([r.substeps for r in runs], dtype=np.int64), stacked, accs, recs, bufs,
-           ring_lens, status, periods)
+    # one run per work item: a thread that finishes (or that a busy core slows) takes the next
+    # run, instead of each thread owning a fixed half of the chunk (measured on 2 shared cores:
+    # 1.07-1.17 against 0.95-1.10 M steps/s)
+    with numba.parallel_chunksize(1):
+        _batch(np.array([r.kind for r in runs], dtype=np.int64), np.stack([r.x0 for r in runs]),
+               np.array([r.n_steps for r in runs], dtype=np.int64),
+               np.array([r.dt for r in runs]),
+               np.array([r.substeps for r in runs], dtype=np.int64), stacked, accs, recs, bufs,
+               ring_lens, status, periods)
     return status, periods, accs, time.perf_counter() - t0
 
 
