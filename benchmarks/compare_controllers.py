@@ -2,8 +2,9 @@
 
 For each controller and scenario it flies one run and prints: status, stage-2 3-D RMSE and
 largest 3-D error [m], the saturated fraction of u1..u4 [%], the control effort of u1 [N^2 s],
-the largest tilt [deg], and the compiled engine's cost per control period [us] (median of
-``--repeats`` runs without recording, measured in this process).
+the largest tilt [deg], and the compiled engine's cost per control period [us] (the fastest of
+``--repeats`` runs without recording, measured in this process; the plain C reference of the
+paper study, timed the same way in the same run, is printed below the table for scale).
 
 Scenarios: the paper study (``paper_scenario()``, preset ``matched``), ``f450-realistic``, and a
 2 m circle at 0.5 rad/s on the paper vehicle, calm, started on it (stage 2 = 20-40 s).
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import machine
+from _machine import c_reference, machine
 
 import quadtrack as q
 from quadtrack.control.registry import CONTROLLER_NAMES
@@ -62,7 +63,7 @@ def us_per_step(scenario: q.Scenario, controller: str, repeats: int) -> float:
         t0 = time.perf_counter()
         _, _, periods = run.fly(x, rec, run.n_steps + 1, workspace=ws)
         times.append((time.perf_counter() - t0) / max(periods, 1))
-    return 1e6 * float(np.median(times))
+    return 1e6 * float(np.min(times))
 
 
 def row(label: str, scenario: q.Scenario, controller: str, repeats: int) -> str:
@@ -95,6 +96,12 @@ def main() -> None:
         sc = make()
         for c in names:
             print(row(label, sc, c, args.repeats), flush=True)
+    c = c_reference(args.repeats)
+    if c is not None:
+        # c_reference gives the median of its repeats; time it once per repeat for the fastest
+        best = min(c_reference(1)[0] for _ in range(args.repeats))
+        print(f"\nplain C RAS-BSC, paper study (benchmarks/c_reference): {1e6 * best / 60000:.2f} "
+              "µs/step (fastest of the repeats, this run)")
 
 
 if __name__ == "__main__":

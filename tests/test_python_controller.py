@@ -33,6 +33,17 @@ def test_the_python_loop_is_the_engine(name):
     assert m["rmse"] == q.run_metrics(ref)["rmse"]
 
 
+def test_indi_through_the_python_loop_reads_the_accelerometer_as_the_engine():
+    """INDI's FlightController flown by the Python loop gets the same specific force (and, on
+    the paper plant, the same delivered input) as the engine: bit for bit."""
+    sc = q.paper_scenario().with_overrides({"simulation.duration": 8.0})
+    ref = q.simulate(sc, "INDI")
+    fc = q.FlightController("INDI", vehicle=sc.model, options=sc.options, dt=sc.simulation.dt)
+    r = q.simulate_python(sc, fc, name="INDI")
+    np.testing.assert_array_equal(r.data[:, 1:13], ref.data[:, 1:13])
+    np.testing.assert_array_equal(r.inputs("commanded"), ref.inputs("commanded"))
+
+
 class Hover:
     """A user's PD controller in plain Python: position and attitude PD on measured rates."""
 

@@ -7,10 +7,13 @@
     returns the commanded ``u1..u4`` [N] (an array, or an object with a ``u`` attribute such as
     :class:`~quadtrack.Command`); ``position`` / ``attitude`` are ``None`` when that sensor gave
     no sample, ``reference`` is a mapping (``position``, ``velocity``, ``acceleration``,
-    ``heading``, ``heading_rate``), ``velocity`` and ``angular_rate`` (Euler-angle rates) are
-    the measured ones;
+    ``jerk``, ``heading``, ``heading_rate``), ``velocity`` and ``angular_rate`` (Euler-angle
+    rates) are the measured ones; a ``step`` that takes a ``specific_force`` keyword also gets
+    the accelerometer's body-frame specific force [m/s^2];
 ``apply(u_applied)``
-    is told what the actuation applied;
+    is told what the actuation applied (INDI through :class:`~quadtrack.FlightController`
+    reads it as the delivered input: on a plant with rotor states the compiled engine gives it
+    the rotor speeds instead, so only there the two differ);
 ``reset()`` (optional)
     is called before the flight.
 
@@ -25,6 +28,7 @@ controller's own cost (``benchmarks/bench_python_controller.py``). Every period 
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from typing import Any
@@ -34,7 +38,7 @@ import numpy as np
 from quadtrack.actuation.actuate import actuate_into
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
 from quadtrack.errors import InputError
-from quadtrack.plant.integrate import STATE_SIZE, plant_advance
+from quadtrack.plant.integrate import STATE_SIZE, plant_advance, specific_force_into
 from quadtrack.plant.rigid_body import (
     PC_KF,
     PC_KIND,
@@ -55,7 +59,14 @@ from quadtrack.reference.trajectory import (
     reference_into,
 )
 from quadtrack.scenario.paper import Scenario
-from quadtrack.sensors.model import N_CH, SS_SIZE, TRUTH_SIZE, sensors_init, sensors_update
+from quadtrack.sensors.model import (
+    N_CH,
+    SS_SIZE,
+    T_F,
+    TRUTH_SIZE,
+    sensors_init,
+    sensors_update,
+)
 from quadtrack.sim.engine import pack
 from quadtrack.sim.layout import (
     C_ATT_DES,
@@ -79,13 +90,14 @@ from quadtrack.sim.loop import (
     PLANT_WORK_SHAPE,
     _crashed,
     _out_of_bounds,
+    at_rest_specific_force,
     tilt_cosine,
     truth_into,
 )
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK, STATUS_NAMES, STATUS_TEXT
 from quadtrack.vehicle.mixer import rotor_forces_into
-from quadtrack.vehicle.params import V_J, V_MASS
+from quadtrack.vehicle.params import V_G, V_J, V_MASS
 
 __all__ = ["simulate_python"]
 
@@ -149,6 +161,11 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
     sensors_init(ss)
     phasor_rotation(dp, 0.5 * dt / n_sub, rot)
     truth_into(x, pc, truth, state)
+    params = inspect.signature(controller.step).parameters.values()
+    takes_sf = all_meas and any(p.name == "specific_force" or p.kind is p.VAR_KEYWORD
+                                for p in params)
+    if takes_sf:
+        at_rest_specific_force(truth, vp[V_G])
     status, n_rec, k = OK, 0, 0
     t_wall = time.perf_counter()
     for k in range(n + 1):
@@ -167,6 +184,8 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
                      "heading": float(ref[REF_PSI]), "heading_rate": float(ref[REF_PSIDOT])}
         kw = ({"velocity": meas[6:9].copy(), "angular_rate": rates[3:6].copy()}
               if all_meas else {})
+        if takes_sf:
+            kw["specific_force"] = meas[T_F:T_F + 3].copy()
         out = controller.step(t, meas[0:3].copy() if valid[0] else None,
                               meas[3:6].copy() if valid[3] else None, reference, **kw)
         u_cmd = np.array(getattr(out, "u", out), dtype=float).reshape(4)
@@ -212,6 +231,9 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
                       rot, wa, wb)
         hit = ground_contact(x, pc)
         truth_into(x, pc, truth, state)
+        if takes_sf:
+            specific_force_into(t + dt, x, u_plant, vp, dp, w1, pc, run.options, work_p,
+                                state[0], state[1], state[2], truth, T_F)
         if _out_of_bounds(x, truth, state, run.bounds):
             status, k = DIVERGED, k + 1
             break
