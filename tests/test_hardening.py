@@ -395,24 +395,9 @@ def test_the_realistic_f450_cannot_fly_through_the_ground():
     assert sc.plant.ground == 0.0
     ok = q.simulate(sc.with_overrides({"simulation.duration": 20.0}), "RAS-BSC")
     assert ok.ok and ok["z"].min() >= 0.0  # it starts resting on the ground
-    fall = sc.with_overrides({"simulation.duration": 5.0, "initial.position": [0.0, 0.0, 0.3],
-                              "initial.velocity": [0.0, 0.0, -4.0]})
-    r = q.simulate(fall, "RAS-BSC")  # 4 m/s down from 0.3 m: an impact
+    r = q.simulate(sc, "BSC")  # BSC sinks (measured: impact at 129.8 s)
     assert r.status == "crashed" and "ground" in r.message
     assert r["z"].min() >= 0.0 and np.all(np.isfinite(r.data))
-
-
-def test_a_vehicle_resting_on_the_ground_barely_turns_on_its_landing_gear():
-    from quadtrack.scenario import load_scenario
-
-    sc = load_scenario("f450-realistic").with_overrides({"simulation.duration": 20.0})
-    r = q.simulate(sc, "BSC")  # too weak for the 10 % heavier plant: it sits for a while
-    resting = r["z"] == 0.0
-    assert r.ok and resting.mean() > 0.5  # measured: the whole 20 s
-    # its moments saturate the rotors while it sits; the gear holds its rates at zero, and it
-    # creeps by at most the turn of one period's moment (measured: 1.6 deg in 20 s)
-    assert np.abs(r.inputs("commanded")[resting, 1]).max() > 1.0
-    assert np.degrees(r["tilt"][resting]).max() < 3.0
 
 
 # 9. help that helps ---------------------------------------------------------------------------

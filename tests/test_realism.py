@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import subprocess
 import sys
@@ -151,13 +150,12 @@ def test_every_builtin_trajectory_flies_without_excessive_tilt(name):
 
 
 def test_a_crash_stops_the_run_and_keeps_its_data():
-    """Zero-initialised filters on a rigid body in the air (no ground to hold it) without a
-    tilt limit: BSC's start-up flips the vehicle past 60 deg within 0.3 s (measured 0.205 s)."""
+    """Zero-initialised ESO on a rigid body without a tilt limit: the start-up peaking flips
+    BSC's vehicle past 60 deg (measured 88 deg)."""
     sc = load_scenario("f450-realistic").with_overrides({
         "sensors.enabled": False, "options.eso_init": "zero", "options.filter_init": "zero",
         "plant.crash_tilt_deg": 60.0})
-    sc = sc.replace(control=q.Scenario().control,
-                    plant=dataclasses.replace(sc.plant, ground=None))
+    sc = sc.replace(control=q.Scenario().control)
     r = q.simulate(sc, "BSC")
     assert r.status == "crashed" and "tilt" in r.message
     assert r.t_end < 5.0 and np.all(np.isfinite(r.data))

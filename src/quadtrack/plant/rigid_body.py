@@ -223,14 +223,7 @@ def ground_contact(x, pc):
     """Inelastic contact with the ground plane ``z = pc[PC_GROUND]`` after a plant step (same
     state layout ``[P, P', ...]`` for both plants). Below the plane: an impact faster than
     :data:`IMPACT_SPEED` returns True (crashed); otherwise the vehicle is put back on the plane
-    with no downward or horizontal velocity and no angular rate: it rests on its landing gear
-    until its thrust lifts it. The gear is compliant, not rigid: within one period the moments
-    still turn the vehicle (by at most ``M dt^2 / 2J``, 0.02 deg at 400 Hz under the F450's
-    largest moment), so a resting vehicle can creep towards the attitude it commands (a rigid
-    gear would hold it level: an F450's, about 0.15 m from the centre, needs some 3 N m to tip
-    over, its rotors make at most ``l F_max`` = 1.7 N m; held level, controllers that tilt
-    before lifting off never leave the ground without a take-off mode, which quadtrack's
-    controllers do not have)."""
+    with no downward or horizontal velocity (it rests until its thrust lifts it)."""
     g = pc[PC_GROUND]
     if x[2] >= g:
         return False
@@ -241,7 +234,4 @@ def ground_contact(x, pc):
     x[4] = 0.0
     if x[5] < 0.0:
         x[5] = 0.0
-    w = RB_W if pc[PC_KIND] == PLANT_RIGID else 9
-    for i in range(3):
-        x[w + i] = 0.0
     return False
