@@ -1,4 +1,4 @@
-"""Command-line interface: ``quadtrack reproduce``, ``run``, ``campaign``, ``replay``,
+"""Command-line interface: ``quadtrack reproduce``, ``run``, ``campaign``, ``bench``, ``replay``,
 ``stability``, ``scenario show``, ``controllers``.
 
 Every user error is one line on stderr (``quadtrack: error: FIELD = VALUE: reason``) and exit
@@ -75,6 +75,22 @@ def _cmd_campaign(args) -> int:
     spec = load_campaign_spec(campaign_path(args.spec))
     run_campaign(spec, args.out, scheduler=args.scheduler, figures=not args.no_figures,
                  runs_per_chunk=args.chunk)
+    print(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from quadtrack.bench.runner import run_bench
+    from quadtrack.bench.suite import load_suite, suite_path
+
+    t0 = time.perf_counter()
+    if args.seeds is not None and args.seeds < 1:
+        from quadtrack.errors import InputError
+
+        raise InputError("--seeds", args.seeds, "must be an integer >= 1")
+    controllers = _names(args.controllers) if args.controllers else None
+    suite = load_suite(suite_path(args.suite), controllers=controllers, seeds=args.seeds)
+    run_bench(suite, args.out, scheduler=args.scheduler, figures=not args.no_figures)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -181,6 +197,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="runs per chunk, >= 1 (default 8 locally, 16 on Dask)")
     cp.add_argument("--no-figures", action="store_true", help="skip the figures")
     cp.set_defaults(func=_cmd_campaign)
+
+    bp = sub.add_parser("bench", help="every controller over standard scenario ladders, with "
+                                      "error bars and a leaderboard",
+                        description="Fly a bench suite (built-in 'quick' or 'standard', or a "
+                                    "suite file; docs/bench.md) through the campaign engine: "
+                                    "resumable, bit-identical on a second call, on all cores or "
+                                    "Dask. Writes leaderboard.md / .csv, summary.csv, "
+                                    "results.parquet / .csv, bench.json and figures/.")
+    bp.add_argument("--suite", default="quick", help="quick (default), standard, or a TOML file")
+    bp.add_argument("--controllers", default=None,
+                    help="comma-separated subset (default: every registered controller)")
+    bp.add_argument("--seeds", type=int, default=None, metavar="N",
+                    help="seeds per rung (default: the suite's)")
+    bp.add_argument("--out", default=None,
+                    help="output folder (default: quadtrack-results/bench-SUITE); resumed if it "
+                         "holds the same suite")
+    bp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="Dask scheduler (tcp://host:port) to fly the runs on")
+    bp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    bp.set_defaults(func=_cmd_bench)
 
     rp = sub.add_parser("replay", help="re-fly one run of a campaign with full traces",
                        description="Re-fly run RUN_INDEX of the campaign in DIR, write its "

@@ -27,7 +27,8 @@ every signal that enters an increment, Smeur's synchronisation):
 the filtered rate (the filter's second state, no numerical differentiation), and ``u1_f``,
 ``M_f`` the filtered input the rotors deliver: on a plant with rotor states, ``eq. (1)`` of the
 rotor forces ``k_f Omega^2`` from the measured rotor speeds (ESC telemetry, exact, converted
-with the plant's ``k_f``); with per-channel actuation, the applied input of the last period
+with the controller's nominal ``k_f``, so a thrust-coefficient error shows as an external force
+and is cancelled like one); with per-channel actuation, the applied input of the last period
 (Smeur's actuator model, here exact). ``u2 = M1 / l``, ``u3 = M2 / l``, ``u4 = M3 / c_d``.
 Saturation needs no anti-windup: the increment starts from what was delivered.
 

@@ -12,7 +12,7 @@ from quadtrack.scenario.paper import Scenario
 
 __all__ = ["BUILTIN_SCENARIOS", "load_scenario"]
 
-BUILTIN_SCENARIOS = ("paper", "f450-realistic")
+BUILTIN_SCENARIOS = ("paper", "f450-realistic", "f450-bench")
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

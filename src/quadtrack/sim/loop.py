@@ -7,7 +7,8 @@ Per control period ``k`` (``t_k = k dt``, 400 Hz in the paper):
 3. controller, first half: commanded ``u`` from the measurement, the ESO estimate and the
    reference (a channel without a valid measurement is replaced by the ESO's prediction); the
    controllers that read the accelerometer (INDI) also get the input the rotors deliver now:
-   eq. (1) of ``k_f Omega^2`` with rotor states, else the last period's applied input;
+   eq. (1) of ``k_f Omega^2`` (nominal ``k_f``) with rotor states, else the last period's
+   applied input;
 4. actuation: per-channel ``u_app = sat(u)`` (eqs. (3)-(4)), or rotor allocation within
    ``[0, Fmax]`` with ``u_app`` = eq. (1) of the allocated forces;
 5. controller, second half: ``zeta1``, ``zeta2`` and the filters advance with ``u_app``;
@@ -35,6 +36,7 @@ import numpy as np
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
 from quadtrack.actuation.actuate import actuate_into
+from quadtrack.actuation.rotors import AC_KF
 from quadtrack.analysis.streaming import acc_reset, acc_update
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
@@ -220,11 +222,13 @@ def at_rest_specific_force(truth, g):
 
 
 @kernel(inline=True)
-def delivered_input_into(x, pc, u_app, imu):
-    """The input the rotors deliver now into ``imu[IMU_U:IMU_U+4]``: eq. (1) of ``k_f Omega^2``
-    of the rotor states, else the applied input still held from the last period."""
+def delivered_input_into(x, pc, ac, u_app, imu):
+    """The input the rotors deliver now, as the controller reads it, into
+    ``imu[IMU_U:IMU_U+4]``: eq. (1) of ``k_f Omega^2`` of the measured rotor speeds with the
+    controller's nominal ``k_f`` (a thrust-coefficient error then shows in the accelerometer as
+    an external force), else the applied input still held from the last period."""
     if pc[PC_ROTORS] != 0.0:
-        kf = pc[PC_KF]
+        kf = ac[AC_KF]
         w0, w1, w2, w3 = x[RB_ROTOR], x[RB_ROTOR + 1], x[RB_ROTOR + 2], x[RB_ROTOR + 3]
         u1, u2, u3, u4 = inputs_from_forces(kf * w0 * w0, kf * w1 * w1, kf * w2 * w2,
                                             kf * w3 * w3)
@@ -356,7 +360,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
         if need_f:
             for i in range(3):
                 imu[IMU_F + i] = meas[T_F + i]
-            delivered_input_into(x, pc, u_app, imu)
+            delivered_input_into(x, pc, ac, u_app, imu)
         # 2-3. reference, controller
         reference_into(t, rp, ref)
         controller_compute(kind, y, rates, xh, ref, imu, cs, gp, cvp, umax_model, opts, dt,

@@ -1,0 +1,127 @@
+"""``quadtrack bench``: fly a suite through the campaign engine, resumably, and rank the results.
+
+Each rung is a campaign in ``<out>/rungs/<family>-<k>/`` (its own SQLite store: a killed bench
+resumes where it stopped, rung by rung and run by run, and the same command gives bit-identical
+numbers). When every rung is stored, the runs are gathered into ``results.parquet`` /
+``results.csv``, summarised per rung and controller (``summary.csv``: means with bootstrap 95 %
+intervals over seeds, CVaR of the worst 10 %, failure rate with its Wilson interval and reasons)
+and ranked (``leaderboard.md``, ``leaderboard.csv``; the score is defined in
+:mod:`quadtrack.bench.report`), with figures in ``figures/``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from quadtrack.bench.suite import BenchSuite, load_suite
+from quadtrack.campaign.runner import DEFAULT_OUT, connect_scheduler, run_campaign
+from quadtrack.study.outputs import check_writable, folder_lock, safe_name
+
+__all__ = ["BenchResult", "run_bench"]
+
+
+@dataclass
+class BenchResult:
+    """What a bench produced.
+
+    Attributes
+    ----------
+    out : Path
+    runs : pandas.DataFrame
+        One row per (rung, seed, controller).
+    summary : pandas.DataFrame
+        One row per (rung, controller).
+    leaderboard : pandas.DataFrame
+        One row per controller, best first.
+    flown : int
+        Closed loops flown by this call.
+    seconds : float
+    """
+
+    out: Path
+    runs: Any
+    summary: Any
+    leaderboard: Any
+    flown: int
+    seconds: float
+
+
+def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None = None, *,
+              controllers: Sequence[str] | None = None, seeds: int | None = None,
+              scheduler=None, figures: bool = True,
+              echo: Callable[[str], None] | None = print) -> BenchResult:
+    """Fly (or resume) a bench suite and write its leaderboard.
+
+    Parameters
+    ----------
+    suite : BenchSuite, str or path
+        ``"quick"``, ``"standard"``, a suite file, or a loaded suite.
+    out : path, optional
+        Output folder (default ``quadtrack-results/bench-<suite>``).
+    controllers : sequence of str, optional
+        Default: every registered controller.
+    seeds : int, optional
+        Seeds per rung (default: the suite's).
+    scheduler : str or dask client, optional
+        Fly the runs on this Dask scheduler.
+    figures : bool
+    echo : callable or None
+    """
+    from quadtrack.bench.report import bench_figures, leaderboard, summarize_runs, write_reports
+
+    say = echo or (lambda s: None)
+    if not isinstance(suite, BenchSuite):
+        suite = load_suite(suite, controllers=controllers, seeds=seeds)
+    out_dir = check_writable(out if out is not None
+                             else DEFAULT_OUT / f"bench-{safe_name(suite.name)}")
+    client = connect_scheduler(scheduler) if scheduler is not None else None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ctrls = suite.rungs[0].spec.controllers
+    n_runs = sum(r.spec.runs for r in suite.rungs) * len(ctrls)
+    say(f"quadtrack bench '{suite.name}' v{suite.version}: {len(suite.rungs)} rungs x "
+        f"{suite.seeds} seeds x {len(ctrls)} controllers = {n_runs} runs")
+    t0 = time.perf_counter()
+    frames, flown = [], 0
+    tty = sys.stderr.isatty()
+    with folder_lock(out_dir, "bench"):
+        for i, rung in enumerate(suite.rungs):
+            t1 = time.perf_counter()
+            res = run_campaign(rung.spec, out_dir / "rungs" / rung.key, scheduler=client,
+                               figures=False, progress=False, echo=None)
+            flown += res.flown
+            df = res.results.assign(family=rung.family, rung=rung.index, x=rung.x,
+                                    label=rung.label, dt=rung.spec.base.simulation.dt)
+            frames.append(df)
+            line = (f"  [{i + 1}/{len(suite.rungs)}] {rung.family} {rung.label}: "
+                    + (f"{res.flown} runs in {time.perf_counter() - t1:.1f} s" if res.flown
+                       else "stored"))
+            if tty:
+                sys.stderr.write("\r" + line.ljust(70))
+                sys.stderr.flush()
+            else:
+                say(line)
+    if tty:
+        sys.stderr.write("\n")
+    import pandas as pd
+
+    runs = pd.concat(frames, ignore_index=True)
+    summary = summarize_runs(runs, suite)
+    board = leaderboard(summary, suite)
+    seconds = time.perf_counter() - t0
+    us = write_reports(out_dir, suite, runs, summary, board, seconds=seconds, flown=flown)
+    if figures:
+        bench_figures(suite, summary, out_dir / "figures")
+    say("")
+    from quadtrack.bench.report import format_leaderboard
+
+    say(format_leaderboard(board, suite, us))
+    say("")
+    say(f"{flown} runs flown in {seconds:.1f} s; results in {out_dir}/: leaderboard.md, "
+        "leaderboard.csv, summary.csv, results.parquet, results.csv, bench.json"
+        + (", figures/" if figures else ""))
+    return BenchResult(out_dir, runs, summary, board, flown, seconds)
