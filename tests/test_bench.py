@@ -174,3 +174,38 @@ def test_a_run_that_loses_track_is_a_failure(tmp_path):
     assert s.loc[("circle", "PID"), "reasons"] == "lost track 2"
     assert s.loc[("circle", "PID"), "penalised_m"] == s.loc[("circle", "PID"), "cap_m"] == 1.0
     assert s.loc[("circle", "RAS-BSC"), "failures"] == 0
+
+
+class _Hold:
+    """A user's controller in plain Python: the engine's own RAS-BSC through FlightController."""
+
+    def __init__(self, sc):
+        import quadtrack as q
+        from quadtrack.actuation.saturation import rotor_input_box
+
+        self.fc = q.FlightController("RAS-BSC", vehicle=sc.model, gains=sc.gains, eso=sc.eso,
+                                     options=sc.options, dt=sc.simulation.dt, control=sc.control,
+                                     input_limits=rotor_input_box(sc.actuation.f_max))
+
+    def step(self, t, position, attitude, reference, **kw):
+        return self.fc.step(t, position, attitude, reference)
+
+    def apply(self, u_applied):
+        self.fc.apply(u_applied)
+
+
+def test_a_python_controller_is_benchmarked_and_marked(tmp_path):
+    suite = load_suite(_suite_file(tmp_path), controllers=["RAS-BSC"])
+    res = run_bench(suite, tmp_path / "out", python_controllers={"mine": _Hold}, figures=False,
+                    echo=None)
+    board = res.leaderboard.set_index("controller")
+    assert "mine (Python)" in board.index
+    # the engine's RAS-BSC flown from Python: the same flights, hence the same score (up to the
+    # rounding of trace metrics against the loop's streamed ones, measured 2e-16)
+    assert board.loc["RAS-BSC", "score"] == 1.0
+    assert board.loc["mine (Python)", "score"] == pytest.approx(1.0, rel=1e-12)
+    text = (tmp_path / "out" / "leaderboard.md").read_text()
+    assert "mine (Python)" in text
+    again = run_bench(suite, tmp_path / "out", python_controllers={"mine": _Hold},
+                      figures=False, echo=None)
+    pd.testing.assert_frame_equal(res.summary, again.summary)

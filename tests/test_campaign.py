@@ -52,12 +52,15 @@ def test_streamed_metrics_equal_trace_metrics(name, controller):
     streamed = metrics_from_accumulator(acc, run.metrics, "ok")
     traced = q.run_metrics(q.simulate(sc, controller))
     for group in ("convergence_time_s", "peak_to_peak", "rmse_stage2", "rmse", "max_error",
-                  "max_error_stage2", "saturated_fraction", "control_effort_N2s"):
+                  "max_error_stage2", "saturated_fraction", "control_effort_N2s",
+                  "overshoot_pct", "smoothness_N"):
         for k, b in traced[group].items():
             a = streamed[group][k]
             assert (np.isnan(a) and np.isnan(b)) or a == pytest.approx(b, rel=1e-9, abs=1e-12), \
                 (group, k, a, b)
     assert streamed["max_tilt_deg"] == pytest.approx(traced["max_tilt_deg"], rel=1e-12)
+    a, b = streamed["estimate_rmse_mps"], traced["estimate_rmse_mps"]
+    assert (np.isnan(a) and np.isnan(b)) or a == pytest.approx(b, rel=1e-9)
 
 
 def test_draws_are_replayable_from_the_index_alone():

@@ -90,9 +90,34 @@ def _cmd_bench(args) -> int:
         raise InputError("--seeds", args.seeds, "must be an integer >= 1")
     controllers = _names(args.controllers) if args.controllers else None
     suite = load_suite(suite_path(args.suite), controllers=controllers, seeds=args.seeds)
-    run_bench(suite, args.out, scheduler=args.scheduler, figures=not args.no_figures)
+    python = dict(_python_factory(text) for text in args.python_controller or [])
+    run_bench(suite, args.out, scheduler=args.scheduler, figures=not args.no_figures,
+              python_controllers=python)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def _python_factory(text: str):
+    """``MODULE:FACTORY`` -> (FACTORY, the callable); the module is imported (from the current
+    folder too), nothing is evaluated."""
+    import importlib
+    import sys
+
+    from quadtrack.errors import InputError
+
+    mod, _, attr = text.partition(":")
+    if not mod or not attr.isidentifier():
+        raise InputError("--python-controller", text, "must look like MODULE:FACTORY, e.g. "
+                         "my_controllers:make_pd")
+    if "" not in sys.path:
+        sys.path.insert(0, "")
+    try:
+        fn = getattr(importlib.import_module(mod), attr)
+    except (ImportError, AttributeError) as err:
+        raise InputError("--python-controller", text, f"cannot be loaded ({err})") from None
+    if not callable(fn):
+        raise InputError("--python-controller", text, "is not callable")
+    return attr, fn
 
 
 def _cmd_replay(args) -> int:
@@ -215,6 +240,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "holds the same suite")
     bp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="Dask scheduler (tcp://host:port) to fly the runs on")
+    bp.add_argument("--python-controller", action="append", metavar="MODULE:FACTORY",
+                    help="also fly a controller written in Python: FACTORY(scenario) returns an "
+                         "object with step/apply (the FlightController protocol); repeatable")
     bp.add_argument("--no-figures", action="store_true", help="skip the figures")
     bp.set_defaults(func=_cmd_bench)
 

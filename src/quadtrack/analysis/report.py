@@ -36,10 +36,14 @@ def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> di
     Returns a dict with ``convergence_time_s`` (stage 1, per axis), ``peak_to_peak`` (stage 2,
     ``x_m, y_m, z_m, heading_deg``), ``rmse`` and ``max_error`` (stage 2 and whole run),
     ``saturated_fraction`` (whole run, per input), ``control_effort`` (whole run, N^2 s),
-    ``max_tilt_deg``, the run status and ``notes`` (why a metric is undefined: a window the
-    flight did not reach). Metrics of a window the run did not reach are ``nan``. Every metric
-    is computed at the control rate: for a thinned trace (``record_every > 1``) the metrics the
-    loop folded at every control instant are returned.
+    ``max_tilt_deg``, ``overshoot_pct`` (stage 1, x, y, z: how far past the reference the error
+    goes, in % of its first stage-1 value; nan when that is inside the position band),
+    ``smoothness_N`` (mean ``|u(k) - u(k-1)|`` of the applied input per control period),
+    ``estimate_rmse_mps`` (stage 2: RMSE of the 3-D velocity error of the paper's ESO, for the
+    controllers that fly on it; nan otherwise), the run status and ``notes`` (why a metric is
+    undefined: a window the flight did not reach). Metrics of a window the run did not reach
+    are ``nan``. Every metric is computed at the control rate: for a thinned trace
+    (``record_every > 1``) the metrics the loop folded at every control instant are returned.
     """
     ms = settings or result.scenario.metrics
     if result.streamed_metrics is not None and ms == result.scenario.metrics:
@@ -73,7 +77,23 @@ def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> di
     max2 = {unit(a): (max_abs_error(t, errors[a], s2) if reached2 else math.nan) for a in AXES}
     max_all = {unit(a): max_abs_error(t, errors[a]) for a in AXES}
     sat = saturated_fraction(t, result.inputs("commanded"), result.inputs("applied"))
-    effort = control_effort(t, result.inputs("applied"))
+    u_app = result.inputs("applied")
+    effort = control_effort(t, u_app)
+    w1 = (t >= s1[0] - 1e-9) & (t <= s1[1] + 1e-9)
+    w2 = (t >= s2[0] - 1e-9) & (t <= s2[1] + 1e-9)
+
+    def overshoot(a: str) -> float:
+        e = errors[a][w1]
+        if not reached1 or e.size == 0 or not abs(e[0]) > ms.position_band:
+            return math.nan
+        return float(100.0 * max(0.0, float(np.max(-np.sign(e[0]) * e))) / abs(e[0]))
+
+    smooth = (np.abs(np.diff(u_app, axis=0)).sum(axis=0) / (len(t) - 1) if len(t) > 1
+              else np.full(4, math.nan))
+    est = math.nan
+    if _flies_on_eso(result.controller) and reached2 and w2.any():
+        ev = np.stack([result[f"est_v{a}"] - result[f"v{a}"] for a in "xyz"], axis=1)[w2]
+        est = float(np.sqrt(np.mean(np.sum(ev * ev, axis=1))))
     return {
         "status": result.status,
         "t_end_s": result.t_end,
@@ -86,8 +106,17 @@ def run_metrics(result: SimResult, settings: MetricSettings | None = None) -> di
         "saturated_fraction": {f"u{i + 1}": float(sat[i]) for i in range(4)},
         "control_effort_N2s": {f"u{i + 1}": float(effort[i]) for i in range(4)},
         "max_tilt_deg": float(np.degrees(result["tilt"].max())) if len(t) else math.nan,
+        "overshoot_pct": {a: overshoot(a) for a in ("x", "y", "z")},
+        "smoothness_N": {f"u{i + 1}": float(smooth[i]) for i in range(4)},
+        "estimate_rmse_mps": est,
         "notes": window_notes(ms, result.t_end, result.status),
     }
+
+
+def _flies_on_eso(name: str) -> bool:
+    from quadtrack.control.registry import CONTROLLER_NAMES, controller_spec
+
+    return name in CONTROLLER_NAMES and controller_spec(name).uses_estimate
 
 
 def window_notes(ms: MetricSettings, t_end: float, status: str) -> list[str]:

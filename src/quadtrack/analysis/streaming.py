@@ -49,7 +49,9 @@ A_MAXABS2 = 16
 A_SS = 17  # whole run: sum of squares, count, max |e|
 A_N = 18
 A_MAXABS = 19
-A_STRIDE = 20
+A_S0 = 20  # signed e at the first stage-1 sample
+A_OVER = 21  # stage 1: max of -sign(e0) e (how far past the reference the error goes)
+A_STRIDE = 22
 # Global block after the four axes.
 G0 = 4 * A_STRIDE
 G_SAT = G0  # 4 counts
@@ -60,7 +62,10 @@ G_HASPREV = G0 + 13
 G_PREVT = G0 + 14
 G_MAXTILT = G0 + 15
 G_TEND = G0 + 16
-ACC_SIZE = G0 + 17
+G_DU = G0 + 17  # 4: sum of |u_app(k) - u_app(k-1)|
+G_EST_SS = G0 + 21  # stage 2: sum of |v_hat - v|^2 of the ESO, and its count
+G_EST_N = G0 + 22
+ACC_SIZE = G0 + 23
 _TOL = 1e-9
 
 
@@ -80,6 +85,7 @@ def acc_reset(acc):
         acc[o + A_T0] = math.nan
         acc[o + A_MIN2] = math.inf
         acc[o + A_MAX2] = -math.inf
+        acc[o + A_OVER] = -math.inf
 
 
 @kernel(inline=True)
@@ -95,8 +101,9 @@ def _track(acc, o, t, ae, band):
 
 
 @kernel
-def acc_update(acc, ms, t, e0, e1, e2, e3, u_cmd, u_app, tilt):
-    """Fold one control instant: errors ``e0..e3`` (x, y, z [m], heading [deg])."""
+def acc_update(acc, ms, t, e0, e1, e2, e3, u_cmd, u_app, tilt, ev2):
+    """Fold one control instant: errors ``e0..e3`` (x, y, z [m], heading [deg]); ``ev2`` is
+    the squared 3-D error of the ESO's velocity estimate (negative: no ESO)."""
     in1 = t >= ms[MS_S1_T0] - _TOL and t <= ms[MS_S1_T1] + _TOL
     in2 = t >= ms[MS_S2_T0] - _TOL and t <= ms[MS_S2_T1] + _TOL
     es = (e0, e1, e2, e3)
@@ -108,6 +115,9 @@ def acc_update(acc, ms, t, e0, e1, e2, e3, u_cmd, u_app, tilt):
             if math.isnan(acc[o + A_T0]):
                 acc[o + A_T0] = t
                 acc[o + A_E0] = ae
+                acc[o + A_S0] = e
+            sgn = 1.0 if acc[o + A_S0] > 0.0 else (-1.0 if acc[o + A_S0] < 0.0 else 0.0)
+            acc[o + A_OVER] = max(acc[o + A_OVER], -sgn * e)
             if not (ae <= acc[o + A_PEAK1]):  # nan raises it too (and counts as outside)
                 acc[o + A_PEAK1] = ae
             frac = ms[MS_FRACTION]
@@ -127,6 +137,10 @@ def acc_update(acc, ms, t, e0, e1, e2, e3, u_cmd, u_app, tilt):
         dtk = t - acc[G_PREVT]
         for i in range(4):
             acc[G_EFFORT + i] += acc[G_PREVU + i] ** 2 * dtk
+            acc[G_DU + i] += abs(u_app[i] - acc[G_PREVU + i])
+    if in2 and ev2 >= 0.0:
+        acc[G_EST_SS] += ev2
+        acc[G_EST_N] += 1.0
     for i in range(4):
         if u_app[i] != u_cmd[i]:
             acc[G_SAT + i] += 1.0
@@ -158,7 +172,7 @@ def metrics_from_accumulator(acc: np.ndarray, ms: np.ndarray, status: str) -> di
     def unit(a: str) -> str:
         return f"{a}_deg" if a == "heading" else f"{a}_m"
 
-    conv, p2p, rms2, rms, max2, maxall = {}, {}, {}, {}, {}, {}
+    conv, p2p, rms2, rms, max2, maxall, over = {}, {}, {}, {}, {}, {}, {}
     for i, a in enumerate(names):
         o = i * A_STRIDE
         tr = A_FIXED
@@ -181,6 +195,12 @@ def metrics_from_accumulator(acc: np.ndarray, ms: np.ndarray, status: str) -> di
         n = acc[o + A_N]
         rms[unit(a)] = math.sqrt(acc[o + A_SS] / n) if n > 0 else math.nan
         maxall[unit(a)] = float(acc[o + A_MAXABS]) if n > 0 else math.nan
+        if a != "heading":
+            band = ms[MS_POS_BAND]
+            s0 = abs(acc[o + A_S0])
+            over[a] = (100.0 * max(0.0, acc[o + A_OVER]) / s0
+                       if reached1 and not math.isnan(acc[o + A_T0]) and s0 > band
+                       else math.nan)
     n = acc[G_NSTEPS]
     return {
         "status": status,
@@ -195,4 +215,9 @@ def metrics_from_accumulator(acc: np.ndarray, ms: np.ndarray, status: str) -> di
                                for i in range(4)},
         "control_effort_N2s": {f"u{i + 1}": float(acc[G_EFFORT + i]) for i in range(4)},
         "max_tilt_deg": math.degrees(acc[G_MAXTILT]),
+        "overshoot_pct": over,
+        "smoothness_N": {f"u{i + 1}": (float(acc[G_DU + i] / (n - 1)) if n > 1 else math.nan)
+                         for i in range(4)},
+        "estimate_rmse_mps": (math.sqrt(acc[G_EST_SS] / acc[G_EST_N])
+                              if reached2 and acc[G_EST_N] > 0 else math.nan),
     }

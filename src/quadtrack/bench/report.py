@@ -7,7 +7,9 @@ the shipped suites: a controller that cannot follow a rung fails it, it does not
 large error);
 over the runs that flew: the stage-2 3-D position RMSE (mean and percentile-bootstrap 95 %
 interval, CVaR of the worst 10 %), the largest stage-2 error, the heading RMSE, the settling time
-of x (steps), the saturated fraction (mean over u1..u4) and the effort of u1.
+of x and its overshoot (steps), the smoothness (mean ``|u(k) - u(k-1)|`` per period of u1, and
+of u2..u4 together), the saturated fraction (mean over u1..u4), the effort of u1, and the
+velocity-estimate RMSE of the paper's ESO (RAS-BSC, RA-BSC).
 
 **Score.** Per rung ``r``, each run's stage-2 3-D RMSE is capped at ``cap_r = max(0.1 m, 10 x the
 median RMSE of the rung's successful runs over all controllers)`` and a failed run counts as
@@ -18,7 +20,8 @@ failure costs ten typical errors. Draws stored as ``invalid`` (a scenario the dr
 impossible) are left out everywhere.
 
 The cost per control step is the only measured, not computed, column: the fastest of three
-flights of each family's first rung per controller, in this process.
+flights of each family's first rung per controller, in this process; for a controller written in
+plain Python (marked ``(Python)``), the median over its flights through the Python loop.
 """
 
 from __future__ import annotations
@@ -40,8 +43,9 @@ __all__ = ["bench_figures", "format_leaderboard", "leaderboard", "summarize_runs
 METRIC = "rmse2_pos_m"
 
 
-def summarize_runs(runs, suite) -> Any:
-    """One row per (rung, controller); see the module docstring."""
+def summarize_runs(runs, suite, controllers=None) -> Any:
+    """One row per (rung, controller); see the module docstring. ``controllers``: their order
+    (default: the suite's)."""
     import pandas as pd
 
     rows = []
@@ -52,7 +56,7 @@ def summarize_runs(runs, suite) -> Any:
         g = df.loc[(df["family"] == rung.family) & (df["rung"] == rung.index)]
         okall = g.loc[g["status"] == "ok", METRIC].dropna()
         cap = max(0.1, 10.0 * float(okall.median())) if len(okall) else 10.0
-        for c in rung.spec.controllers:
+        for c in controllers or rung.spec.controllers:
             h = g.loc[g["controller"] == c]
             ok = h.loc[h["status"] == "ok"]
             n, k = len(h), int((h["status"] != "ok").sum())
@@ -75,6 +79,11 @@ def summarize_runs(runs, suite) -> Any:
                 "heading_rmse_deg": float(ok["rmse2_heading_deg"].mean()) if len(ok)
                 else math.nan,
                 "settling_x_s": float(ok["conv_x_s"].mean()) if len(ok) else math.nan,
+                "overshoot_x_pct": _mean(ok, "over_x_pct"),
+                "smoothness_u1_N": _mean(ok, "smooth_u1_N"),
+                "smoothness_moments_N": _mean(ok, "smooth_u2_N", "smooth_u3_N",
+                                              "smooth_u4_N"),
+                "estimate_rmse_mps": _mean(ok, "est_v_rmse_mps"),
                 "saturated": float(np.nanmean(sat)) if sat.size else math.nan,
                 "effort_u1_N2s": float(ok["effort_u1_N2s"].mean()) if len(ok) else math.nan,
                 "cap_m": cap, "penalised_m": float(capped.mean()) if n else math.nan,
@@ -85,6 +94,14 @@ def summarize_runs(runs, suite) -> Any:
     out = out.merge(ref, on=["family", "rung"], how="left")
     out["ratio"] = out["penalised_m"] / out["_ref"]
     return out.drop(columns=["_ref"])
+
+
+def _mean(frame, *cols: str) -> float:
+    """Mean of the finite values of ``cols`` (nan if there are none or a column is missing)."""
+    if not len(frame) or any(c not in frame for c in cols):
+        return math.nan
+    x = frame[list(cols)].to_numpy(dtype=float)
+    return float(np.nanmean(x)) if np.isfinite(x).any() else math.nan
 
 
 def _geomean(x) -> float:
@@ -188,6 +205,10 @@ def write_reports(out: Path, suite, runs, summary, board, *, seconds: float,
     from quadtrack.study.outputs import write_json
 
     us = step_costs(suite)
+    for c in [c for c in dict.fromkeys(runs["controller"]) if c not in us]:
+        h = runs.loc[(runs["controller"] == c) & runs["t_end_s"].notna()]
+        per = h["wall_time_s"] / (h["t_end_s"] / h["dt"])
+        us[c] = float(1e6 * per.median())
     board = board.assign(us_per_step=board["controller"].map(us))
 
     def put(name: str, writer) -> None:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,6 +53,7 @@ class BenchResult:
 
 def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None = None, *,
               controllers: Sequence[str] | None = None, seeds: int | None = None,
+              python_controllers: Mapping[str, Callable[[Any], Any]] | None = None,
               scheduler=None, figures: bool = True,
               echo: Callable[[str], None] | None = print) -> BenchResult:
     """Fly (or resume) a bench suite and write its leaderboard.
@@ -67,6 +68,12 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
         Default: every registered controller.
     seeds : int, optional
         Seeds per rung (default: the suite's).
+    python_controllers : mapping of str to callable, optional
+        Controllers written in plain Python: ``{name: factory}``, ``factory(scenario)`` returning
+        an object with the :class:`~quadtrack.FlightController` protocol. They fly every rung
+        and seed through :func:`~quadtrack.simulate_python` (slower, in this process; each
+        rung's results are kept in ``rungs/<key>/python-<name>.parquet``, so a second call
+        re-reads them) and appear as ``<name> (Python)``.
     scheduler : str or dask client, optional
         Fly the runs on this Dask scheduler.
     figures : bool
@@ -97,6 +104,11 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
             df = res.results.assign(family=rung.family, rung=rung.index, x=rung.x,
                                     label=rung.label, dt=rung.spec.base.simulation.dt)
             frames.append(df)
+            for pname, factory in (python_controllers or {}).items():
+                frames.append(_python_rung(rung, pname, factory,
+                                           out_dir / "rungs" / rung.key).assign(
+                    family=rung.family, rung=rung.index, x=rung.x, label=rung.label,
+                    dt=rung.spec.base.simulation.dt))
             line = (f"  [{i + 1}/{len(suite.rungs)}] {rung.family} {rung.label}: "
                     + (f"{res.flown} runs in {time.perf_counter() - t1:.1f} s" if res.flown
                        else "stored"))
@@ -110,7 +122,7 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
     import pandas as pd
 
     runs = pd.concat(frames, ignore_index=True)
-    summary = summarize_runs(runs, suite)
+    summary = summarize_runs(runs, suite, controllers=list(dict.fromkeys(runs["controller"])))
     board = leaderboard(summary, suite)
     seconds = time.perf_counter() - t0
     us = write_reports(out_dir, suite, runs, summary, board, seconds=seconds, flown=flown)
@@ -125,3 +137,35 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
         "leaderboard.csv, summary.csv, results.parquet, results.csv, bench.json"
         + (", figures/" if figures else ""))
     return BenchResult(out_dir, runs, summary, board, flown, seconds)
+
+
+def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path):
+    """Every seed of ``rung`` flown by a Python controller (kept in ``folder``)."""
+    import os
+
+    import pandas as pd
+
+    from quadtrack.analysis.report import run_metrics
+    from quadtrack.campaign.store import flatten_metrics
+    from quadtrack.sim.python_loop import simulate_python
+
+    path = folder / f"python-{safe_name(name)}.parquet"
+    if path.exists():
+        return pd.read_parquet(path)
+    rows = []
+    for i in range(rung.spec.runs):
+        sc = rung.spec.scenario_for(i)
+        r = simulate_python(sc, factory(sc), name=name)
+        m = run_metrics(r)
+        flat = {k: (float("nan") if v is None else v) for k, v in flatten_metrics(m).items()}
+        rows.append({"run": i, "controller": r.controller, "seed": str(rung.spec.run_seed(i)),
+                     "status": r.status, "wall_time_s": r.wall_time_s, **flat})
+    df = pd.DataFrame(rows)
+    e = df[["rmse2_x_m", "rmse2_y_m", "rmse2_z_m"]].to_numpy(dtype=float)
+    df["rmse2_pos_m"] = (e ** 2).sum(axis=1) ** 0.5
+    df["max2_pos_m"] = df[["max2_x_m", "max2_y_m", "max2_z_m"]].max(axis=1, skipna=False)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+    return df

@@ -33,6 +33,9 @@ METRIC_COLUMNS: dict[str, tuple[str, str]] = {
     **{f"effort_u{i}_N2s": ("control_effort_N2s", f"u{i}") for i in range(1, 5)},
     "max_tilt_deg": ("max_tilt_deg", ""),
     "t_end_s": ("t_end_s", ""),
+    **{f"over_{a}_pct": ("overshoot_pct", a) for a in ("x", "y", "z")},
+    **{f"smooth_u{i}_N": ("smoothness_N", f"u{i}") for i in range(1, 5)},
+    "est_v_rmse_mps": ("estimate_rmse_mps", ""),
 }
 
 

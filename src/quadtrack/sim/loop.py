@@ -53,7 +53,7 @@ from quadtrack.control.registry import (
     uses_specific_force,
 )
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
-from quadtrack.observer.eso import H_SIZE, H_X1, H_X4, WORK_ROWS, eso_init_into, eso_step
+from quadtrack.observer.eso import H_SIZE, H_X1, H_X2, H_X4, WORK_ROWS, eso_init_into, eso_step
 from quadtrack.plant.integrate import (
     STATE_SIZE,
     plant_advance,
@@ -383,9 +383,14 @@ def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
         # 6. record
         if streaming:
             hd = wrap_angle(state[2] - ref[REF_PSI]) * (180.0 / math.pi)
+            ev2 = -1.0
+            if est:
+                ev2 = 0.0
+                for i in range(3):
+                    ev2 += (xh[H_X2 + i] - truth[6 + i]) ** 2
             acc_update(acc, ms, t, truth[0] - ref[REF_P], truth[1] - ref[REF_P + 1],
                        truth[2] - ref[REF_P + 2], hd, u_cmd, u_app,
-                       math.acos(min(1.0, max(-1.0, tilt_cosine(x, pc)))))
+                       math.acos(min(1.0, max(-1.0, tilt_cosine(x, pc)))), ev2)
         if k % rec_every == 0 and n_rec < rec.shape[0]:
             row = rec[n_rec]
             row[C_T] = t
