@@ -71,7 +71,7 @@ def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def test_the_shipped_suites_load():
-    for name, rungs in (("quick", 15), ("standard", 36)):
+    for name, rungs in (("quick", 16), ("standard", 40)):
         s = load_suite(name)
         assert len(s.rungs) == rungs and s.reference == "RAS-BSC"
         assert len({r.spec.seed for r in s.rungs}) == rungs  # each rung its own draws

@@ -242,3 +242,38 @@ def test_run_command_end_to_end(tmp_path):
     assert set(doc["controllers"]) == {"RAS-BSC", "BSC"}
     assert set(doc["controllers"]["BSC"]["peak_to_peak"]) == {"x_m", "y_m", "z_m", "heading_deg"}
     assert (out / "timeseries_BSC.parquet").exists()
+
+
+def test_a_damaged_rotor_loses_its_share_from_the_fault_time_on():
+    """Hover thrust with rotor 1 (front, +x arm) keeping 70 % of its thrust from t = 0.5 s:
+    before, the state does not move; after, the vehicle sinks and pitches nose down (u3 =
+    F3 - F1 grows)."""
+    from quadtrack.errors import InputError
+    from quadtrack.plant import plant_step
+    from quadtrack.scenario.realism import PlantSettings
+
+    v = q.PAPER_VEHICLE
+    calm = q.SinusoidalDisturbance(onset=1e9)
+    plant = PlantSettings(model="rigid_body", rotor_fault=1, rotor_fault_thrust=0.7,
+                          rotor_fault_time=0.5)
+    x = np.array(q.InitialState(position=(0, 0, 2), attitude=(0, 0, 0)).rigid_body_state())
+    u = [v.mass * v.gravity, 0.0, 0.0, 0.0]
+    before = plant_step(x, u, 0.0, 0.25, v, calm, q.PaperOptions(), plant=plant)
+    np.testing.assert_allclose(before[3:6], 0.0, atol=1e-12)
+    after = plant_step(x, u, 0.5, 0.25, v, calm, q.PaperOptions(), plant=plant)
+    assert after[5] < -0.1  # 7.5 % of the weight missing: sinks
+    assert after[11] > 0.1  # body rate about y: F3 > F1 pitches it (u3 > 0)
+    with pytest.raises(InputError):
+        PlantSettings(model="paper", rotor_fault=2)
+    with pytest.raises(InputError):
+        PlantSettings(model="rigid_body", rotor_fault=5)
+
+
+def test_an_oscillating_wind_is_its_constant_plus_a_sine():
+    from quadtrack.disturbance.wind import WindSettings
+
+    w = WindSettings(constant=(8.5, 0.0, 0.0), oscillation=(2.4, 0.0, 0.0),
+                     oscillation_frequency=1.0)
+    t = np.linspace(0.0, 10.0, 101)
+    np.testing.assert_allclose(w.series(t)[:, 0], 8.5 + 2.4 * np.sin(t), rtol=0, atol=1e-12)
+    assert not w.calm

@@ -116,14 +116,24 @@ class WindSettings:
         Steady wind velocity [m/s].
     gusts : tuple of GustSpec
     turbulence : TurbulenceSpec or None
+    oscillation : tuple of 3 floats
+        Amplitude [m/s] of a sinusoidal part ``A sin(w t)`` on each axis (the "8.5 + 2.4 sin t"
+        wind of the MPC comparison harnesses).
+    oscillation_frequency : float
+        Its angular frequency ``w`` [rad/s].
     """
 
     constant: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gusts: tuple[GustSpec, ...] = ()
     turbulence: TurbulenceSpec | None = None
+    oscillation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    oscillation_frequency: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "constant", v.vector("constant", self.constant, 3))
+        object.__setattr__(self, "oscillation", v.vector("oscillation", self.oscillation, 3))
+        object.__setattr__(self, "oscillation_frequency",
+                           v.nonnegative("oscillation_frequency", self.oscillation_frequency))
         gusts = tuple(self.gusts or ())
         for i, g in enumerate(gusts):
             if not isinstance(g, GustSpec):
@@ -133,12 +143,15 @@ class WindSettings:
     @property
     def calm(self) -> bool:
         """No wind at all."""
-        return not any(self.constant) and not self.gusts and self.turbulence is None
+        return (not any(self.constant) and not self.gusts and self.turbulence is None
+                and not any(self.oscillation))
 
     def series(self, t: np.ndarray) -> np.ndarray:
         """Wind velocity ``(len(t), 3)`` on the uniform grid ``t``."""
         t = np.asarray(t, dtype=float)
         w = np.tile(np.asarray(self.constant, dtype=float), (t.size, 1))
+        if any(self.oscillation):
+            w += np.sin(self.oscillation_frequency * t)[:, None] * np.asarray(self.oscillation)
         for g in self.gusts:
             s = np.clip((t - g.start) / g.duration, 0.0, 1.0)
             on = (t >= g.start) & (t <= g.start + g.duration)

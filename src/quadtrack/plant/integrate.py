@@ -45,10 +45,10 @@ WORK_ROWS = 6
 
 
 @kernel(inline=True)
-def plant_deriv_into(x, u, d, wind, vp, pc, opts, F, out):
-    """Right-hand side of the plant selected by ``pc[PC_KIND]``."""
+def plant_deriv_into(t, x, u, d, wind, vp, pc, opts, F, out):
+    """Right-hand side at time ``t`` of the plant selected by ``pc[PC_KIND]``."""
     if pc[PC_KIND] == PLANT_RIGID:
-        rigid_body_deriv_into(x, u, d, wind, vp, pc, opts, F, out)
+        rigid_body_deriv_into(t, x, u, d, wind, vp, pc, opts, F, out)
     else:
         paper_plant_deriv_into(x, u, d, wind, vp, opts, out)
 
@@ -64,7 +64,7 @@ def specific_force_into(t, x, u, vp, dp, wind, pc, opts, work, phi, theta, psi, 
     F = work[5, 9:13]
     der = work[0]
     disturbance_into(t, dp, d)
-    plant_deriv_into(x, u, d, wind, vp, pc, opts, F, der)
+    plant_deriv_into(t, x, u, d, wind, vp, pc, opts, F, der)
     s0, s1, s2 = der[3], der[4], der[5] + vp[V_G]
     if x[2] <= pc[PC_GROUND] and der[5] < 0.0:
         s0, s1, s2 = 0.0, 0.0, vp[V_G]
@@ -92,20 +92,20 @@ def rk4_step(t, h, x, u, vp, dp, rot, ph, wa, wb, pc, opts, work):
     for i in range(3):
         wm[i] = 0.5 * (wa[i] + wb[i])
     phasor_value_into(t, dp, ph, d)
-    plant_deriv_into(x, u, d, wa, vp, pc, opts, F, k1)
+    plant_deriv_into(t, x, u, d, wa, vp, pc, opts, F, k1)
     phasor_advance(rot, ph)
     phasor_value_into(t + 0.5 * h, dp, ph, d)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k1[i]
-    plant_deriv_into(xt, u, d, wm, vp, pc, opts, F, k2)
+    plant_deriv_into(t + 0.5 * h, xt, u, d, wm, vp, pc, opts, F, k2)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k2[i]
-    plant_deriv_into(xt, u, d, wm, vp, pc, opts, F, k3)
+    plant_deriv_into(t + 0.5 * h, xt, u, d, wm, vp, pc, opts, F, k3)
     phasor_advance(rot, ph)
     phasor_value_into(t + h, dp, ph, d)
     for i in range(n):
         xt[i] = x[i] + h * k3[i]
-    plant_deriv_into(xt, u, d, wb, vp, pc, opts, F, k4)
+    plant_deriv_into(t + h, xt, u, d, wb, vp, pc, opts, F, k4)
     for i in range(n):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     if pc[PC_KIND] == PLANT_RIGID:

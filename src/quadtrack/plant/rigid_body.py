@@ -56,7 +56,10 @@ PC_ROTORS = 14  # 1 when rotor speeds are states (rotor actuation)
 PC_KF = 15  # thrust coefficient k_f [N s^2/rad^2]
 PC_TAU_M = 16  # motor time constant [s] (0: instantaneous)
 PC_GROUND = 17  # height of the ground plane [m]; -1e300: none
-PC_SIZE = 18
+PC_FAULT_ROTOR = 18  # index 0-3 of a rotor that loses thrust; -1: none
+PC_FAULT_KEEP = 19  # the fraction of its thrust it keeps
+PC_FAULT_T = 20  # from this time on [s]
+PC_SIZE = 21
 #: Vertical speed [m/s] above which meeting the ground is an impact (the run stops as crashed);
 #: slower, the ground holds the vehicle (inelastic contact: it rests, or lands).
 IMPACT_SPEED = 1.0
@@ -73,9 +76,10 @@ def quat_rotation_col3(q0, q1, q2, q3):
 
 
 @kernel(inline=True)
-def rotor_forces_from_state(x, pc, u, F):
-    """Rotor forces: ``k_f Omega^2`` from the state (rotor actuation) or the inverse of eq. (1)
-    applied to the held input ``u`` (per-channel actuation)."""
+def rotor_forces_from_state(t, x, pc, u, F):
+    """Rotor forces at time ``t``: ``k_f Omega^2`` from the state (rotor actuation) or the
+    inverse of eq. (1) applied to the held input ``u`` (per-channel actuation); a damaged rotor
+    (``PC_FAULT_*``) keeps only its fraction of that from the fault's time on."""
     if pc[PC_ROTORS] != 0.0:
         kf = pc[PC_KF]
         for i in range(4):
@@ -83,14 +87,18 @@ def rotor_forces_from_state(x, pc, u, F):
             F[i] = kf * w * w
     else:
         rotor_forces_into(u, F, 0)
+    j = int(pc[PC_FAULT_ROTOR])
+    if j >= 0 and t >= pc[PC_FAULT_T]:
+        F[j] *= pc[PC_FAULT_KEEP]
 
 
 @kernel(inline=True)
-def rigid_body_deriv_into(x, u, d, wind, vp, pc, opts, F, out):
-    """Compiled right-hand side. ``u`` is the held actuator input: rotor speed commands
-    (rotor actuation) or the applied ``u1..u4`` (per-channel actuation). ``F`` (4) is scratch."""
+def rigid_body_deriv_into(t, x, u, d, wind, vp, pc, opts, F, out):
+    """Compiled right-hand side at time ``t``. ``u`` is the held actuator input: rotor speed
+    commands (rotor actuation) or the applied ``u1..u4`` (per-channel actuation). ``F`` (4) is
+    scratch."""
     m = vp[V_MASS]
-    rotor_forces_from_state(x, pc, u, F)
+    rotor_forces_from_state(t, x, pc, u, F)
     T = F[0] + F[1] + F[2] + F[3]
     tau0 = vp[V_ARM] * (F[1] - F[3])
     tau1 = vp[V_ARM] * (F[2] - F[0])

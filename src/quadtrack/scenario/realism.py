@@ -14,6 +14,9 @@ from quadtrack.plant.rigid_body import (
     PC_BOX_MAX,
     PC_BOX_MIN,
     PC_CRASH_COS,
+    PC_FAULT_KEEP,
+    PC_FAULT_ROTOR,
+    PC_FAULT_T,
     PC_GROUND,
     PC_GYRO,
     PC_KF,
@@ -56,6 +59,12 @@ class PlantSettings:
         Height of a ground plane [m] (``None``: none). Meeting it faster than 1 m/s downward is
         an impact and stops the run as ``crashed``; slower, the ground holds the vehicle
         (inelastic contact), so a take-off from it starts at rest.
+    rotor_fault : int
+        Rigid body: the rotor (1-4, eq. (1)'s numbering) that loses thrust mid-flight; 0: none.
+    rotor_fault_thrust : float
+        The fraction of its thrust that rotor keeps (0.7: it loses 30 %), in [0, 1].
+    rotor_fault_time : float
+        When the damage happens [s].
     """
 
     model: str = "paper"
@@ -67,9 +76,24 @@ class PlantSettings:
     box_min: tuple[float, float, float] = (-1e4, -1e4, -1e4)
     box_max: tuple[float, float, float] = (1e4, 1e4, 1e4)
     ground: float | None = None
+    rotor_fault: int = 0
+    rotor_fault_thrust: float = 1.0
+    rotor_fault_time: float = 0.0
 
     def __post_init__(self) -> None:
         v.choice("model", self.model, ("paper", "rigid_body"))
+        f = self.rotor_fault
+        if isinstance(f, bool) or not isinstance(f, int) or not 0 <= f <= 4:
+            raise InputError("rotor_fault", f, "must be a rotor 1-4, or 0 for none")
+        if f and self.model != "rigid_body":
+            raise InputError("rotor_fault", f, "needs model = \"rigid_body\" (the paper's "
+                             "model has no rotors)")
+        k = v.nonnegative("rotor_fault_thrust", self.rotor_fault_thrust)
+        if k > 1.0:
+            raise InputError("rotor_fault_thrust", k, "must be at most 1 (a fraction kept)")
+        object.__setattr__(self, "rotor_fault_thrust", k)
+        object.__setattr__(self, "rotor_fault_time", v.nonnegative("rotor_fault_time",
+                                                                    self.rotor_fault_time))
         for name in ("gyroscopic", "rotor_gyroscopic"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(name, getattr(self, name), "must be true or false")
@@ -100,6 +124,9 @@ class PlantSettings:
         a[PC_ROTOR_INERTIA] = self.rotor_inertia
         a[PC_QDRAG:PC_QDRAG + 3] = self.quadratic_drag
         a[PC_GROUND] = -1e300 if self.ground is None else self.ground
+        a[PC_FAULT_ROTOR] = self.rotor_fault - 1
+        a[PC_FAULT_KEEP] = self.rotor_fault_thrust
+        a[PC_FAULT_T] = self.rotor_fault_time
         a[PC_CRASH_COS] = (math.cos(math.radians(self.crash_tilt_deg))
                            if self.crash_tilt_deg is not None else -2.0)
         a[PC_BOX_MIN:PC_BOX_MIN + 3] = self.box_min
