@@ -169,11 +169,13 @@ def test_a_run_that_loses_track_is_a_failure(tmp_path):
                              "max2_pos_m": 5.0 if far else 0.2, "rmse2_heading_deg": 0.1,
                              "conv_x_s": 1.0, "sat_u1": 0.0, "sat_u2": 0.0, "sat_u3": 0.0,
                              "sat_u4": 0.0, "effort_u1_N2s": 1.0})
-    s = summarize_runs(pd.DataFrame(rows), suite).set_index(["family", "controller"])
-    assert s.loc[("circle", "PID"), "failures"] == 2
-    assert s.loc[("circle", "PID"), "reasons"] == "lost track 2"
-    assert s.loc[("circle", "PID"), "penalised_m"] == s.loc[("circle", "PID"), "cap_m"] == 1.0
-    assert s.loc[("circle", "RAS-BSC"), "failures"] == 0
+    rows[0].update(status="crashed", reason="tilt")  # steps-0, RAS-BSC, run 0
+    s = summarize_runs(pd.DataFrame(rows), suite).set_index(["family", "rung", "controller"])
+    assert s.loc[("steps", 0, "RAS-BSC"), "reasons"] == "crashed (tilt) 1"
+    pid = s.loc[("circle", 0, "PID")]
+    assert pid["failures"] == 2 and pid["reasons"] == "lost track 2"
+    assert pid["penalised_m"] == pid["cap_m"] == 1.0  # a failure counts as the rung's cap
+    assert s.loc[("circle", 0, "RAS-BSC"), "failures"] == 0
 
 
 class _Hold:

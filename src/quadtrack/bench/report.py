@@ -52,6 +52,9 @@ def summarize_runs(runs, suite, controllers=None) -> Any:
     df = runs.loc[runs["status"] != "invalid"].copy()
     lost = (df["status"] == "ok") & (df["max2_pos_m"] > suite.lost_track_m)
     df.loc[lost, "status"] = "lost track"
+    if "reason" in df:  # crashed: tilt, box or ground
+        crashed = (df["status"] == "crashed") & (df["reason"].fillna("") != "")
+        df.loc[crashed, "status"] = "crashed (" + df.loc[crashed, "reason"] + ")"
     for rung in suite.rungs:
         g = df.loc[(df["family"] == rung.family) & (df["rung"] == rung.index)]
         okall = g.loc[g["status"] == "ok", METRIC].dropna()

@@ -22,7 +22,7 @@ from quadtrack.analysis.streaming import ACC_SIZE, MS_SIZE, metrics_from_accumul
 from quadtrack.errors import InputError
 from quadtrack.sim.engine import PackedRun, pack
 from quadtrack.sim.layout import N_COLUMNS
-from quadtrack.sim.loop import Buffers, RunArrays, buffers, closed_loop
+from quadtrack.sim.loop import Buffers, RunArrays, buffers, closed_loop, crash_reason
 from quadtrack.sim.status import STATUS_NAMES
 
 __all__ = ["RunResult", "fly_batch", "run_chunk"]
@@ -69,8 +69,10 @@ def _stack(arrays: Sequence[np.ndarray], fill: float = 0.0) -> np.ndarray:
 _FILL = {"faults": -1.0}
 
 
-def fly_batch(runs: Sequence[PackedRun]) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Fly packed runs in parallel; returns ``(status, periods, accumulators, seconds)``."""
+def fly_batch(runs: Sequence[PackedRun], final: list | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Fly packed runs in parallel; returns ``(status, periods, accumulators, seconds)``.
+    ``final``, if given, receives each run's last plant state."""
     R = len(runs)
     if R == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, ACC_SIZE)), 0.0
@@ -88,13 +90,17 @@ def fly_batch(runs: Sequence[PackedRun]) -> tuple[np.ndarray, np.ndarray, np.nda
     # one run per work item: a thread that finishes (or that a busy core slows) takes the next
     # run, instead of each thread owning a fixed half of the chunk (measured on 2 shared cores:
     # 1.07-1.17 against 0.95-1.10 M steps/s)
+    x = np.stack([r.x0 for r in runs])
     with numba.parallel_chunksize(1):
-        _batch(np.array([r.kind for r in runs], dtype=np.int64), np.stack([r.x0 for r in runs]),
+        _batch(np.array([r.kind for r in runs], dtype=np.int64), x,
                np.array([r.n_steps for r in runs], dtype=np.int64),
                np.array([r.dt for r in runs]),
                np.array([r.substeps for r in runs], dtype=np.int64), stacked, accs, recs, bufs,
                ring_lens, status, periods)
-    return status, periods, accs, time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    if final is not None:
+        final.extend(x)
+    return status, periods, accs, seconds
 
 
 INVALID = "invalid"
@@ -134,13 +140,16 @@ def run_chunk(spec, pairs: Sequence[tuple[int, str]]) -> list[RunResult]:
             invalid[i] = str(err)
             continue
         flown.append((i, c))
-    status, periods, accs, wall = fly_batch(packed)
+    final: list = []
+    status, periods, accs, wall = fly_batch(packed, final)
     per_run = wall / max(1, len(flown))
     by_pair = {}
     for k, (i, c) in enumerate(flown):
         st = STATUS_NAMES[int(status[k])]
         m = metrics_from_accumulator(accs[k], packed[k].metrics, st)
         m["periods"] = int(periods[k])
+        if st == "crashed":
+            m["reason"] = crash_reason(final[k], packed[k].plant)
         by_pair[i, c] = (st, m, per_run)
     out = []
     for i, c in pairs:

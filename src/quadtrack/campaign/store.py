@@ -161,6 +161,7 @@ def load_results(out: str | Path):
             db.close()
     except (sqlite3.DatabaseError, pd.errors.DatabaseError) as err:
         raise InputError("DIR", str(out), f"campaign.sqlite cannot be read ({err})") from None
+    df["reason"] = [json.loads(m).get("reason", "") for m in df["metrics"]]
     df = df.drop(columns=["metrics"])
     for c in METRIC_COLUMNS:
         df[c] = pd.to_numeric(df[c], errors="coerce")

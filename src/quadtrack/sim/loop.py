@@ -275,6 +275,16 @@ def _crashed(x, pc):
     return False
 
 
+def crash_reason(x: np.ndarray, pc: np.ndarray) -> str:
+    """Why a run that stopped as crashed did: ``"tilt"`` (past ``plant.crash_tilt_deg``),
+    ``"box"`` (out of its bounding box) or ``"ground"`` (an impact), from its last state."""
+    if tilt_cosine(x, pc) < pc[PC_CRASH_COS]:
+        return "tilt"
+    if any(x[i] < pc[PC_BOX_MIN + i] or x[i] > pc[PC_BOX_MAX + i] for i in range(3)):
+        return "box"
+    return "ground"
+
+
 @kernel
 def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
     """Fly one closed loop of controller ``kind`` for ``n_steps`` control periods of ``dt``
