@@ -211,3 +211,15 @@ def test_a_python_controller_is_benchmarked_and_marked(tmp_path):
     again = run_bench(suite, tmp_path / "out", python_controllers={"mine": _Hold},
                       figures=False, echo=None)
     pd.testing.assert_frame_equal(res.summary, again.summary)
+
+
+def test_a_bench_on_a_dask_cluster_gives_the_same_numbers(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    suite = load_suite(_suite_file(tmp_path), controllers=["RAS-BSC", "PID"])
+    local = run_bench(suite, tmp_path / "local", figures=False, echo=None)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = run_bench(suite, tmp_path / "dask", scheduler=client, figures=False, echo=None)
+    assert remote.flown == local.flown == 12
+    pd.testing.assert_frame_equal(local.summary, remote.summary)

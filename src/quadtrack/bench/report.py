@@ -174,6 +174,24 @@ def format_family_tables(summary, suite) -> str:
     return "\n".join(out)
 
 
+def format_rank_table(summary, suite) -> str:
+    """Rank of each controller on each rung (1 = the smallest penalised error; ties share the
+    better rank), and its mean rank."""
+    ctrls = list(dict.fromkeys(summary["controller"]))
+    lines = ["| rung | " + " | ".join(ctrls) + " |", "|" + "---|" * (len(ctrls) + 1)]
+    ranks: dict[str, list[float]] = {c: [] for c in ctrls}
+    for rung in suite.rungs:
+        g = summary.loc[(summary["family"] == rung.family) & (summary["rung"] == rung.index)]
+        r = g.set_index("controller")["penalised_m"].rank(method="min")
+        for c in ctrls:
+            ranks[c].append(float(r.get(c, np.nan)))
+        lines.append(f"| {rung.family}: {rung.label} | "
+                     + " | ".join(_fmt(r.get(c, np.nan), 0) for c in ctrls) + " |")
+    lines.append("| **mean rank** | " + " | ".join(
+        f"**{np.nanmean(ranks[c]):.1f}**" for c in ctrls) + " |")
+    return "\n".join(lines)
+
+
 def step_costs(suite, repeats: int = 3) -> dict[str, float]:
     """µs per control step of each controller: the fastest of ``repeats`` flights of each
     family's first rung (seed 0), median over the families."""
@@ -243,7 +261,10 @@ def write_reports(out: Path, suite, runs, summary, board, *, seconds: float,
             f"{suite.reference} (lower is better; docs/bench.md).",
             "", format_leaderboard(board, suite, us), "",
             "Stage-2 3-D position RMSE [m], mean over the successful seeds [bootstrap 95 % "
-            "interval]:", "", format_family_tables(summary, suite)]
+            "interval]:", "", format_family_tables(summary, suite),
+            "## Ranks per rung", "",
+            "By the penalised error (a failed run counts as the rung's cap):", "",
+            format_rank_table(summary, suite), ""]
     put("leaderboard.md", lambda p: Path(p).write_text("\n".join(text)))
     return us
 
