@@ -291,16 +291,20 @@ def bench_figures(suite, summary, outdir: Path) -> list[Path]:
         for ax, fam in zip(axes.flat, fams, strict=False):
             g = summary.loc[summary["family"] == fam["name"]]
             categorical = fam["axis"] == "rung"
-            for c in ctrls:
+            span = (len(set(g["rung"])) - 1 if categorical
+                    else float(g["x"].max() - g["x"].min())) or 1.0
+            for j, c in enumerate(ctrls):
                 h = g.loc[g["controller"] == c].sort_values("x")
                 xs = np.arange(len(h)) if categorical else h["x"].to_numpy()
                 col = COLORS.get(c)
                 ax.plot(xs, h["rmse_m"], "-o", color=col, lw=1.4, ms=3.5, label=c)
                 ax.fill_between(xs, h["rmse_lo"], h["rmse_hi"], color=col, alpha=0.18, lw=0)
                 failed = h["failures"].to_numpy() > 0
-                if failed.any():
-                    ax.scatter(np.asarray(xs)[failed], h["cap_m"].to_numpy()[failed],
-                               marker="x", color=col, s=28, zorder=5)
+                if failed.any():  # side by side, so that coinciding failures stay visible
+                    dx = 0.012 * span * (j - (len(ctrls) - 1) / 2)
+                    ax.scatter(np.asarray(xs, dtype=float)[failed] + dx,
+                               h["cap_m"].to_numpy()[failed], marker="x", color=col, s=26,
+                               zorder=5)
             if categorical:
                 labels = g.drop_duplicates("rung").sort_values("x")["label"]
                 ax.set_xticks(np.arange(len(labels)), labels, rotation=20, ha="right")
@@ -337,7 +341,8 @@ def bench_figures(suite, summary, outdir: Path) -> list[Path]:
             for j in range(len(ctrls)):
                 if np.isfinite(mat[i, j]) and mat[i, j] > 0:
                     ax.text(j, i, f"{100 * mat[i, j]:.0f}%", ha="center", va="center",
-                            fontsize=7)
+                            fontsize=7, color="white" if mat[i, j] > 0.6 else "black")
+        ax.grid(False)
         fig.colorbar(im, ax=ax, label="failure rate")
         ax.set_title("failures per rung")
         fig.tight_layout()
