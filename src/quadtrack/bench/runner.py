@@ -146,7 +146,7 @@ def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path):
     import pandas as pd
 
     from quadtrack.analysis.report import run_metrics
-    from quadtrack.campaign.store import flatten_metrics
+    from quadtrack.campaign.store import flatten_metrics, with_derived_columns
     from quadtrack.sim.python_loop import simulate_python
 
     path = folder / f"python-{safe_name(name)}.parquet"
@@ -160,10 +160,7 @@ def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path):
         flat = {k: (float("nan") if v is None else v) for k, v in flatten_metrics(m).items()}
         rows.append({"run": i, "controller": r.controller, "seed": str(rung.spec.run_seed(i)),
                      "status": r.status, "wall_time_s": r.wall_time_s, **flat})
-    df = pd.DataFrame(rows)
-    e = df[["rmse2_x_m", "rmse2_y_m", "rmse2_z_m"]].to_numpy(dtype=float)
-    df["rmse2_pos_m"] = (e ** 2).sum(axis=1) ** 0.5
-    df["max2_pos_m"] = df[["max2_x_m", "max2_y_m", "max2_z_m"]].max(axis=1, skipna=False)
+    df = with_derived_columns(pd.DataFrame(rows))
     folder.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     df.to_parquet(tmp, index=False)

@@ -147,7 +147,6 @@ def load_results(out: str | Path):
     out : path
         The campaign's output folder (holding ``campaign.sqlite``).
     """
-    import numpy as np
     import pandas as pd
 
     path = Path(out) / "campaign.sqlite"
@@ -169,6 +168,14 @@ def load_results(out: str | Path):
     if len(df):
         for key in params.iloc[0]:
             df[f"param:{key}"] = params.map(lambda p, k=key: p.get(k))
+    return with_derived_columns(df)
+
+
+def with_derived_columns(df):
+    """Add the derived ``rmse2_pos_m``, ``rmse_pos_m`` (3-D position RMSE, stage 2 and whole
+    flight) and ``max2_pos_m`` (largest per-axis stage-2 error) to a frame of metric columns."""
+    import numpy as np
+
     df["rmse2_pos_m"] = np.sqrt(df["rmse2_x_m"] ** 2 + df["rmse2_y_m"] ** 2 + df["rmse2_z_m"] ** 2)
     df["rmse_pos_m"] = np.sqrt(df["rmse_x_m"] ** 2 + df["rmse_y_m"] ** 2 + df["rmse_z_m"] ** 2)
     df["max2_pos_m"] = df[["max2_x_m", "max2_y_m", "max2_z_m"]].max(axis=1, skipna=False)
