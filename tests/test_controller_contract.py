@@ -143,3 +143,22 @@ def test_declared_diagnostics_are_the_recorded_columns(name):
         assert np.abs(df[names].to_numpy()).max() > 0
     unused = [c for c in df.columns if c.startswith("diag_")]
     assert len(unused) == 12 - len(names) and np.all(df[unused].to_numpy() == 0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_search_space_covers_the_gains_and_holds_the_defaults(name):
+    from quadtrack.control.space import apply, point_of, uncovered
+    from quadtrack.errors import InputError
+
+    spec = controller_spec(name)
+    space = spec.search_space
+    assert space and uncovered(spec.gains, space, spec.search_fixed) == []
+    g = spec.gains()
+    point = point_of(g, space)
+    assert all(d.low <= point[d.name] <= d.high for d in space)
+    assert apply(g, space, point) == g  # the defaults are a point of the space
+    d = space[0]
+    moved = apply(g, space, {d.name: d.high})
+    assert point_of(moved, space)[d.name] == d.high
+    with pytest.raises(InputError):
+        apply(g, space, {d.name: d.high * 1.01})

@@ -180,3 +180,15 @@ def adrc_commit(u_app, cs, gp, cvp, aux, dt):
         cs[o] = z1 + dt * (z2 + 3.0 * wo * e)
         cs[o + 1] = z2 + dt * (z3 + u + 3.0 * wo * wo * e)
         cs[o + 2] = z3 + dt * (wo * wo * wo * e)
+
+
+# Tuning search space (control/space.py), around the stated procedure's bandwidths.
+from quadtrack.control.space import Dim, around  # noqa: E402
+
+_G = ADRCGains()
+SEARCH_SPACE: tuple[Dim, ...] = tuple(
+    around(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], "rad/s")
+    for k in ("wc", "wo")
+    for axes, comp in (("xy", (0, 1)), ("z", (2,)), ("rp", (3, 4)), ("yaw", (5,)))
+)
+SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg",)

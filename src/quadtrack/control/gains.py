@@ -160,3 +160,20 @@ class ControlSettings:
 PAPER_GAINS = BacksteppingGains()
 #: Table 2 bandwidths.
 PAPER_ESO = ESOParams()
+
+
+# Tuning search spaces (control/space.py): x and y (roll and pitch) share a value, z (yaw) has
+# its own; a factor of five either way around Table 2, log scale.
+from quadtrack.control.space import Dim, around  # noqa: E402
+
+_BG = BacksteppingGains()
+#: RAS-BSC's (and its ablations') gains.
+BACKSTEPPING_SPACE: tuple[Dim, ...] = tuple(
+    d for k in ("k1", "k2", "k3", "k4", "k5", "k6")
+    for d in (around(f"{k}.xy", k, (0, 1), getattr(_BG, k)[0], "1/s"),
+              around(f"{k}.z", k, (2,), getattr(_BG, k)[2], "1/s"))
+) + tuple(around(t, t, None, getattr(_BG, t), "s") for t in ("tau2", "tau4", "tau5"))
+BACKSTEPPING_FIXED: tuple[str, ...] = ()
+#: The ESO's bandwidths (8).
+ESO_SPACE: tuple[Dim, ...] = (Dim("omega1", "omega1", None, 1.0, 25.0, True, "rad/s"),
+                              Dim("omega2", "omega2", None, 7.0, 175.0, True, "rad/s"))

@@ -220,3 +220,18 @@ def se3_commit(cs, aux):
     for i in range(9):
         cs[CS_RD_PREV + i] = Rd[i]
     cs[CS_HAVE_RD] = 1.0
+
+
+# Tuning search space (control/space.py), around the stated procedure's gains; Lee et al.'s own
+# roll and pitch gains (SE3Gains.lee2010()) lie inside; their position gains (a loop five times
+# faster than RAS-BSC's) and their yaw stiffness lie outside.
+from quadtrack.control.space import Dim, around  # noqa: E402
+
+_G = SE3Gains()
+SEARCH_SPACE: tuple[Dim, ...] = tuple(
+    around(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
+    for k, unit in (("kx", "1/s^2"), ("kv", "1/s"), ("kR", "1/s^2"), ("kW", "1/s"))
+    for axes, comp in ((("xy", (0, 1)), ("z", (2,))) if k in ("kx", "kv")
+                       else (("rp", (0, 1)), ("yaw", (2,))))
+)
+SEARCH_FIXED: tuple[str, ...] = ()

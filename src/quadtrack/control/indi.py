@@ -272,3 +272,17 @@ def indi_commit(cs, aux):
         cs[CS_FEXT + i] = aux[A_FEXT + i]
         cs[CS_DW + i] = aux[A_FD + F_W + i]
     cs[CS_STARTED] = 1.0
+
+
+# Tuning search space (control/space.py), around the stated procedure's gains and Smeur et al.'s
+# filter.
+from quadtrack.control.space import Dim, around  # noqa: E402
+
+_G = INDIGains()
+_DIMS = [around(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
+         for k, unit in (("kp", "1/s^2"), ("kv", "1/s"), ("ka", "1/s"), ("kw", "1/s"))
+         for axes, comp in ((("xy", (0, 1)), ("z", (2,))) if k in ("kp", "kv")
+                            else (("rp", (0, 1)), ("yaw", (2,))))]
+_DIMS.append(Dim("filter_omega", "filter_omega", None, 15.0, 150.0, True, "rad/s"))
+SEARCH_SPACE: tuple[Dim, ...] = tuple(_DIMS)
+SEARCH_FIXED: tuple[str, ...] = ("filter_zeta", "tilt_max_deg")

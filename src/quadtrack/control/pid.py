@@ -272,3 +272,18 @@ def pid_commit(u_app, cs, gp, aux, dt):
         cs[CS_VI + i] += dt * (aux[A_EV + i] - aux[A_AW + i])
         if u_app[1 + i] == aux[AUX_U + 1 + i]:
             cs[CS_WI + i] += dt * aux[A_EW + i]
+
+
+# Tuning search space (control/space.py), around the stated procedure's gains.
+from quadtrack.control.space import Dim, around  # noqa: E402
+
+_G = PIDGains()
+SEARCH_SPACE: tuple[Dim, ...] = tuple(
+    around(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
+    for k, unit in (("kp", "1/s"), ("kv", "1/s"), ("kvi", "1/s^2"), ("ka", "1/s"),
+                    ("kw", "1/s"), ("kwi", "1/s^2"))
+    for axes, comp in ((("xy", (0, 1)), ("z", (2,))) if k in ("kp", "kv", "kvi")
+                       else (("rp", (0, 1)), ("yaw", (2,))))
+)
+#: Kept at PX4's defaults.
+SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "yaw_weight")

@@ -63,6 +63,10 @@ class ControllerSpec:
     diagnostics : tuple of (name, unit)
         The internal signals the engine records for it (at most 12 columns, written by
         :func:`diagnostics_into`).
+    search_space : tuple of Dim
+        Its gains' tuning search space (:mod:`quadtrack.control.space`), declared in its module.
+    search_fixed : tuple of str
+        The gains fields a tuning keeps.
     """
 
     name: str
@@ -74,6 +78,8 @@ class ControllerSpec:
     gains: type = bs_gains.BacksteppingGains
     module: str = "quadtrack.control.backstepping"
     diagnostics: tuple[tuple[str, str], ...] = ()
+    search_space: tuple = bs_gains.BACKSTEPPING_SPACE
+    search_fixed: tuple[str, ...] = bs_gains.BACKSTEPPING_FIXED
 
 
 #: RAS-BSC's recorded internals: the saturation deficits and the auxiliary systems of (33), (46).
@@ -102,7 +108,8 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
     ControllerSpec("SE3", 3, "geometric tracking control on SE(3)",
                    "Lee, Leok & McClamroch, Geometric tracking control of a quadrotor UAV on "
                    "SE(3), IEEE CDC 2010", ("position", "attitude", "velocity", "angular_rate"),
-                   False, se3.SE3Gains, "quadtrack.control.geometric"),
+                   False, se3.SE3Gains, "quadtrack.control.geometric",
+                   search_space=se3.SEARCH_SPACE, search_fixed=se3.SEARCH_FIXED),
     ControllerSpec("PID", 4, "PX4-style cascade: position P, velocity PID, attitude P "
                    "(reduced attitude first), rate PID",
                    "PX4 multicopter control architecture; Brescianini, Hehn & D'Andrea, "
@@ -110,13 +117,15 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    ("position", "attitude", "velocity", "angular_rate"), False, pid.PIDGains,
                    "quadtrack.control.pid", (("vel_int_x", "m"), ("vel_int_y", "m"),
                                              ("vel_int_z", "m"), ("rate_int_x", "rad"),
-                                             ("rate_int_y", "rad"), ("rate_int_z", "rad"))),
+                                             ("rate_int_y", "rad"), ("rate_int_z", "rad")),
+                   search_space=pid.SEARCH_SPACE, search_fixed=pid.SEARCH_FIXED),
     ControllerSpec("ADRC", 5, "linear ADRC (bandwidth-parameterised LESO + PD) in a position / "
                    "attitude cascade", "Gao, Scaling and bandwidth-parameterization based "
                    "controller tuning, ACC 2003", ("position", "attitude"), False, adrc.ADRCGains,
                    "quadtrack.control.adrc", (("f_x", "m/s^2"), ("f_y", "m/s^2"),
                                               ("f_z", "m/s^2"), ("f_phi", "rad/s^2"),
-                                              ("f_theta", "rad/s^2"), ("f_psi", "rad/s^2"))),
+                                              ("f_theta", "rad/s^2"), ("f_psi", "rad/s^2")),
+                   search_space=adrc.SEARCH_SPACE, search_fixed=adrc.SEARCH_FIXED),
     ControllerSpec("INDI", 6, "incremental nonlinear dynamic inversion: INDI thrust vector and "
                    "moments from filtered specific force and angular acceleration",
                    "Smeur, Chu & de Croon, Adaptive incremental nonlinear dynamic inversion for "
@@ -126,7 +135,8 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    ("position", "attitude", "velocity", "angular_rate", "specific_force",
                     "rotor_speeds"), False, indi.INDIGains, "quadtrack.control.indi",
                    (("fext_x", "m/s^2"), ("fext_y", "m/s^2"), ("fext_z", "m/s^2"),
-                    ("dw_x", "rad/s^2"), ("dw_y", "rad/s^2"), ("dw_z", "rad/s^2"))),
+                    ("dw_x", "rad/s^2"), ("dw_y", "rad/s^2"), ("dw_z", "rad/s^2")),
+                   search_space=indi.SEARCH_SPACE, search_fixed=indi.SEARCH_FIXED),
 )
 KIND_SE3 = 3
 KIND_PID = 4
