@@ -13,3 +13,24 @@ TWO_PI = 2.0 * math.pi
 def wrap_angle(a):
     """``a`` wrapped to ``[-pi, pi)``."""
     return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)
+
+
+@kernel(inline=True)
+def rotation_zyx(phi, theta, psi):
+    """Body-to-world rotation ``R = Rz(psi) Ry(theta) Rx(phi)`` of ZYX Euler angles, row-major
+    as nine values ``(R00, R01, R02, R10, ..., R22)``."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
+            ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
+            -st, sf * ct, cf * ct)
+
+
+@kernel(inline=True)
+def body_from_world(phi, theta, psi, v0, v1, v2):
+    """``R' v`` for the ZYX rotation ``R`` of ``(phi, theta, psi)``: a world vector in body
+    axes."""
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = rotation_zyx(phi, theta, psi)
+    return (R00 * v0 + R10 * v1 + R20 * v2, R01 * v0 + R11 * v1 + R21 * v2,
+            R02 * v0 + R12 * v1 + R22 * v2)

@@ -46,8 +46,9 @@ import numpy as np
 
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
+from quadtrack._math import rotation_zyx
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
-from quadtrack.control.setpoints import desired_axes, rotation_zyx
+from quadtrack.control.setpoints import desired_axes
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS

@@ -64,8 +64,9 @@ import numpy as np
 
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
+from quadtrack._math import rotation_zyx
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
-from quadtrack.control.setpoints import desired_axes, limit_thrust_vector, rotation_zyx
+from quadtrack.control.setpoints import desired_axes, limit_thrust_vector
 from quadtrack.errors import InputError
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V

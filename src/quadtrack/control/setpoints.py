@@ -50,14 +50,3 @@ def desired_axes(b30, b31, b32, psi, f0, f1, f2):
     b20, b21, b22 = a0 / na, a1 / na, a2 / na
     return (b21 * b32 - b22 * b31, b22 * b30 - b20 * b32, b20 * b31 - b21 * b30, b20, b21, b22)
 
-
-@kernel(inline=True)
-def rotation_zyx(phi, theta, psi):
-    """Body-to-world rotation ``R = Rz(psi) Ry(theta) Rx(phi)`` of ZYX Euler angles, row-major
-    as nine values ``(R00, R01, R02, R10, ..., R22)``."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
-            ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
-            -st, sf * ct, cf * ct)

@@ -10,11 +10,10 @@ specific force ``R' (P'' + g e3)`` at a state with the input held.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from quadtrack._jit import kernel
+from quadtrack._math import body_from_world
 from quadtrack.disturbance.sinusoid import (
     D_ONSET,
     PH_SIZE,
@@ -68,15 +67,7 @@ def specific_force_into(t, x, u, vp, dp, wind, pc, opts, work, phi, theta, psi, 
     s0, s1, s2 = der[3], der[4], der[5] + vp[V_G]
     if x[2] <= pc[PC_GROUND] and der[5] < 0.0:
         s0, s1, s2 = 0.0, 0.0, vp[V_G]
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    # R' s with R = Rz(psi) Ry(theta) Rx(phi): rows of R' are the columns of R
-    out[o] = ct * cp * s0 + ct * sp * s1 - st * s2
-    out[o + 1] = ((sf * st * cp - cf * sp) * s0 + (sf * st * sp + cf * cp) * s1
-                  + sf * ct * s2)
-    out[o + 2] = ((cf * st * cp + sf * sp) * s0 + (cf * st * sp - sf * cp) * s1
-                  + cf * ct * s2)
+    out[o], out[o + 1], out[o + 2] = body_from_world(phi, theta, psi, s0, s1, s2)
 
 
 @kernel(inline=True)

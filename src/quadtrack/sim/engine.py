@@ -19,9 +19,9 @@ from quadtrack.scenario.paper import Scenario, SimulationSettings
 from quadtrack.sensors.model import N_CH, TRUTH_SIZE
 from quadtrack.sensors.model import SENSORS as SENSOR_NAMES
 from quadtrack.sim.layout import N_COLUMNS, controller_columns, controller_units
-from quadtrack.sim.loop import B_SIZE, Buffers, RunArrays, buffers, closed_loop, crash_reason
+from quadtrack.sim.loop import B_SIZE, Buffers, RunArrays, buffers, closed_loop, run_message
 from quadtrack.sim.result import SimResult
-from quadtrack.sim.status import STATUS_NAMES, STATUS_TEXT
+from quadtrack.sim.status import STATUS_NAMES
 
 __all__ = ["PackedRun", "controller_input_limits", "pack", "simulate"]
 
@@ -216,9 +216,7 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
     streamed = (None if acc is None else
                 metrics_from_accumulator(acc, run.metrics, STATUS_NAMES[status]))
     diag = controller_spec(controller).diagnostics
-    message = STATUS_TEXT[status]
-    if STATUS_NAMES[status] == "crashed":
-        message = f"crashed ({crash_reason(x, run.plant)}): " + message.split(": ", 1)[1]
+    message = run_message(status, x, run.plant)
     return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
                      status=STATUS_NAMES[status], message=message, periods=periods,
                      wall_time_s=wall, final_state=x[:n].copy(), streamed_metrics=streamed,

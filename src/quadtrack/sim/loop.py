@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from quadtrack._jit import kernel
-from quadtrack._math import wrap_angle
+from quadtrack._math import body_from_world, wrap_angle
 from quadtrack.actuation.actuate import actuate_into
 from quadtrack.actuation.rotors import AC_KF
 from quadtrack.analysis.streaming import acc_reset, acc_update
@@ -102,7 +102,14 @@ from quadtrack.sim.layout import (
     C_X6,
     N_DIAG,
 )
-from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK
+from quadtrack.sim.status import (
+    CRASH_TEXT,
+    CRASHED,
+    DIVERGED,
+    NONFINITE_COMMAND,
+    OK,
+    STATUS_TEXT,
+)
 from quadtrack.vehicle.mixer import inputs_from_forces, rotor_forces_into
 from quadtrack.vehicle.params import V_G, V_J, V_MASS
 
@@ -214,11 +221,9 @@ def truth_into(x, pc, truth, state):
 
 @kernel(inline=True)
 def at_rest_specific_force(truth, g):
-    """The accelerometer's truth of a vehicle held at rest: ``R' g e3`` (the last row of R)."""
-    phi, theta = truth[3], truth[4]
-    truth[T_F] = -math.sin(theta) * g
-    truth[T_F + 1] = math.sin(phi) * math.cos(theta) * g
-    truth[T_F + 2] = math.cos(phi) * math.cos(theta) * g
+    """The accelerometer's truth of a vehicle held at rest: ``R' g e3``."""
+    truth[T_F], truth[T_F + 1], truth[T_F + 2] = body_from_world(truth[3], truth[4], truth[5],
+                                                                  0.0, 0.0, g)
 
 
 @kernel(inline=True)
@@ -283,6 +288,13 @@ def crash_reason(x: np.ndarray, pc: np.ndarray) -> str:
     if any(x[i] < pc[PC_BOX_MIN + i] or x[i] > pc[PC_BOX_MAX + i] for i in range(3)):
         return "box"
     return "ground"
+
+
+def run_message(status: int, x: np.ndarray, pc: np.ndarray) -> str:
+    """The one-line message of a run that ended with ``status`` in state ``x``."""
+    if status == CRASHED:
+        return CRASH_TEXT[crash_reason(x, pc)]
+    return STATUS_TEXT[status]
 
 
 @kernel

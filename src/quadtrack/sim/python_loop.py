@@ -91,11 +91,12 @@ from quadtrack.sim.loop import (
     _crashed,
     _out_of_bounds,
     at_rest_specific_force,
+    run_message,
     tilt_cosine,
     truth_into,
 )
 from quadtrack.sim.result import SimResult
-from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK, STATUS_NAMES, STATUS_TEXT
+from quadtrack.sim.status import CRASHED, DIVERGED, NONFINITE_COMMAND, OK, STATUS_NAMES
 from quadtrack.vehicle.mixer import rotor_forces_into
 from quadtrack.vehicle.params import V_G, V_J, V_MASS
 
@@ -243,6 +244,6 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
     wall = time.perf_counter() - t_wall
     nx = STATE_SIZE if scenario.plant.model == "rigid_body" else 12
     return SimResult(controller=f"{name} (Python)", scenario=scenario, data=rec[:n_rec].copy(),
-                     status=STATUS_NAMES[status], message=STATUS_TEXT[status], periods=k,
+                     status=STATUS_NAMES[status], message=run_message(status, x, pc), periods=k,
                      wall_time_s=wall, final_state=x[:nx].copy(),
                      columns=controller_columns(()), units=controller_units(()))

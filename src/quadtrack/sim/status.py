@@ -20,3 +20,9 @@ STATUS_TEXT = {
     CRASHED: "crashed: the tilt exceeded plant.crash_tilt_deg, the vehicle left its box or hit "
              "the ground (plant.ground)",
 }
+#: Why a run stopped as crashed, from its last state (``sim.loop.crash_reason``).
+CRASH_TEXT = {
+    "tilt": "crashed: the tilt exceeded plant.crash_tilt_deg",
+    "box": "crashed: the vehicle left its box (plant.box_min, plant.box_max)",
+    "ground": "crashed: the vehicle hit the ground (plant.ground) faster than 1 m/s",
+}
