@@ -23,17 +23,25 @@ from numba import njit
 __all__ = ["kernel"]
 
 
+#: Top-level modules and subpackages without compiled code, left out of the cache's hash.
+UNCOMPILED = ("bench", "tune", "plotting", "study", "report", "cli.py", "__main__.py")
+
+
 def _drop_stale_cache() -> None:
     """Delete cached kernels compiled from other sources than these.
 
     numba checks only the source file of the cached function itself, so a kernel that calls a
     changed kernel in another file would load stale machine code. The package's sources are
     hashed at import; when the hash differs from the one the cache was built from, the cache is
-    cleared (a fresh install or an edit triggers one recompilation).
+    cleared (a fresh install or an edit triggers one recompilation). The top layers
+    (:data:`UNCOMPILED`: the CLI, studies, figures, bench, tuning, reports) hold no kernel and
+    no lower layer imports them (``tests/test_layers.py``), so editing them keeps the cache.
     """
     pkg = Path(__file__).resolve().parent
     h = hashlib.sha256()
     for p in sorted(pkg.rglob("*.py")):
+        if p.relative_to(pkg).parts[0] in UNCOMPILED:
+            continue
         h.update(p.relative_to(pkg).as_posix().encode())
         h.update(p.read_bytes())
     digest = h.hexdigest()

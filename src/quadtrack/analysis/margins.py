@@ -1,0 +1,257 @@
+"""Gain and phase margins of the cascaded linear designs, linearised at hover.
+
+At hover with the controller's model exact (small angles, zero yaw), every baseline decouples
+into single-input loops per axis, each closed around the loops inside it. With ``A(s) = 1 /
+(tau_m s + 1)`` the motor (1 when the actuation has no motor model) and ``D(s)`` a delay (a
+third-order Padé approximant) of half a control period (the zero-order hold) plus the latency
+and half the sample interval of the sensor the loop reads, the open loops broken at the plant
+input are (moments and accelerations normalised by ``J`` and ``m``; ``T = L / (1 + L)``):
+
+PID (PX4 cascade, :mod:`quadtrack.control.pid`)
+    rate ``L_w = (k_w + k_wi/s) A D_att / s``; attitude ``L_a = k_a T_w / s`` (the yaw's with
+    ``yaw_weight k_a``); velocity ``L_v = (k_v + k_vi/s) T_a D_pos / s`` (x, y: the tilt
+    closes through the attitude loop, ``a = g theta``); vertical velocity ``L_vz = (k_v + k_vi
+    / s) A D_pos / s``; position ``L_p = k_p T_v / s``.
+ADRC (:mod:`quadtrack.control.adrc`)
+    per channel the LESO and PD form one controller ``u = C_r(s) r + C_y(s) y`` (Gao 2003,
+    r's derivatives zero for the attitude) when the LESO is driven by the command itself:
+    attitude ``L = -C_y A D_att / s^2`` and z ``L = -C_y A D_pos / s^2`` (b0 scaled out). The
+    x, y LESOs are driven by the acceleration the measured attitude produces, ``g theta =
+    T_att a_c`` with ``T_att = P C_r / (1 - P C_y)``: broken at ``a_c``, ``L = K (Z_u + Z_y
+    D_pos / s^2) T_att`` with ``K z = K (Z_u u + Z_y y)`` the LESO's feedback.
+SE3 (:mod:`quadtrack.control.geometric`)
+    attitude ``L_R = (k_R + k_W s) A D_att / s^2``; position ``L_x = (k_x + k_v s) T_R D_pos /
+    s^2`` (z: ``A`` for ``T_R``).
+INDI (:mod:`quadtrack.control.indi`)
+    with the model exact the increment cancels the filtered terms, so the commanded moment is
+    ``J nu``: rate ``L_w = k_w A D_att / s``, attitude ``L_a = k_a T_w / s``, position ``L_x =
+    (k_p + k_v s) T_a D_pos / s^2`` (z: ``A``). The synchronising filter only enters with a
+    model error, which a hover linearisation does not have.
+
+The margins are python-control's :func:`control.stability_margins` of each ``L``: the gain margin
+is the factor by which the gain may rise before instability (a loop whose phase never crosses
+-180 deg above the crossover has an infinite one), the phase margin the smallest over the gain
+crossovers, and ``stable`` whether ``1 + L`` has every closed-loop pole in the left half-plane.
+This is a linear certificate of the hover equilibrium only: it says nothing about the large
+manoeuvres, saturation and sensor noise the bench flies, which the tuner's "no failure on the
+training set" constraint covers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadtrack import _validate as v
+
+__all__ = ["LoopMargin", "MarginReport", "hover_loops", "hover_margins", "MARGIN_CONTROLLERS"]
+
+#: Controllers with a hover linearisation here.
+MARGIN_CONTROLLERS = ("SE3", "PID", "ADRC", "INDI")
+
+
+@dataclass(frozen=True)
+class LoopMargin:
+    """One loop's margins: ``gm_db`` (inf: none), ``pm_deg`` (inf: no gain crossover)."""
+
+    loop: str
+    gm_db: float
+    pm_deg: float
+    wc: float
+    stable: bool
+
+
+@dataclass(frozen=True)
+class MarginReport:
+    """Every loop of one controller at hover, and the required margins."""
+
+    controller: str
+    loops: tuple[LoopMargin, ...]
+    gm_min_db: float
+    pm_min_deg: float
+
+    @property
+    def failing(self) -> list[str]:
+        """One line per loop below a required margin (or unstable)."""
+        out = []
+        for lm in self.loops:
+            if not lm.stable:
+                out.append(f"{lm.loop} loop unstable at hover")
+            else:
+                if lm.gm_db < self.gm_min_db:
+                    out.append(f"{lm.loop} gain margin {lm.gm_db:.1f} dB < {self.gm_min_db:g}")
+                if lm.pm_deg < self.pm_min_deg:
+                    out.append(f"{lm.loop} phase margin {lm.pm_deg:.1f} deg < "
+                               f"{self.pm_min_deg:g}")
+        return out
+
+    @property
+    def holds(self) -> bool:
+        return not self.failing
+
+    @property
+    def worst_gm_db(self) -> float:
+        return min(lm.gm_db for lm in self.loops)
+
+    @property
+    def worst_pm_deg(self) -> float:
+        return min(lm.pm_deg for lm in self.loops)
+
+    def text(self) -> str:
+        lines = [f"{self.controller} at hover (required: gain margin >= {self.gm_min_db:g} dB, "
+                 f"phase margin >= {self.pm_min_deg:g} deg)"]
+        for lm in self.loops:
+            lines.append(f"  {lm.loop:<12} GM {lm.gm_db:7.1f} dB  PM {lm.pm_deg:6.1f} deg  "
+                         f"crossover {lm.wc:7.3f} rad/s" + ("" if lm.stable else "  UNSTABLE"))
+        lines.append("  -> " + ("holds" if self.holds else "FAILS: " + "; ".join(self.failing)))
+        return "\n".join(lines)
+
+
+def _sensor_delay(spec, enabled: bool) -> float:
+    if not enabled:
+        return 0.0
+    return spec.latency_s + 0.5 / spec.rate_hz
+
+
+def _delays(scenario) -> tuple[float, float, float]:
+    """(attitude, horizontal, vertical) loop delays [s] of ``scenario``."""
+    s = scenario.sensors
+    half = 0.5 * scenario.simulation.dt
+    att = half + max(_sensor_delay(s.ins, s.enabled), _sensor_delay(s.gyro, s.enabled))
+    hor = half + max(_sensor_delay(s.gps_position, s.enabled),
+                     _sensor_delay(s.gps_velocity, s.enabled))
+    ver = half + max(_sensor_delay(s.baro, s.enabled), _sensor_delay(s.gps_velocity, s.enabled))
+    return att, hor, ver
+
+
+def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
+    """The open loops of ``controller`` with ``gains`` at hover in ``scenario``, as
+    python-control transfer functions keyed by loop name (``"rate.rp"``, ``"pos.z"``, ...)."""
+    import control as ct
+
+    v.choice("controller", controller, MARGIN_CONTROLLERS)
+    s = ct.tf("s")
+    tau = scenario.actuation.motor_time_constant if scenario.actuation.model == "rotors" else 0.0
+    A = 1 / (tau * s + 1) if tau > 0 else ct.tf(1, 1)
+    g = scenario.vehicle.gravity
+
+    def delay(t: float):
+        if t <= 0:
+            return ct.tf(1, 1)
+        num, den = ct.pade(t, 3)
+        return ct.tf(num, den)
+
+    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario))
+
+    def closed(L):
+        return ct.feedback(L, 1)
+
+    loops: dict[str, object] = {}
+    if controller == "PID":
+        for ax, i in (("rp", 0), ("yaw", 2)):
+            Lw = (gains.kw[i] + gains.kwi[i] / s) * A * d_att / s
+            ka = gains.ka[i] * (gains.yaw_weight if i == 2 else 1.0)
+            La = ka * closed(Lw) / s
+            loops[f"rate.{ax}"], loops[f"att.{ax}"] = Lw, La
+            if i == 0:
+                Ta = closed(La)
+        for ax, i in (("xy", 0), ("z", 2)):
+            inner = Ta if i == 0 else A
+            Lv = (gains.kv[i] + gains.kvi[i] / s) * inner * (d_hor if i == 0 else d_ver) / s
+            loops[f"vel.{ax}"] = Lv
+            loops[f"pos.{ax}"] = gains.kp[i] * closed(Lv) / s
+    elif controller == "SE3":
+        for ax, i in (("rp", 0), ("yaw", 2)):
+            LR = (gains.kR[i] + gains.kW[i] * s) * A * d_att / s**2
+            loops[f"att.{ax}"] = LR
+            if i == 0:
+                TR = closed(LR)
+        for ax, i in (("xy", 0), ("z", 2)):
+            inner = TR if i == 0 else A
+            loops[f"pos.{ax}"] = ((gains.kx[i] + gains.kv[i] * s) * inner
+                                  * (d_hor if i == 0 else d_ver) / s**2)
+    elif controller == "INDI":
+        for ax, i in (("rp", 0), ("yaw", 2)):
+            Lw = gains.kw[i] * A * d_att / s
+            La = gains.ka[i] * closed(Lw) / s
+            loops[f"rate.{ax}"], loops[f"att.{ax}"] = Lw, La
+            if i == 0:
+                Ta = closed(La)
+        for ax, i in (("xy", 0), ("z", 2)):
+            inner = Ta if i == 0 else A
+            loops[f"pos.{ax}"] = ((gains.kp[i] + gains.kv[i] * s) * inner
+                                  * (d_hor if i == 0 else d_ver) / s**2)
+    else:  # ADRC: channels x, y, z, phi, theta, psi; the attitude inside the position
+        Ao = np.array([[0.0, 1, 0], [0, 0, 1], [0, 0, 0]])
+        Bo = np.array([[0.0], [1], [0]])
+        C = np.array([[1.0, 0, 0]])
+
+        def leso(wc: float, wo: float):
+            """Gao's LESO + PD with b0 = 1 (the plant is scaled to b0): ``K``, the LESO's
+            transfer functions from its input ``u`` and from ``y`` to ``K z``, and the
+            controller ``u = C_r r + C_y y`` with the LESO driven by ``u`` itself."""
+            Lo = np.array([[3 * wo], [3 * wo**2], [wo**3]])
+            K = np.array([[wc**2, 2 * wc, 1.0]])
+            Ae = Ao - Lo @ C
+            Kzu = ct.ss2tf(ct.ss(Ae, Bo, K, 0))
+            Kzy = ct.ss2tf(ct.ss(Ae, Lo, K, 0))
+            Acl = Ae - Bo @ K
+            Cy = ct.ss2tf(ct.ss(Acl, Lo, -K, 0))
+            Cr = ct.ss2tf(ct.ss(Acl, Bo * wc**2, -K, wc**2))
+            return Kzu, Kzy, Cr, Cy
+
+        # attitude channels: the LESO is driven by the applied (commanded) moment, the plant
+        # answers through the motor: broken at the plant input, L = -C_y P
+        for ax, c in (("rp", 3), ("yaw", 5)):
+            _, _, Cr, Cy = leso(gains.wc[c], gains.wo[c])
+            P = A * d_att / s**2
+            loops[f"att.{ax}"] = -Cy * P
+            if c == 3:
+                Tatt = ct.minreal(P * Cr / (1 - P * Cy), verbose=False)
+        # x, y: the LESO is driven by the acceleration the measured attitude produces, g theta
+        # = T_att a_c, which the plant integrates: broken at a_c, L = (K_zu + K_zy D / s^2)
+        # T_att; z: driven by the applied thrust, the plant answers through the motor
+        Kzu, Kzy, _, _ = leso(gains.wc[0], gains.wo[0])
+        loops["pos.xy"] = (Kzu + Kzy * d_hor / s**2) * Tatt
+        _, _, _, Cy = leso(gains.wc[2], gains.wo[2])
+        loops["pos.z"] = -Cy * A * d_ver / s**2
+    del g
+    return loops
+
+
+def _loop_margin(name: str, L) -> LoopMargin:
+    import control as ct
+
+    L = ct.minreal(L, verbose=False)
+    poles = ct.poles(ct.feedback(L, 1))
+    stable = bool(np.all(np.real(poles) < -1e-9))
+    gm_all, pm_all, _sm, wpc, wgc, _ws = ct.stability_margins(L, returnall=True)
+    gm_all, pm_all = np.atleast_1d(gm_all), np.atleast_1d(pm_all)
+    wpc, wgc = np.atleast_1d(wpc), np.atleast_1d(wgc)
+    # the upper gain margin: the smallest factor > 1 at a phase crossover
+    ups = [gm for gm, w in zip(gm_all, wpc, strict=False) if gm > 1.0 and w > 0]
+    gm = min(ups) if ups else math.inf
+    pms = [pm for pm, w in zip(pm_all, wgc, strict=False) if np.isfinite(pm) and w > 0]
+    pm = min(pms) if pms else math.inf
+    wc = float(min(w for w in wgc if w > 0)) if any(w > 0 for w in wgc) else math.nan
+    return LoopMargin(name, 20 * math.log10(gm) if np.isfinite(gm) else math.inf,
+                      float(pm), wc, stable)
+
+
+def hover_margins(controller: str, gains, scenario, *, gm_min_db: float = 6.0,
+                  pm_min_deg: float = 45.0) -> MarginReport:
+    """Every loop's margins (:func:`hover_loops`) against the required ``gm_min_db`` and
+    ``pm_min_deg``.
+
+    Parameters
+    ----------
+    controller : {"SE3", "PID", "ADRC", "INDI"}
+    gains : the controller's gains dataclass
+    scenario : Scenario
+        Gives the motor time constant, the control period and the sensors' delays.
+    """
+    loops = hover_loops(controller, gains, scenario)
+    return MarginReport(controller, tuple(_loop_margin(k, L) for k, L in loops.items()),
+                        gm_min_db, pm_min_deg)
