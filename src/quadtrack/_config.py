@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import typing
 from collections.abc import Mapping
 from typing import Any, TypeVar
@@ -113,3 +114,32 @@ def set_path(data: dict[str, Any], dotted: str, value: Any) -> None:
             raise InputError(dotted, value, f"{k!r} is not a table")
         node = nxt
     node[keys[-1]] = value
+
+
+def toml_value(v: Any) -> str:
+    """``v`` (bool, number, string or list of them) as a TOML value."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a TOML basic string is a JSON string
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def toml_table(d: dict, prefix: str, out: list[str]) -> None:
+    """Append the TOML lines of table ``d`` (named ``prefix``) to ``out``."""
+    scalars = {k: v for k, v in d.items() if not isinstance(v, dict)
+               and not (isinstance(v, list) and v and all(isinstance(x, dict) for x in v))}
+    for k, v in scalars.items():
+        out.append(f"{k} = {toml_value(v)}")
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out += ["", f"[{prefix}{k}]"]
+            toml_table(v, f"{prefix}{k}.", out)
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            for item in v:
+                out += ["", f"[[{prefix}{k}]]"]
+                toml_table(item, f"{prefix}{k}.", out)

@@ -1,5 +1,5 @@
-"""Command-line interface: ``quadtrack reproduce``, ``run``, ``campaign``, ``bench``, ``replay``,
-``stability``, ``scenario show``, ``controllers``.
+"""Command-line interface: ``quadtrack reproduce``, ``run``, ``campaign``, ``bench``, ``tune``,
+``replay``, ``stability``, ``margins``, ``scenario show``, ``controllers``.
 
 Every user error is one line on stderr (``quadtrack: error: FIELD = VALUE: reason``) and exit
 status 2; nothing is written.
@@ -35,6 +35,24 @@ def _overrides(items: Sequence[str] | None) -> dict:
     return out
 
 
+def _gains(files: Sequence[str] | None) -> dict:
+    """The scenario overrides of ``--gains FILE`` (repeatable, one file per controller)."""
+    from quadtrack.control.gainsfile import load_gains_file
+
+    out: dict = {}
+    seen: dict[str, str] = {}
+    for f in files or ():
+        tg = load_gains_file(f)
+        table = "gains" if tg.controller in ("RAS-BSC", "RA-BSC", "BSC") else tg.controller
+        if table in seen:
+            raise InputError("--gains", f, f"sets the same gains as {seen[table]}"
+                             + (" (RAS-BSC, RA-BSC and BSC share [gains] and [eso])"
+                                if table == "gains" else ""))
+        seen[table] = f
+        out |= tg.overrides()
+    return out
+
+
 def _names(text: str) -> list[str]:
     """``"RAS-BSC, BSC"`` -> ``["RAS-BSC", "BSC"]``."""
     return [c.strip() for c in text.split(",") if c.strip()]
@@ -56,6 +74,8 @@ def _cmd_run(args) -> int:
 
     t0 = time.perf_counter()
     scenario = load_scenario(args.scenario)
+    if args.gains:
+        scenario = scenario.with_overrides(_gains(args.gains), source="--gains")
     if args.set:
         scenario = scenario.with_overrides(_overrides(args.set))
     if args.controllers:
@@ -73,6 +93,9 @@ def _cmd_campaign(args) -> int:
 
     t0 = time.perf_counter()
     spec = load_campaign_spec(campaign_path(args.spec))
+    if args.gains:
+        base = spec.base.with_overrides(_gains(args.gains), source="--gains")
+        spec = load_campaign_spec(spec.to_dict(), base_data=base.to_dict())
     run_campaign(spec, args.out, scheduler=args.scheduler, figures=not args.no_figures,
                  runs_per_chunk=args.chunk)
     print(f"done in {time.perf_counter() - t0:.1f} s")
@@ -89,7 +112,8 @@ def _cmd_bench(args) -> int:
 
         raise InputError("--seeds", args.seeds, "must be an integer >= 1")
     controllers = _names(args.controllers) if args.controllers else None
-    suite = load_suite(suite_path(args.suite), controllers=controllers, seeds=args.seeds)
+    suite = load_suite(suite_path(args.suite), controllers=controllers, seeds=args.seeds,
+                       overrides=_gains(args.gains))
     python = dict(_python_factory(text) for text in args.python_controller or [])
     run_bench(suite, args.out, scheduler=args.scheduler, figures=not args.no_figures,
               python_controllers=python)
@@ -118,6 +142,41 @@ def _python_factory(text: str):
     if not callable(fn):
         raise InputError("--python-controller", text, "is not callable")
     return attr, fn
+
+
+def _cmd_tune(args) -> int:
+    from quadtrack.bench.suite import suite_path
+    from quadtrack.tune.tuner import DEFAULT_TRAINING, run_tune
+
+    t0 = time.perf_counter()
+    run_tune(args.controller, suite=suite_path(args.suite),
+             train=_names(args.train) if args.train else DEFAULT_TRAINING,
+             train_seeds=args.train_seeds, trials=args.trials, seed=args.seed,
+             sampler=args.sampler, objective=args.objective, cvar_alpha=args.cvar_alpha,
+             batch=args.batch, out=args.out, scheduler=args.scheduler,
+             validate=not args.no_validate, figures=not args.no_figures)
+    print(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _cmd_margins(args) -> int:
+    from quadtrack.analysis.margins import MARGIN_CONTROLLERS, hover_margins
+    from quadtrack.scenario.builtin import load_scenario
+    from quadtrack.tune.tuner import gains_of
+
+    sc = load_scenario(args.scenario)
+    if args.gains:
+        sc = sc.with_overrides(_gains(args.gains), source="--gains")
+    if args.set:
+        sc = sc.with_overrides(_overrides(args.set))
+    names = _names(args.controllers) if args.controllers else list(MARGIN_CONTROLLERS)
+    for c in names:
+        from quadtrack import _validate as v
+
+        v.choice("--controllers", c, MARGIN_CONTROLLERS)
+    for c in names:
+        print(hover_margins(c, gains_of(c, sc)[0], sc).text())
+    return 0
 
 
 def _cmd_replay(args) -> int:
@@ -201,6 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("scenario", help="built-in scenario name or path of a .toml file")
     u.add_argument("--controllers", default=None,
                    help="comma-separated subset, e.g. RAS-BSC,BSC (default: the scenario's)")
+    _gains_argument(u)
     _output_arguments(u, "run-NAME")
     u.set_defaults(func=_cmd_run)
 
@@ -221,6 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--chunk", type=int, default=None, metavar="RUNS",
                    help="runs per chunk, >= 1 (default 8 locally, 16 on Dask)")
     cp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _gains_argument(cp)
     cp.set_defaults(func=_cmd_campaign)
 
     bp = sub.add_parser("bench", help="every controller over standard scenario ladders, with "
@@ -244,7 +305,46 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also fly a controller written in Python: FACTORY(scenario) returns an "
                          "object with step/apply (the FlightController protocol); repeatable")
     bp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _gains_argument(bp)
     bp.set_defaults(func=_cmd_bench)
+
+    tp = sub.add_parser("tune", help="tune a controller's gains against robustness, every trial "
+                                     "certified",
+                        description="Tune CONTROLLER on Optuna (SQLite storage: a killed tuning "
+                                    "resumes): CVaR of the normalised position RMSE over "
+                                    "training rungs of a bench suite; every trial must pass "
+                                    "its stability certificate (Theorems 1-2 for RAS-BSC / "
+                                    "RA-BSC, hover gain and phase margins for SE3, PID, ADRC, "
+                                    "INDI) and fail no training run. Writes "
+                                    "tuned-CONTROLLER.toml (for --gains), trials.csv, "
+                                    "summary.md, validation.csv and figures/ (docs/tune.md).")
+    tp.add_argument("controller", help="RAS-BSC, RA-BSC, SE3, PID, ADRC or INDI")
+    tp.add_argument("--suite", default="quick",
+                    help="bench suite the training and validation rungs come from (default "
+                         "quick)")
+    tp.add_argument("--train", default=None, metavar="KEYS",
+                    help="comma-separated training rungs FAMILY-INDEX (default: "
+                         "paper-0,wind-1,mismatch-0,motor-1,gates-0)")
+    tp.add_argument("--train-seeds", type=int, default=3, metavar="N",
+                    help="draws per training rung (default 3)")
+    tp.add_argument("--trials", type=int, default=200, help="trials in all (default 200)")
+    tp.add_argument("--seed", type=int, default=0, help="sampler and training seed (default 0)")
+    tp.add_argument("--sampler", default="tpe", choices=("tpe", "cmaes"),
+                    help="Optuna sampler (default tpe)")
+    tp.add_argument("--objective", default="robust", choices=("robust", "pareto"),
+                    help="robust: CVaR of the RMSE; pareto: that and the control effort")
+    tp.add_argument("--cvar-alpha", type=float, default=0.2, metavar="A",
+                    help="worst fraction of training runs the CVaR averages (default 0.2)")
+    tp.add_argument("--batch", type=int, default=4, help="trials flown together (default 4)")
+    tp.add_argument("--out", default=None,
+                    help="output folder (default quadtrack-results/tune-CONTROLLER); resumed "
+                         "if it holds the same tuning")
+    tp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="Dask scheduler (tcp://host:port) to fly the trials on")
+    tp.add_argument("--no-validate", action="store_true",
+                    help="skip the held-out validation (hand against tuned on the suite)")
+    tp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    tp.set_defaults(func=_cmd_tune)
 
     rp = sub.add_parser("replay", help="re-fly one run of a campaign with full traces",
                        description="Re-fly run RUN_INDEX of the campaign in DIR, write its "
@@ -285,7 +385,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--H1", type=float, default=None, help="bound on ||h_p|| for (20)-(21)")
     s.add_argument("--H2", type=float, default=None, help="bound on ||h_theta|| for (20)-(21)")
     s.set_defaults(func=_cmd_stability)
+
+    mg = sub.add_parser("margins", help="gain and phase margins of the baselines at hover",
+                        description="Linearise SE3, PID, ADRC and INDI at hover in a scenario "
+                                    "(motor lag, control period, sensor delays) and print every "
+                                    "loop's gain and phase margin against 6 dB / 45 deg.")
+    mg.add_argument("scenario", nargs="?", default="f450-bench",
+                    help="built-in scenario name or .toml file (default f450-bench)")
+    mg.add_argument("--controllers", default=None, help="comma-separated subset")
+    mg.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
+    _gains_argument(mg)
+    mg.set_defaults(func=_cmd_margins)
     return p
+
+
+def _gains_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gains", action="append", metavar="FILE",
+                   help="fly the gains of a gains file (as 'quadtrack tune' writes them; one "
+                        "per controller, repeatable)")
 
 
 class _QuietOnBrokenPipe:

@@ -227,7 +227,8 @@ def _loop_margin(name: str, L) -> LoopMargin:
     L = ct.minreal(L, verbose=False)
     poles = ct.poles(ct.feedback(L, 1))
     stable = bool(np.all(np.real(poles) < -1e-9))
-    gm_all, pm_all, _sm, wpc, wgc, _ws = ct.stability_margins(L, returnall=True)
+    with np.errstate(over="ignore", invalid="ignore"):  # |L| at very high frequencies
+        gm_all, pm_all, _sm, wpc, wgc, _ws = ct.stability_margins(L, returnall=True)
     gm_all, pm_all = np.atleast_1d(gm_all), np.atleast_1d(pm_all)
     wpc, wgc = np.atleast_1d(wpc), np.atleast_1d(wgc)
     # the upper gain margin: the smallest factor > 1 at a phase crossover

@@ -376,12 +376,15 @@ def theorem2_weighted(gains: BacksteppingGains, omega1: float, omega2: float, ga
 
 def best_certificate(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: float,
                      gamma5: float, alpha: float, *, c_min: float = 1e-3,
-                     seed: int = 0, starts: int = 8) -> Certificate:
+                     seed: int = 0, starts: int = 8,
+                     stop_at: float | None = None) -> Certificate:
     """Search the block weights (``1e-4 .. 1e4``) and ``c_j`` (``c_min .. 10``) for the largest
     scale-free margin of :func:`theorem2_weighted` (Nelder-Mead in log space, several starts).
 
     Smaller ``c_j`` only help ``Pi`` but enlarge the ultimate bound ``sigma`` of (59), hence
-    the floor ``c_min``. Deterministic for a given ``seed``.
+    the floor ``c_min``. Deterministic for a given ``seed``. ``stop_at``: end the search as
+    soon as a margin above it is found (a certificate, not the best one; what a tuner that only
+    needs a yes or no asks for).
     """
     from scipy.optimize import minimize
 
@@ -404,13 +407,23 @@ def best_certificate(gains: BacksteppingGains, omega1: float, omega2: float, gam
     del blocks
     rng = np.random.default_rng(seed)
     best_z, best = None, -math.inf
+    found: list = []
+
+    def stop(intermediate_result) -> None:
+        if stop_at is not None and -intermediate_result.fun > stop_at:
+            found.append(intermediate_result.x)
+            raise StopIteration
+
     for i in range(starts):
         z0 = np.concatenate([np.zeros(6) if i == 0 else rng.uniform(-4, 2, 6),
                              np.full(5, lo_c) if i == 0 else rng.uniform(lo_c, 0.0, 5)])
-        r = minimize(lambda z: -margin(z), z0, method="Nelder-Mead",
+        r = minimize(lambda z: -margin(z), z0, method="Nelder-Mead", callback=stop,
                      options={"maxiter": 4000, "xatol": 1e-6, "fatol": 1e-10})
         if -r.fun > best:
             best, best_z = -r.fun, r.x
+        if found:
+            best_z = found[0]
+            break
     w, c = unpack(best_z)
     return theorem2_weighted(gains, omega1, omega2, gamma2, gamma5, alpha,
                              weights=tuple(float(x) for x in w), c=tuple(float(x) for x in c))

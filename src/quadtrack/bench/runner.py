@@ -54,7 +54,7 @@ class BenchResult:
 def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None = None, *,
               controllers: Sequence[str] | None = None, seeds: int | None = None,
               python_controllers: Mapping[str, Callable[[Any], Any]] | None = None,
-              scheduler=None, figures: bool = True,
+              scheduler=None, figures: bool = True, overrides: Mapping[str, Any] | None = None,
               echo: Callable[[str], None] | None = print) -> BenchResult:
     """Fly (or resume) a bench suite and write its leaderboard.
 
@@ -77,13 +77,16 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
     scheduler : str or dask client, optional
         Fly the runs on this Dask scheduler.
     figures : bool
+    overrides : mapping, optional
+        Dotted-path scenario changes for every rung (e.g. a gains file's
+        :meth:`~quadtrack.control.gainsfile.TunedGains.overrides`).
     echo : callable or None
     """
     from quadtrack.bench.report import bench_figures, leaderboard, summarize_runs, write_reports
 
     say = echo or (lambda s: None)
     if not isinstance(suite, BenchSuite):
-        suite = load_suite(suite, controllers=controllers, seeds=seeds)
+        suite = load_suite(suite, controllers=controllers, seeds=seeds, overrides=overrides)
     out_dir = check_writable(out if out is not None
                              else DEFAULT_OUT / f"bench-{safe_name(suite.name)}")
     client = connect_scheduler(scheduler) if scheduler is not None else None

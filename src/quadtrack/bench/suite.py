@@ -112,7 +112,8 @@ def suite_path(name: str | Path) -> str | Path:
 
 
 def load_suite(source: str | Path | Mapping[str, Any], *, controllers: Sequence[str] | None = None,
-               seeds: int | None = None) -> BenchSuite:
+               seeds: int | None = None,
+               overrides: Mapping[str, Any] | None = None) -> BenchSuite:
     """Load a suite by built-in name (``quick``, ``standard``), TOML path, or mapping.
 
     Parameters
@@ -122,6 +123,9 @@ def load_suite(source: str | Path | Mapping[str, Any], *, controllers: Sequence[
         The controllers to fly (default: every registered controller).
     seeds : int, optional
         Override the suite's seeds per rung.
+    overrides : mapping, optional
+        Dotted-path changes applied to every rung's scenario after the suite's own (how
+        ``--gains FILE`` reaches a bench); they are part of the suite's digest.
     """
     base_dir = Path.cwd()
     if isinstance(source, Mapping):
@@ -197,8 +201,8 @@ def load_suite(source: str | Path | Mapping[str, Any], *, controllers: Sequence[
             # overrides may replace whole tables (a trajectory of another kind), so they are
             # applied here and the campaign gets the finished base scenario
             try:
-                base = _base(scenario, base_dir).with_overrides({**fover, **rover},
-                                                                source=f"suite {name!r}")
+                base = _base(scenario, base_dir).with_overrides(
+                    {**fover, **rover, **(overrides or {})}, source=f"suite {name!r}")
             except InputError as err:
                 raise err.within(f"{rwhere}overrides") from None
             spec_data = {"name": cname, "scenario": scenario, "controllers": ctrls,

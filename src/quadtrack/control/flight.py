@@ -34,6 +34,7 @@ counter-clockwise. Moments: ``(l u2, l u3, c_d u4)`` [N m] (``B2`` of eq. (2)).
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections.abc import Mapping
 from typing import Any, NamedTuple
@@ -298,7 +299,9 @@ class FlightController:
         ``zeta``) and BSC (no ESO terms), or SE3.
     vehicle : VehicleParams, optional
         The controller's model of the vehicle (Table 1 by default).
-    gains : BacksteppingGains or the controller's own gains (SE3Gains), optional
+    gains : BacksteppingGains, the controller's own gains (SE3Gains, ...) or a path, optional
+        A path is a gains file (:mod:`quadtrack.control.gainsfile`, as ``quadtrack tune``
+        writes it) for this controller; its ESO bandwidths are used unless ``eso`` is given.
     eso : ESOParams, optional
     options : PaperOptions, optional
         Default: the ``flight`` preset (observer and filters start at the first measurement).
@@ -324,11 +327,16 @@ class FlightController:
     """
 
     def __init__(self, controller: str = "RAS-BSC", *, vehicle: VehicleParams | None = None,
-                 gains: BacksteppingGains | None = None, eso: ESOParams | None = None,
+                 gains: Any = None, eso: ESOParams | None = None,
                  options: PaperOptions | None = None, dt: float = 0.0025,
                  timing: str = "fixed", control: ControlSettings | None = None,
                  input_limits=None) -> None:
         v.choice("controller", controller, CONTROLLER_NAMES)
+        if isinstance(gains, str | os.PathLike):
+            from quadtrack.control.gainsfile import load_gains_file
+
+            tuned = load_gains_file(gains, controller)
+            gains, eso = tuned.gains, eso if eso is not None else tuned.eso
         self.controller = controller
         self.vehicle = vehicle or VehicleParams()
         self._spec = controller_spec(controller)

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import json
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
+from quadtrack._config import toml_table
 from quadtrack.errors import InputError
 from quadtrack.scenario.paper import Scenario
 
@@ -36,36 +35,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return Scenario.from_toml(path)
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(float(v)) if isinstance(v, float) else str(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # a TOML basic string is a JSON string
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} as TOML")
-
-
-def _toml_table(d: dict, prefix: str, out: list[str]) -> None:
-    scalars = {k: v for k, v in d.items() if not isinstance(v, dict)
-               and not (isinstance(v, list) and v and all(isinstance(x, dict) for x in v))}
-    for k, v in scalars.items():
-        out.append(f"{k} = {_toml_value(v)}")
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out += ["", f"[{prefix}{k}]"]
-            _toml_table(v, f"{prefix}{k}.", out)
-        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-            for item in v:
-                out += ["", f"[[{prefix}{k}]]"]
-                _toml_table(item, f"{prefix}{k}.", out)
-
-
 def scenario_toml(scenario: Scenario) -> str:
     """The full TOML of ``scenario``: every key with its value (what ``--set`` accepts);
     :func:`load_scenario` of it gives the same scenario."""
     out: list[str] = [f"# quadtrack scenario {scenario.name!r}: every field, SI units, radians"]
-    _toml_table(scenario.to_dict(), "", out)
+    toml_table(scenario.to_dict(), "", out)
     return "\n".join(out) + "\n"

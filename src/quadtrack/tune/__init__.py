@@ -1,0 +1,1 @@
+"""``quadtrack tune``."""

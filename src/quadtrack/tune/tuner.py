@@ -1,0 +1,499 @@
+"""``quadtrack tune``: robust gain tuning on Optuna, every trial certified before it flies.
+
+**Training set.** Rungs of a bench suite (by default five of ``quick``: the paper study, 8.5 m/s
+wind with turbulence, mass +30 %, a 0.15 s motor, the 1.5 m/s minimum-snap gates) flown over
+``train_seeds`` draws of their random parameters from a master seed of the tuning's own, so the
+bench's seeds stay unseen (held-out validation flies them).
+
+**Objective.** Each training run's stage-2 3-D position RMSE is divided by the hand gains'
+mean RMSE on that rung (so every rung counts alike) and capped at 10; a failed run (crashed,
+diverged, or lost track: a stage-2 axis error above the suite's ``lost_track_m``) counts 10. The
+objective is the CVaR of these ratios at ``cvar_alpha`` (the mean of the worst ``alpha``
+fraction of runs): robust, not nominal; the hand gains score about 1. With ``objective =
+"pareto"`` a second objective is the control effort: the mean smoothness ``sum_i mean |u_i(k) -
+u_i(k-1)|`` over the runs, divided by the hand gains' (a failed run counts 10).
+
+**Constraints.** Before a trial flies, its gains must pass their certificate
+(:mod:`quadtrack.tune.constraints`); a trial that does not is not flown and is recorded with the
+violated conditions (its objective is the failure value, 10). A trial that flies must fail no
+training run. Only trials meeting both are returned: ``quadtrack tune`` never returns gains that
+fail their certificate. The hand gains are trial 0 (enqueued), so a tuned result is never worse
+on the training set than the hand gains when those are feasible.
+
+**Search.** Each controller's declared space (:mod:`quadtrack.control.space`; RAS-BSC and
+RA-BSC also search the ESO's bandwidths), seeded TPE (multivariate, constant liar for batches,
+constraint-aware) or CMA-ES (started at the hand gains). Trials are asked ``batch`` at a time
+and their runs flown together on the batch engine (all cores) or a Dask scheduler. The sampler
+is re-seeded from the seed and the number of trials before each batch, so a study is the same
+whether it ran at once or was killed and resumed.
+
+**Storage.** ``<out>/study.db`` (Optuna's SQLite storage): a killed tuning resumes where it
+stopped. Trials a kill left running are flown again with the parameters they were given, so
+no trial is lost or repeated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadtrack.errors import InputError
+from quadtrack.tune.constraints import TUNABLE, certify
+
+__all__ = ["DEFAULT_TRAINING", "TrainingSet", "TuneResult", "run_tune"]
+
+#: Rungs of the ``quick`` suite tuned on by default.
+DEFAULT_TRAINING = ("paper-0", "wind-1", "mismatch-0", "motor-1", "gates-0")
+#: What a failed run (or an unflown, infeasible trial) counts, in hand-gain RMSEs.
+FAIL = 10.0
+SAMPLERS = ("tpe", "cmaes")
+OBJECTIVES = ("robust", "pareto")
+
+
+def _seed_for(*parts: Any) -> int:
+    h = hashlib.sha256("/".join(map(str, parts)).encode()).digest()
+    return int.from_bytes(h[:4], "little")
+
+
+# ---------------------------------------------------------------------------------------------
+# search space and gains
+
+
+def space_of(controller: str) -> tuple:
+    """The dims ``quadtrack tune`` searches for ``controller``."""
+    from quadtrack.control.gains import ESO_SPACE
+    from quadtrack.control.registry import controller_spec
+
+    spec = controller_spec(controller)
+    return tuple(spec.search_space) + (ESO_SPACE if spec.uses_estimate else ())
+
+
+def gains_of(controller: str, scenario) -> tuple[Any, Any]:
+    """The (gains, eso) ``controller`` flies in ``scenario``."""
+    from quadtrack.control.gains import BacksteppingGains
+    from quadtrack.control.registry import controller_spec
+
+    if controller_spec(controller).gains is BacksteppingGains:
+        return scenario.gains, scenario.eso
+    return getattr(scenario.controller_gains, controller), scenario.eso
+
+
+def apply_point(controller: str, scenario, point: dict[str, float]) -> tuple[Any, Any]:
+    """``controller``'s (gains, eso) in ``scenario`` with ``point`` set."""
+    from quadtrack.control.gains import ESO_SPACE
+    from quadtrack.control.registry import controller_spec
+    from quadtrack.control.space import apply
+
+    gains, eso = gains_of(controller, scenario)
+    spec = controller_spec(controller)
+    eso_names = {d.name for d in ESO_SPACE}
+    gains = apply(gains, spec.search_space, {k: v for k, v in point.items()
+                                             if k not in eso_names})
+    if spec.uses_estimate:
+        eso = apply(eso, ESO_SPACE, {k: v for k, v in point.items() if k in eso_names})
+    return gains, eso
+
+
+def with_gains(controller: str, scenario, gains, eso):
+    """``scenario`` flying ``gains`` (and ``eso``) for ``controller``."""
+    from quadtrack.control.gains import BacksteppingGains
+
+    if isinstance(gains, BacksteppingGains):
+        return scenario.replace(gains=gains, eso=eso)
+    return scenario.replace(controller_gains=replace(scenario.controller_gains,
+                                                     **{controller: gains}))
+
+
+# ---------------------------------------------------------------------------------------------
+# training set and flights
+
+
+@dataclass(frozen=True)
+class TrainingSet:
+    """The training runs: ``(rung key, seed index, scenario)`` triples of a suite."""
+
+    suite: str
+    keys: tuple[str, ...]
+    seeds: int
+    seed: int
+    lost_track_m: float
+    runs: tuple[tuple[str, int, Any], ...]
+
+    def digest(self) -> str:
+        return hashlib.sha256(repr((self.suite, self.keys, self.seeds, self.seed,
+                                    [sc.to_dict() for _, _, sc in self.runs])).encode()
+                              ).hexdigest()[:16]
+
+
+def training_set(suite="quick", keys: Sequence[str] = DEFAULT_TRAINING, seeds: int = 3,
+                 seed: int = 0) -> TrainingSet:
+    """Rungs ``keys`` of ``suite`` with ``seeds`` draws each from the tuning's ``seed``."""
+    from quadtrack.bench.suite import BenchSuite, load_suite
+
+    s = suite if isinstance(suite, BenchSuite) else load_suite(suite)
+    by_key = {r.key: r for r in s.rungs}
+    runs = []
+    for k in keys:
+        if k not in by_key:
+            raise InputError("--train", k, "is not a rung of suite " + repr(s.name) + ": "
+                             + ", ".join(by_key))
+        spec = replace(by_key[k].spec, runs=seeds, seed=_seed_for(seed, s.name, k, "train"))
+        runs += [(k, i, spec.scenario_for(i)) for i in range(seeds)]
+    return TrainingSet(s.name, tuple(keys), seeds, seed, s.lost_track_m, tuple(runs))
+
+
+def _fly(scenarios: Sequence[Any], controller: str) -> list[dict[str, float | str]]:
+    """Fly ``scenarios`` on the batch engine; per run its status and the metrics tuning uses."""
+    from quadtrack.analysis.streaming import metrics_from_accumulator
+    from quadtrack.campaign.batch import fly_batch
+    from quadtrack.campaign.store import flatten_metrics
+    from quadtrack.sim.engine import pack
+    from quadtrack.sim.status import STATUS_NAMES
+
+    packed = [pack(sc, controller) for sc in scenarios]
+    status, _, accs, _ = fly_batch(packed)
+    out = []
+    for k, p in enumerate(packed):
+        st = STATUS_NAMES[int(status[k])]
+        m = flatten_metrics(metrics_from_accumulator(accs[k], p.metrics, st))
+        f = {key: (math.nan if val is None else val) for key, val in m.items()}
+        rmse = math.sqrt(f["rmse2_x_m"] ** 2 + f["rmse2_y_m"] ** 2 + f["rmse2_z_m"] ** 2)
+        out.append({"status": st, "rmse": rmse,
+                    "max_err": max(f["max2_x_m"], f["max2_y_m"], f["max2_z_m"]),
+                    "smooth": sum(f[f"smooth_u{i}_N"] for i in range(1, 5))})
+    return out
+
+
+class _Flyer:
+    """Flies the training runs of several trials, locally or on a Dask client."""
+
+    def __init__(self, training: TrainingSet, controller: str, client=None) -> None:
+        self.training, self.controller, self.client = training, controller, client
+
+    def __call__(self, trials: Sequence[tuple[Any, Any]]) -> list[list[dict]]:
+        scs = [[with_gains(self.controller, sc, g, e) for _, _, sc in self.training.runs]
+               for g, e in trials]
+        if not scs:
+            return []
+        if self.client is None:
+            flat = _fly([s for group in scs for s in group], self.controller)
+            n = len(self.training.runs)
+            return [flat[i * n:(i + 1) * n] for i in range(len(scs))]
+        futures = [self.client.submit(_fly, group, self.controller, pure=False)
+                   for group in scs]
+        return self.client.gather(futures)
+
+
+# ---------------------------------------------------------------------------------------------
+# objective
+
+
+def _failed(r: dict, lost: float) -> bool:
+    return (r["status"] != "ok" or not math.isfinite(r["rmse"])
+            or not r["max_err"] <= lost)
+
+
+def cvar(x: Sequence[float], alpha: float) -> float:
+    """Mean of the worst ``ceil(alpha n)`` values of ``x``."""
+    a = np.sort(np.asarray(x, dtype=float))[::-1]
+    k = max(1, math.ceil(alpha * a.size))
+    return float(a[:k].mean())
+
+
+def objectives(results: Sequence[dict], training: TrainingSet, ref: dict[str, dict[str, float]],
+               alpha: float, pareto: bool) -> tuple[list[float], int, dict[str, float]]:
+    """The trial's objective values, its number of failed runs and its per-rung mean ratio."""
+    ratios, effort, per = [], [], {}
+    fails = 0
+    for (key, _, _), r in zip(training.runs, results, strict=True):
+        if _failed(r, training.lost_track_m):
+            fails += 1
+            ratios.append(FAIL)
+            effort.append(FAIL)
+        else:
+            ratios.append(min(FAIL, r["rmse"] / ref[key]["rmse"]))
+            effort.append(min(FAIL, r["smooth"] / ref[key]["smooth"]))
+        per.setdefault(key, []).append(ratios[-1])
+    vals = [cvar(ratios, alpha)]
+    if pareto:
+        vals.append(float(np.mean(effort)))
+    return vals, fails, {k: float(np.mean(v)) for k, v in per.items()}
+
+
+def reference(results: Sequence[dict], training: TrainingSet) -> dict[str, dict[str, float]]:
+    """Per rung, the hand gains' mean RMSE and smoothness over the runs they did not fail
+    (the suite's ``lost_track_m`` where they failed them all)."""
+    acc: dict[str, dict[str, list]] = {}
+    for (key, _, _), r in zip(training.runs, results, strict=True):
+        a = acc.setdefault(key, {"rmse": [], "smooth": []})
+        if not _failed(r, training.lost_track_m):
+            a["rmse"].append(r["rmse"])
+            a["smooth"].append(r["smooth"])
+    return {k: {"rmse": float(np.mean(a["rmse"])) if a["rmse"] else training.lost_track_m,
+                "smooth": float(np.mean(a["smooth"])) if a["smooth"] else math.inf}
+            for k, a in acc.items()}
+
+
+# ---------------------------------------------------------------------------------------------
+# the study
+
+
+@dataclass
+class TuneResult:
+    """What a tuning produced.
+
+    Attributes
+    ----------
+    controller : str
+    out : Path
+    best : dict or None
+        The returned trial (``number``, ``values``, ``params``, ``certificate``), or ``None``
+        when no trial was feasible.
+    hand : dict
+        Trial 0, the hand gains.
+    trials : pandas.DataFrame
+        Every trial: values, parameters, feasibility, violated conditions.
+    gains_file : Path or None
+    validation : pandas.DataFrame or None
+    seconds : float
+    flown : int
+        Trials flown by this call.
+    """
+
+    controller: str
+    out: Path
+    best: dict | None
+    hand: dict
+    trials: Any
+    gains_file: Path | None
+    validation: Any
+    seconds: float
+    flown: int
+
+
+def _sampler(kind: str, seed: int, n_done: int, hand: dict[str, float], space, pareto: bool):
+    import optuna
+
+    s = _seed_for(seed, n_done)
+    if kind == "cmaes":
+        if pareto:
+            raise InputError("--sampler", kind, "is single-objective; use tpe with "
+                             "--objective pareto")
+        return optuna.samplers.CmaEsSampler(x0=hand, seed=s, warn_independent_sampling=False)
+    return optuna.samplers.TPESampler(seed=s, multivariate=True, constant_liar=True,
+                                      n_startup_trials=10)
+
+
+def _distributions(space) -> dict[str, Any]:
+    import optuna
+
+    return {d.name: optuna.distributions.FloatDistribution(d.low, d.high, log=d.log)
+            for d in space}
+
+
+def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_TRAINING,
+             train_seeds: int = 3, trials: int = 200, seed: int = 0, sampler: str = "tpe",
+             objective: str = "robust", cvar_alpha: float = 0.2, batch: int = 4,
+             out: str | Path | None = None, scheduler=None, validate: bool = True,
+             figures: bool = True, echo: Callable[[str], None] | None = print) -> TuneResult:
+    """Tune ``controller`` (or resume its tuning) and write the tuned gains.
+
+    Parameters
+    ----------
+    controller : str
+        One of :data:`~quadtrack.tune.constraints.TUNABLE`.
+    suite : str or path
+        The bench suite the training rungs come from (and the validation flies).
+    train : sequence of str
+        Training rung keys (``<family>-<index>``).
+    train_seeds : int
+        Draws per training rung.
+    trials : int
+        Total trials of the study (a resumed study goes on to this number).
+    seed : int
+        Seeds the samplers and the training draws.
+    sampler : {"tpe", "cmaes"}
+    objective : {"robust", "pareto"}
+        CVaR of the normalised RMSE, or that and the normalised control effort.
+    cvar_alpha : float
+        The worst fraction of training runs the CVaR averages.
+    batch : int
+        Trials flown together.
+    out : path, optional
+        Default ``quadtrack-results/tune-<controller>``.
+    scheduler : str or dask client, optional
+    validate : bool
+        Fly the suite's held-out rungs and seeds with the hand and the tuned gains.
+    figures : bool
+    echo : callable or None
+    """
+    import optuna
+
+    from quadtrack import _validate as v
+    from quadtrack.campaign.runner import DEFAULT_OUT, connect_scheduler
+    from quadtrack.control.space import point_of
+    from quadtrack.study.outputs import check_writable, folder_lock, safe_name
+
+    say = echo or (lambda s: None)
+    v.choice("controller", controller, TUNABLE)
+    v.choice("--sampler", sampler, SAMPLERS)
+    v.choice("--objective", objective, OBJECTIVES)
+    trials = v.positive_int("--trials", trials)
+    batch = v.positive_int("--batch", batch)
+    train_seeds = v.positive_int("--train-seeds", train_seeds)
+    cvar_alpha = v.positive("--cvar-alpha", cvar_alpha)
+    if cvar_alpha > 1:
+        raise InputError("--cvar-alpha", cvar_alpha, "must be in (0, 1]")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError("--seed", seed, "must be an integer >= 0")
+    pareto = objective == "pareto"
+    if sampler == "cmaes" and pareto:
+        raise InputError("--sampler", sampler, "is single-objective; use tpe with "
+                         "--objective pareto")
+    training = training_set(suite, train, train_seeds, seed)
+    out_dir = check_writable(out if out is not None
+                             else DEFAULT_OUT / f"tune-{safe_name(controller)}")
+    client = connect_scheduler(scheduler) if scheduler is not None else None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    space = space_of(controller)
+    dists = _distributions(space)
+    base = training.runs[0][2]
+    hand_g, hand_e = gains_of(controller, base)
+    hand = point_of(hand_g, [d for d in space if d.name not in ("omega1", "omega2")])
+    if any(d.name == "omega1" for d in space):
+        hand |= {"omega1": hand_e.omega1, "omega2": hand_e.omega2}
+    flyer = _Flyer(training, controller, client)
+    study_attrs = {"controller": controller, "training": training.digest(),
+                   "objective": objective, "cvar_alpha": cvar_alpha, "sampler": sampler,
+                   "seed": seed, "space": [(d.name, d.low, d.high, d.log) for d in space]}
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    t0 = time.perf_counter()
+    flown = 0
+    with folder_lock(out_dir, "tune"):
+        storage = optuna.storages.RDBStorage(f"sqlite:///{out_dir / 'study.db'}")
+        name = f"tune-{controller}"
+        study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True,
+                                    directions=["minimize"] * (2 if pareto else 1))
+        stored = study.user_attrs.get("setup")
+        if stored is None:
+            study.set_user_attr("setup", json.loads(json.dumps(study_attrs)))
+        elif stored != json.loads(json.dumps(study_attrs)):
+            diff = sorted(k for k in study_attrs
+                          if json.loads(json.dumps(study_attrs[k])) != stored.get(k))
+            raise InputError("--out", str(out_dir), "holds a tuning with other settings ("
+                             + ", ".join(diff) + "); choose another --out")
+        say(f"quadtrack tune {controller}: {trials} trials, {len(space)} gains, "
+            f"{len(training.runs)} training runs per trial ({', '.join(training.keys)} x "
+            f"{train_seeds} seeds), {sampler}, "
+            + ("CVaR" if not pareto else "CVaR and effort") + f" (alpha {cvar_alpha:g})")
+        ref = study.user_attrs.get("reference")
+        if not study.trials:
+            study.enqueue_trial(hand, user_attrs={"hand": True})
+        tty = sys.stderr.isatty()
+        while True:
+            all_trials = study.get_trials(deepcopy=False)
+            done = [t for t in all_trials if t.state.is_finished()]
+            if len(done) >= trials:
+                break
+            stale = [t for t in all_trials if t.state == optuna.trial.TrialState.RUNNING]
+            if stale:  # left running by a killed process: fly them as they were asked
+                sid = storage.get_study_id_from_name(name)
+                asked = [(optuna.trial.Trial(study, storage.get_trial_id_from_study_id_trial_number(
+                    sid, t.number)), dict(t.params)) for t in stale]
+            else:
+                n_new = min(batch, trials - len(all_trials))
+                if n_new <= 0:
+                    break
+                study.sampler = _sampler(sampler, seed, len(all_trials), hand, space, pareto)
+                asked = []
+                for _ in range(n_new):
+                    tr = study.ask(fixed_distributions=dists)
+                    asked.append((tr, dict(tr.params)))
+            flown += _evaluate(study, asked, controller, training, flyer, ref, cvar_alpha,
+                               pareto)
+            if ref is None:
+                ref = study.user_attrs.get("reference")
+            n = len([t for t in study.get_trials(deepcopy=False) if t.state.is_finished()])
+            best = _best(study, pareto)
+            line = (f"  trial {n}/{trials}: best "
+                    + (f"{best['values'][0]:.3f} (trial {best['number']})" if best
+                       else "none feasible yet")
+                    + f", {time.perf_counter() - t0:.0f} s")
+            if tty:
+                sys.stderr.write("\r" + line.ljust(70))
+                sys.stderr.flush()
+            elif n % max(batch, 20) < batch:
+                say(line)
+        if tty:
+            sys.stderr.write("\n")
+        from quadtrack.tune.report import finish
+
+        return finish(study, controller, training, out_dir, pareto=pareto, validate=validate,
+                      figures=figures, say=say, seconds=time.perf_counter() - t0,
+                      flown=flown, suite=suite, scheduler=client)
+
+
+def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: TrainingSet,
+              flyer: _Flyer, ref, alpha: float, pareto: bool) -> int:
+    """Certify, fly and tell the ``asked`` trials; returns how many flew."""
+    import optuna
+
+    base = training.runs[0][2]
+    checked = []
+    trial_of = {tr.number: tr for tr, _ in asked}
+    for tr, params in asked:
+        gains, eso = apply_point(controller, base, params)
+        checked.append((tr.number, gains, eso, certify(controller, gains, eso, base)))
+    hand_first = ref is None
+    to_fly = [c for c in checked if c[3].holds or (hand_first and c[0] == 0)]
+    results = dict(zip([c[0] for c in to_fly],
+                       flyer([(c[1], c[2]) for c in to_fly]), strict=True))
+    if hand_first:
+        if 0 not in results:
+            raise RuntimeError("the hand gains must be trial 0 of a new study")
+        ref = reference(results[0], training)
+        study.set_user_attr("reference", ref)
+    n_obj = 2 if pareto else 1
+    for number, _gains, _eso, verdict in checked:
+        attrs: dict[str, Any] = {"certificate": verdict.certificate,
+                                 "violated": list(verdict.violated),
+                                 **{f"cert_{k}": v for k, v in verdict.figures.items()}}
+        if number in results:
+            vals, fails, per = objectives(results[number], training, ref, alpha, pareto)
+            attrs |= {"flown": True, "failures": fails, "per_rung": per}
+            if fails:
+                attrs["violated"].append(f"{fails} of {len(training.runs)} training runs "
+                                         "failed")
+        else:
+            vals = [FAIL] * n_obj
+            attrs |= {"flown": False, "failures": -1}
+        attrs["feasible"] = not attrs["violated"]
+        tr = trial_of[number]
+        for k, val in attrs.items():
+            tr.set_user_attr(k, val)
+        # <= 0: feasible (TPE samples near feasible trials)
+        tr.set_constraint("certificate", 0.0 if verdict.holds else float(len(verdict.violated)))
+        tr.set_constraint("failures", float(max(attrs["failures"], 0)))
+        study.tell(tr, vals, state=optuna.trial.TrialState.COMPLETE)
+    return len(results)
+
+
+def _best(study, pareto: bool) -> dict | None:
+    """The returned trial: the feasible one with the lowest (first) objective; for a Pareto
+    study, the lowest first objective on the feasible front."""
+    feas = [t for t in study.get_trials(deepcopy=False)
+            if t.state.is_finished() and t.user_attrs.get("feasible") and t.values]
+    if not feas:
+        return None
+    t = min(feas, key=lambda t: (t.values[0], t.number))
+    return {"number": t.number, "values": list(t.values), "params": dict(t.params),
+            "certificate": t.user_attrs.get("certificate", "")}
