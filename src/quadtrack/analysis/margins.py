@@ -46,7 +46,7 @@ import numpy as np
 
 from quadtrack import _validate as v
 
-__all__ = ["LoopMargin", "MarginReport", "hover_loops", "hover_margins", "MARGIN_CONTROLLERS"]
+__all__ = ["MARGIN_CONTROLLERS", "LoopMargin", "MarginReport", "hover_loops", "hover_margins"]
 
 #: Controllers with a hover linearisation here.
 MARGIN_CONTROLLERS = ("SE3", "PID", "ADRC", "INDI")
@@ -90,6 +90,20 @@ class MarginReport:
     @property
     def holds(self) -> bool:
         return not self.failing
+
+    @property
+    def deficit(self) -> float:
+        """How far the loops are from the requirements, summed over loops: 1 per unstable
+        loop, else the relative shortfalls ``(gm_min - gm) / gm_min`` and ``(pm_min - pm) /
+        pm_min`` where positive; 0 exactly when :attr:`holds` (a tuner's constraint value)."""
+        d = 0.0
+        for lm in self.loops:
+            if not lm.stable:
+                d += 1.0
+                continue
+            d += max(0.0, (self.gm_min_db - lm.gm_db) / self.gm_min_db)
+            d += max(0.0, (self.pm_min_deg - lm.pm_deg) / self.pm_min_deg)
+        return d
 
     @property
     def worst_gm_db(self) -> float:

@@ -274,12 +274,31 @@ def pid_commit(u_app, cs, gp, aux, dt):
             cs[CS_WI + i] += dt * aux[A_EW + i]
 
 
-# Tuning search space (control/space.py), around the stated procedure's gains.
+# Tuning search space (control/space.py): log scale, spanning both the stated procedure's gains
+# (a factor of five either way) and PX4's defaults (a factor of three either way) in this
+# module's units (PX4 v1.14 parameter reference: MPC_XY_P 0.95, MPC_Z_P 1.0, MPC_XY_VEL_P_ACC
+# 1.8, MPC_XY_VEL_I_ACC 0.4, MPC_Z_VEL_P_ACC 4.0, MPC_Z_VEL_I_ACC 2.0, MC_ROLL_P / MC_PITCH_P
+# 6.5, MC_YAW_P 2.8). PX4's rate gains act on normalised torque, not comparable: the rate loop
+# keeps the procedure's span. The procedure's integrators are ten times below their loop; PX4
+# flies ones near it, so the space must reach them.
 from quadtrack.control.space import Dim, around  # noqa: E402
+
+#: PX4's defaults in this module's units, per dim.
+PX4_DEFAULTS = {"kp.xy": 0.95, "kp.z": 1.0, "kv.xy": 1.8, "kv.z": 4.0, "kvi.xy": 0.4,
+                "kvi.z": 2.0, "ka.rp": 6.5, "ka.yaw": 2.8}
+
+
+def _dim(name: str, field: str, comp: tuple[int, ...], value: float, unit: str) -> Dim:
+    d = around(name, field, comp, value, unit)
+    px4 = PX4_DEFAULTS.get(name)
+    if px4 is None:
+        return d
+    return Dim(name, field, comp, min(d.low, px4 / 3.0), max(d.high, px4 * 3.0), True, unit)
+
 
 _G = PIDGains()
 SEARCH_SPACE: tuple[Dim, ...] = tuple(
-    around(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
+    _dim(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
     for k, unit in (("kp", "1/s"), ("kv", "1/s"), ("kvi", "1/s^2"), ("ka", "1/s"),
                     ("kw", "1/s"), ("kwi", "1/s^2"))
     for axes, comp in ((("xy", (0, 1)), ("z", (2,))) if k in ("kp", "kv", "kvi")

@@ -18,6 +18,7 @@ BSC is not tuned: it is an ablation without the ESO, so neither theorem is about
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 __all__ = ["TUNABLE", "Verdict", "certify"]
@@ -39,12 +40,15 @@ class Verdict:
         What the gains carry (or would carry), in words.
     figures : dict
         The numbers behind it (``alpha``, ``theorem2_margin``, ``worst_gm_db``, ...).
+    deficit : float
+        How far from holding (0 when it holds): the constraint value a sampler steers by.
     """
 
     holds: bool
     violated: list[str] = field(default_factory=list)
     certificate: str = ""
     figures: dict[str, float] = field(default_factory=dict)
+    deficit: float = 0.0
 
 
 def _backstepping(gains, eso, scenario) -> Verdict:
@@ -57,20 +61,25 @@ def _backstepping(gains, eso, scenario) -> Verdict:
 
     bad: list[str] = []
     w1, w2 = eso.omega1, eso.omega2
+    deficit = 0.0
     if not w1 < w2:
         bad.append(f"ESO ordering: omega1 = {w1:.3g} is not below omega2 = {w2:.3g}")
+        deficit += math.log(w1 / w2) + 0.1
     loop1 = max(a + b for a, b in zip(gains.k1, gains.k2, strict=True))
     loop2 = max(a + b for a, b in zip(gains.k4, gains.k5, strict=True))
     if not w1 > loop1:
         bad.append(f"ESO ordering: omega1 = {w1:.3g} is not above max(k1 + k2) = {loop1:.3g}")
+        deficit += math.log(loop1 / w1) + 0.1
     if not w2 > loop2:
         bad.append(f"ESO ordering: omega2 = {w2:.3g} is not above max(k4 + k5) = {loop2:.3g}")
+        deficit += math.log(loop2 / w2) + 0.1
     gamma = lipschitz_constants(scenario.model, eso)
     t1 = theorem1(w1, w2, *gamma)
     figs = {"alpha": float(t1.alpha)}
     if not t1.holds:
         bad.append(f"Theorem 1: alpha = {t1.alpha:.3g} <= 0")
-        return Verdict(False, bad, "none (Theorem 1 fails)", figs)
+        deficit += 1.0 - t1.alpha / t1.omega_m
+        return Verdict(False, bad, "none (Theorem 1 fails)", figs, deficit)
     # the unit-weight Pi with every c_j -> 0 first (cheap), then the weighted search
     t2 = theorem2(gains, w1, w2, gamma[1], gamma[2], t1.alpha, t1.lambda_max_P,
                   c=(1e-3,) * 5)
@@ -84,11 +93,12 @@ def _backstepping(gains, eso, scenario) -> Verdict:
         if not c.holds:
             bad.append(f"Theorem 2: no weighted certificate found (best scale-free margin "
                        f"{c.margin:.3g})")
+            deficit += 0.1 - c.margin
         cert = ("Theorem 1 and the weighted Theorem 2 (w = ["
                 + ", ".join(f"{x:.3g}" for x in c.weights) + "], c = ["
                 + ", ".join(f"{x:.3g}" for x in c.c) + "])")
     cert += f", alpha = {t1.alpha:.3g}, ESO ordering"
-    return Verdict(not bad, bad, cert if not bad else "none", figs)
+    return Verdict(not bad, bad, cert if not bad else "none", figs, deficit if bad else 0.0)
 
 
 def _margins(controller, gains, scenario) -> Verdict:
@@ -99,7 +109,7 @@ def _margins(controller, gains, scenario) -> Verdict:
     cert = (f"hover margins: every loop stable, gain margin >= {rep.gm_min_db:g} dB, phase "
             f"margin >= {rep.pm_min_deg:g} deg (worst {rep.worst_gm_db:.1f} dB, "
             f"{rep.worst_pm_deg:.1f} deg)")
-    return Verdict(rep.holds, rep.failing, cert if rep.holds else "none", figs)
+    return Verdict(rep.holds, rep.failing, cert if rep.holds else "none", figs, rep.deficit)
 
 
 def certify(controller: str, gains, eso, scenario) -> Verdict:

@@ -125,22 +125,31 @@ def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, val
                  + ("feasible, " + hand["certificate"] if hand["feasible"]
                     else "INFEASIBLE: " + "; ".join(hand["violated"])))
     if best is None:
-        lines += ["", "No feasible trial: no gains returned."]
-        say(f"no feasible trial among {len(df)}: no gains written")
+        lines += ["", "No trial passed its certificate and flew: no gains returned."]
+        say(f"no certified trial among {len(df)}: no gains written")
     else:
         gains, eso = apply_point(controller, base, best["params"])
         tg = TunedGains(controller, gains, eso if _uses_eso(controller) else None, {
             "trial": best["number"], "objective": best["values"][0],
             "hand_objective": hand["values"][0], "certificate": best["certificate"],
+            "feasible": best["feasible"], "training_failures": best["failures"],
             "training": list(training.keys), "training_seeds": training.seeds,
             "tuning_seed": training.seed, "trials": len(df),
             "quadtrack": quadtrack.__version__})
         gains_file = write_gains_file(out_dir / f"tuned-{controller}.toml", tg)
+        if not best["feasible"]:
+            failing = ", ".join(k for k, r in best["per_rung"].items() if r >= 10)
+            note = (f"No trial meets every constraint: the returned trial passes its "
+                    f"certificate but fails {best['failures']} of {len(training.runs)} "
+                    f"training runs (on {failing}); the hand gains fail "
+                    f"{hand_t.user_attrs.get('failures', -1)}.")
+            lines += [note, ""]
+            say(note)
         lines += [f"Tuned gains (trial {best['number']}): objective {best['values'][0]:.3f} "
                   f"({best['values'][0] / hand['values'][0]:.2f} x the hand gains'), "
                   f"certificate: {best['certificate']}", "",
                   f"Gains file: `{gains_file.name}`", ""]
-        say(f"best feasible trial {best['number']}: objective {best['values'][0]:.3f} "
+        say(f"returned trial {best['number']}: objective {best['values'][0]:.3f} "
             f"(hand {hand['values'][0]:.3f}); certificate: {best['certificate']}")
         say(f"tuned gains: {gains_file}")
         if validate:
@@ -211,7 +220,7 @@ def tune_figures(study, df, controller: str, folder: Path, pareto: bool) -> None
                    label="feasible")
         ax.scatter(df.loc[fl, "trial"], df.loc[fl, "objective"], s=14, color="C3",
                    marker="x", label="flew, failed a run or its certificate")
-        ax.scatter(df.loc[nf, "trial"], np.full(int(nf.sum()), 10.0), s=10, color="0.6",
+        ax.scatter(df.loc[nf, "trial"], np.full(int(nf.sum()), 20.0), s=10, color="0.6",
                    marker="|", label="not flown: certificate violated")
         best = df.loc[feas].sort_values("trial")
         if len(best):
@@ -223,7 +232,7 @@ def tune_figures(study, df, controller: str, folder: Path, pareto: bool) -> None
                        label="hand gains")
         ax.set_yscale("log")
         ax.set_xlabel("trial")
-        ax.set_ylabel("CVaR of RMSE / hand RMSE")
+        ax.set_ylabel("CVaR of RMSE / hand RMSE (failed run: 10 + ratio)")
         ax.set_title(f"{controller}: tuning history")
         ax.legend(fontsize=7, loc="upper right")
         fig.tight_layout()

@@ -7,24 +7,27 @@ bench's seeds stay unseen (held-out validation flies them).
 
 **Objective.** Each training run's stage-2 3-D position RMSE is divided by the hand gains'
 mean RMSE on that rung (so every rung counts alike) and capped at 10; a failed run (crashed,
-diverged, or lost track: a stage-2 axis error above the suite's ``lost_track_m``) counts 10. The
-objective is the CVaR of these ratios at ``cvar_alpha`` (the mean of the worst ``alpha``
+diverged, or lost track: a stage-2 axis error above the suite's ``lost_track_m``) counts 10 plus
+its capped ratio (20 without a finite RMSE), so trials that fail still rank. The objective is
+the CVaR of these ratios at ``cvar_alpha`` (the mean of the worst ``alpha``
 fraction of runs): robust, not nominal; the hand gains score about 1. With ``objective =
 "pareto"`` a second objective is the control effort: the mean smoothness ``sum_i mean |u_i(k) -
-u_i(k-1)|`` over the runs, divided by the hand gains' (a failed run counts 10).
+u_i(k-1)|`` over the runs, divided by the hand gains' (a failed run counts 20).
 
 **Constraints.** Before a trial flies, its gains must pass their certificate
 (:mod:`quadtrack.tune.constraints`); a trial that does not is not flown and is recorded with the
-violated conditions (its objective is the failure value, 10). A trial that flies must fail no
-training run. Only trials meeting both are returned: ``quadtrack tune`` never returns gains that
-fail their certificate. The hand gains are trial 0 (enqueued), so a tuned result is never worse
-on the training set than the hand gains when those are feasible.
+violated conditions (its objective is 20, the worst value). A trial that flies must fail no
+training run. The returned trial is the feasible one with the lowest objective; when no trial
+is feasible, the certified trial with the fewest failed training runs (then the lowest
+objective), marked ``feasible = false`` with its failures named. ``quadtrack tune`` never
+returns gains that fail their certificate. The hand gains are trial 0 (enqueued), so a tuned
+result is never worse on the training set than the hand gains when those are feasible.
 
 **Search.** Each controller's declared space (:mod:`quadtrack.control.space`; RAS-BSC and
 RA-BSC also search the ESO's bandwidths), seeded TPE (multivariate, constant liar for batches,
 constraint-aware) or CMA-ES (started at the hand gains). Trials are asked ``batch`` at a time
 and their runs flown together on the batch engine (all cores) or a Dask scheduler. The sampler
-is re-seeded from the seed and the number of trials before each batch, so a study is the same
+is re-seeded from the seed and the trial's number before each ask, so a study is the same
 whether it ran at once or was killed and resumed.
 
 **Storage.** ``<out>/study.db`` (Optuna's SQLite storage): a killed tuning resumes where it
@@ -39,6 +42,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -210,15 +214,23 @@ def cvar(x: Sequence[float], alpha: float) -> float:
 
 
 def objectives(results: Sequence[dict], training: TrainingSet, ref: dict[str, dict[str, float]],
-               alpha: float, pareto: bool) -> tuple[list[float], int, dict[str, float]]:
-    """The trial's objective values, its number of failed runs and its per-rung mean ratio."""
+               alpha: float, pareto: bool) -> tuple[list[float], int, float, dict[str, float]]:
+    """The trial's objective values, its number of failed runs, their severity (per failed run
+    its largest stage-2 error over ``lost_track_m``, at most 10; 10 for a run that stopped)
+    and its per-rung mean ratio."""
     ratios, effort, per = [], [], {}
     fails = 0
+    severity = 0.0
     for (key, _, _), r in zip(training.runs, results, strict=True):
         if _failed(r, training.lost_track_m):
+            # FAIL plus how far off it was, so that failing trials still rank
             fails += 1
-            ratios.append(FAIL)
-            effort.append(FAIL)
+            lost = r["max_err"] / training.lost_track_m
+            severity += (min(FAIL, lost) if r["status"] == "ok" and math.isfinite(lost)
+                         else FAIL)
+            x = r["rmse"] / ref[key]["rmse"]
+            ratios.append(FAIL + (min(FAIL, x) if math.isfinite(x) else FAIL))
+            effort.append(2 * FAIL)
         else:
             ratios.append(min(FAIL, r["rmse"] / ref[key]["rmse"]))
             effort.append(min(FAIL, r["smooth"] / ref[key]["smooth"]))
@@ -226,7 +238,7 @@ def objectives(results: Sequence[dict], training: TrainingSet, ref: dict[str, di
     vals = [cvar(ratios, alpha)]
     if pareto:
         vals.append(float(np.mean(effort)))
-    return vals, fails, {k: float(np.mean(v)) for k, v in per.items()}
+    return vals, fails, severity, {k: float(np.mean(v)) for k, v in per.items()}
 
 
 def reference(results: Sequence[dict], training: TrainingSet) -> dict[str, dict[str, float]]:
@@ -404,20 +416,22 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
             done = [t for t in all_trials if t.state.is_finished()]
             if len(done) >= trials:
                 break
-            stale = [t for t in all_trials if t.state == optuna.trial.TrialState.RUNNING]
-            if stale:  # left running by a killed process: fly them as they were asked
-                sid = storage.get_study_id_from_name(name)
-                asked = [(optuna.trial.Trial(study, storage.get_trial_id_from_study_id_trial_number(
-                    sid, t.number)), dict(t.params)) for t in stale]
-            else:
-                n_new = min(batch, trials - len(all_trials))
-                if n_new <= 0:
-                    break
-                study.sampler = _sampler(sampler, seed, len(all_trials), hand, space, pareto)
-                asked = []
-                for _ in range(n_new):
-                    tr = study.ask(fixed_distributions=dists)
-                    asked.append((tr, dict(tr.params)))
+            # trials are asked in batches [k B, (k + 1) B), each with a sampler seeded by its
+            # number: trials a kill left running are flown as they were asked, after the rest
+            # of their batch is asked, so a resumed study equals an uninterrupted one
+            running = [t for t in all_trials if t.state == optuna.trial.TrialState.RUNNING]
+            n_all = len(all_trials)
+            end = (min(trials, -(-n_all // batch) * batch) if running
+                   else min(trials, (n_all // batch + 1) * batch))
+            sid = storage.get_study_id_from_name(name)
+            asked = [(optuna.trial.Trial(study, storage.get_trial_id_from_study_id_trial_number(
+                sid, t.number)), dict(t.params)) for t in running]
+            for n in range(n_all, end):
+                study.sampler = _sampler(sampler, seed, n, hand, space, pareto)
+                tr = study.ask(fixed_distributions=dists)
+                asked.append((tr, dict(tr.params)))
+            if not asked:
+                break
             flown += _evaluate(study, asked, controller, training, flyer, ref, cvar_alpha,
                                pareto)
             if ref is None:
@@ -425,8 +439,9 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
             n = len([t for t in study.get_trials(deepcopy=False) if t.state.is_finished()])
             best = _best(study, pareto)
             line = (f"  trial {n}/{trials}: best "
-                    + (f"{best['values'][0]:.3f} (trial {best['number']})" if best
-                       else "none feasible yet")
+                    + (f"{best['values'][0]:.3f} (trial {best['number']}"
+                       + ("" if best["feasible"] else f", {best['failures']} failed runs")
+                       + ")" if best else "none certified yet")
                     + f", {time.perf_counter() - t0:.0f} s")
             if tty:
                 sys.stderr.write("\r" + line.ljust(70))
@@ -468,32 +483,45 @@ def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: T
                                  "violated": list(verdict.violated),
                                  **{f"cert_{k}": v for k, v in verdict.figures.items()}}
         if number in results:
-            vals, fails, per = objectives(results[number], training, ref, alpha, pareto)
-            attrs |= {"flown": True, "failures": fails, "per_rung": per}
+            vals, fails, severity, per = objectives(results[number], training, ref, alpha,
+                                                    pareto)
+            attrs |= {"flown": True, "failures": fails, "severity": severity, "per_rung": per}
             if fails:
                 attrs["violated"].append(f"{fails} of {len(training.runs)} training runs "
                                          "failed")
         else:
-            vals = [FAIL] * n_obj
+            vals = [2 * FAIL] * n_obj
             attrs |= {"flown": False, "failures": -1}
+        attrs["certified"] = verdict.holds
         attrs["feasible"] = not attrs["violated"]
         tr = trial_of[number]
         for k, val in attrs.items():
             tr.set_user_attr(k, val)
-        # <= 0: feasible (TPE samples near feasible trials)
-        tr.set_constraint("certificate", 0.0 if verdict.holds else float(len(verdict.violated)))
-        tr.set_constraint("failures", float(max(attrs["failures"], 0)))
+        # <= 0: feasible. A violated certificate outweighs any failed runs, so the sampler ranks
+        # certified trials first, then by the failures' severity (how far each failed run was
+        # off); the deficit steers it towards the certified region
+        with warnings.catch_warnings():  # a resumed trial may hold them already: same values
+            warnings.filterwarnings("ignore", "The constraint value is ignored")
+            tr.set_constraint("certificate", 0.0 if verdict.holds
+                              else 1.0 + FAIL * len(training.runs) + 10.0 * verdict.deficit)
+            tr.set_constraint("failures", float(attrs.get("severity", 0.0)))
         study.tell(tr, vals, state=optuna.trial.TrialState.COMPLETE)
     return len(results)
 
 
 def _best(study, pareto: bool) -> dict | None:
-    """The returned trial: the feasible one with the lowest (first) objective; for a Pareto
-    study, the lowest first objective on the feasible front."""
-    feas = [t for t in study.get_trials(deepcopy=False)
-            if t.state.is_finished() and t.user_attrs.get("feasible") and t.values]
-    if not feas:
+    """The returned trial: the feasible one with the lowest (first) objective (for a Pareto
+    study: the lowest first objective, which is on the feasible front); with none feasible,
+    the certified, flown trial with the fewest failed training runs, then the lowest
+    objective. ``None`` when no trial was certified."""
+    done = [t for t in study.get_trials(deepcopy=False)
+            if t.state.is_finished() and t.values and t.user_attrs.get("certified")
+            and t.user_attrs.get("flown")]
+    if not done:
         return None
-    t = min(feas, key=lambda t: (t.values[0], t.number))
+    t = min(done, key=lambda t: (t.user_attrs.get("failures", 0), t.values[0], t.number))
     return {"number": t.number, "values": list(t.values), "params": dict(t.params),
-            "certificate": t.user_attrs.get("certificate", "")}
+            "certificate": t.user_attrs.get("certificate", ""),
+            "feasible": bool(t.user_attrs.get("feasible")),
+            "failures": int(t.user_attrs.get("failures", 0)),
+            "per_rung": dict(t.user_attrs.get("per_rung") or {})}

@@ -1,0 +1,239 @@
+"""quadtrack tune: certificates before flight, resumable studies, gains files, hover margins."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from quadtrack.analysis.margins import hover_margins
+from quadtrack.analysis.stability import best_certificate, lipschitz_constants, theorem1
+from quadtrack.cli import main
+from quadtrack.control.gainsfile import TunedGains, load_gains_file, write_gains_file
+from quadtrack.control.pid import PIDGains
+from quadtrack.errors import InputError
+from quadtrack.scenario.builtin import load_scenario
+from quadtrack.tune.constraints import certify
+from quadtrack.tune.tuner import apply_point, run_tune
+
+SUITE = """\
+name = "tiny"
+version = "1"
+seeds = 2
+seed = 7
+reference = "PID"
+lost_track_m = 3.0
+
+[[families]]
+name = "hover"
+scenario = "f450-bench"
+parameters = [{ field = "sensors.seed", distribution = "seed" }]
+overrides = { "simulation.duration" = 3.0, "metrics.stage1" = [0.0, 3.0], \
+  "metrics.stage2" = [1.5, 3.0] }
+
+[[families.rungs]]
+x = 1.0
+label = "0.5 m"
+overrides = { "trajectory.offset" = [0.5, 0.0, 2.0] }
+
+[[families.rungs]]
+x = 2.0
+label = "1 m"
+overrides = { "trajectory.offset" = [1.0, 0.0, 2.0] }
+"""
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("suite") / "tiny.toml"
+    p.write_text(SUITE)
+    return p
+
+
+def _tune(suite, out, controller="PID", trials=12, **kw):
+    return run_tune(controller, suite=suite, train=["hover-0"], train_seeds=2, trials=trials,
+                    batch=4, out=out, echo=None, **kw)
+
+
+@pytest.fixture(scope="module")
+def pid_study(suite, tmp_path_factory):
+    return _tune(suite, tmp_path_factory.mktemp("tune") / "pid", trials=24, validate=True)
+
+
+def test_no_returned_or_feasible_gains_violate_their_constraints(pid_study):
+    r = pid_study
+    base = load_scenario("f450-bench")
+    assert r.best is not None and r.gains_file is not None
+    df = r.trials
+    assert len(df) == 24 and df["trial"].tolist() == list(range(24))
+    # some trials were refused before they flew, with the condition they violated
+    refused = df.loc[~df["flown"]]
+    assert len(refused) > 0 and refused["violated"].str.contains("margin|unstable").all()
+    # every trial called feasible passes its certificate when checked again from scratch,
+    # failed no training run, and the returned trial is among them
+    pcols = [c for c in df.columns if c.startswith("param:")]
+    for i in df.index[df["feasible"]]:
+        params = {c.removeprefix("param:"): float(df.loc[i, c]) for c in pcols}
+        gains, eso = apply_point("PID", base, params)
+        assert certify("PID", gains, eso, base).holds
+        assert df.loc[i, "failures"] == 0
+    assert bool(df.loc[df["trial"] == r.best["number"], "feasible"].iloc[0])
+    tg = load_gains_file(r.gains_file, "PID")
+    rep = hover_margins("PID", tg.gains, base)
+    assert rep.holds and rep.worst_gm_db >= 6.0 and rep.worst_pm_deg >= 45.0
+    assert tg.meta["certificate"].startswith("hover margins")
+    # never worse than the hand gains (trial 0) on the training set
+    assert r.best["values"][0] <= r.hand["values"][0]
+
+
+def test_validation_compares_hand_and_tuned_on_held_out_rungs_and_seeds(pid_study):
+    v = pid_study.validation
+    assert set(v["held_out"]) == {"seeds", "rung"}
+    assert (v["runs"] == 2).all()
+    assert ((v["ratio"] - v["tuned_rmse_m"] / v["hand_rmse_m"]).abs() < 1e-12).all()
+    text = (pid_study.out / "summary.md").read_text()
+    assert "held-out rungs" in text and f"trial {pid_study.best['number']}" in text
+    assert (pid_study.out / "figures" / "history.png").stat().st_size > 10_000
+
+
+def test_tuned_gains_file_flies_through_run_campaign_bench_and_the_api(pid_study, suite,
+                                                                       tmp_path):
+    import quadtrack as q
+
+    f = str(pid_study.gains_file)
+    tg = load_gains_file(f)
+    fc = q.FlightController("PID", gains=f)
+    assert fc.gains == tg.gains
+    sc = load_scenario("f450-bench").with_overrides(tg.overrides())
+    assert sc.controller_gains.PID == tg.gains
+    out = tmp_path / "run"
+    assert main(["run", "paper", "--controllers", "PID", "--gains", f, "--out", str(out),
+                 "--no-figures"]) == 0
+    assert (out / "metrics.json").exists()
+
+
+def test_bad_gains_file_is_one_line_and_writes_nothing(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[controller_gains.PID]\nkp = [1.0, 1.0, -2.0]\n")
+    out = tmp_path / "out"
+    assert main(["run", "paper", "--gains", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "kp[2]" in err[0] and "-2" in err[0]
+    assert not out.exists()
+    bad.write_text("[controller_gains.PID]\nkp = [1.0, 1.0, 2.0]\n[wind]\nx = 1\n")
+    with pytest.raises(InputError, match="wind"):
+        load_gains_file(bad)
+    write_gains_file(bad, TunedGains("PID", PIDGains()))
+    with pytest.raises(InputError, match="not SE3"):
+        load_gains_file(bad, "SE3")
+
+
+def test_ras_bsc_tuning_returns_a_positive_theorem2_certificate(suite, tmp_path):
+    r = _tune(suite, tmp_path / "ras", controller="RAS-BSC", trials=8, validate=False,
+              figures=False)
+    assert r.best is not None
+    tg = load_gains_file(r.gains_file, "RAS-BSC")
+    assert tg.eso is not None
+    base = load_scenario("f450-bench")
+    g1, g2, g5 = lipschitz_constants(base.model, tg.eso)
+    t1 = theorem1(tg.eso.omega1, tg.eso.omega2, g1, g2, g5)
+    assert t1.holds
+    cert = best_certificate(tg.gains, tg.eso.omega1, tg.eso.omega2, g2, g5, t1.alpha)
+    assert cert.holds and cert.margin > 0
+    assert tg.eso.omega1 < tg.eso.omega2
+    assert "Theorem 2" in tg.meta["certificate"]
+
+
+def _finished(db: Path) -> list[tuple[int, str]]:
+    if not db.exists():
+        return []
+    with sqlite3.connect(db) as con:
+        try:
+            return con.execute("select number, state from trials order by number").fetchall()
+        except sqlite3.OperationalError:
+            return []
+
+
+def test_sigkilled_tuning_resumes_without_losing_or_repeating_a_trial(suite, tmp_path):
+    out = tmp_path / "killed"
+    code = textwrap.dedent(f"""
+        from quadtrack.tune.tuner import run_tune
+        run_tune("PID", suite={str(suite)!r}, train=["hover-0"], train_seeds=2, trials=32,
+                 batch=4, out={str(out)!r}, validate=False, figures=False, echo=None)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ))
+    db = out / "study.db"
+    t0 = time.time()
+    while time.time() - t0 < 300:
+        done = [n for n, st in _finished(db) if st == "COMPLETE"]
+        if len(done) >= 9:
+            break
+        assert proc.poll() is None, "the tuning ended before it could be killed"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = _finished(db)
+    n_done = sum(st == "COMPLETE" for _, st in before)
+    assert 9 <= n_done < 32
+    import optuna
+
+    kept = {t.number: (t.params, t.values) for t in optuna.load_study(
+        study_name="tune-PID", storage=f"sqlite:///{db}").trials if t.state.is_finished()}
+    r = _tune(suite, out, trials=32, validate=False, figures=False)
+    assert r.trials["trial"].tolist() == list(range(32))
+    after = optuna.load_study(study_name="tune-PID", storage=f"sqlite:///{db}").trials
+    assert [t.number for t in after] == list(range(32))
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in after)
+    for n, (params, values) in kept.items():  # nothing flown before the kill was redone
+        assert after[n].params == params and after[n].values == values
+    # and the resumed study is the study an uninterrupted tuning gives
+    ref = _tune(suite, tmp_path / "whole", trials=32, validate=False, figures=False)
+    assert ref.trials["objective"].tolist() == r.trials["objective"].tolist()
+    pcols = [c for c in ref.trials.columns if c.startswith("param:")]
+    assert ref.trials[pcols].equals(r.trials[pcols])
+
+
+def test_a_folder_holding_another_tuning_is_refused(suite, tmp_path):
+    _tune(suite, tmp_path / "t", trials=4, validate=False, figures=False)
+    with pytest.raises(InputError, match="other settings"):
+        _tune(suite, tmp_path / "t", trials=4, validate=False, figures=False,
+              cvar_alpha=0.5)
+
+
+def test_hover_margins_of_a_pd_loop_match_the_closed_form():
+    # SE3's attitude loop without motor or delay is (kR + kW s) / s^2: at the crossover
+    # w^2 = |kR + i kW w|, the phase margin is atan(kW w / kR)
+    sc = load_scenario("paper")  # per-channel actuation, perfect sensors
+    sc = sc.with_overrides({"simulation.dt": 1e-7})
+    g = sc.controller_gains.SE3
+    kR, kW = g.kR[0], g.kW[0]
+    w2 = (kW**2 + math.sqrt(kW**4 + 4 * kR**2)) / 2
+    wc = math.sqrt(w2)
+    pm = math.degrees(math.atan2(kW * wc, kR))
+    att = next(m for m in hover_margins("SE3", g, sc).loops if m.loop == "att.rp")
+    assert att.wc == pytest.approx(wc, rel=1e-4)
+    assert att.pm_deg == pytest.approx(pm, abs=0.05)
+    assert att.stable
+
+
+def test_margins_shrink_with_motor_lag_and_name_the_failing_loop():
+    base = load_scenario("f450-bench")
+    g = base.controller_gains.ADRC
+    fast = hover_margins("ADRC", g, base.with_overrides(
+        {"actuation.motor_time_constant": 0.01}))
+    slow = hover_margins("ADRC", g, base.with_overrides(
+        {"actuation.motor_time_constant": 0.08}))
+    a_fast = next(m for m in fast.loops if m.loop == "att.rp")
+    a_slow = next(m for m in slow.loops if m.loop == "att.rp")
+    assert a_slow.pm_deg < a_fast.pm_deg
+    assert any(f.startswith("att.rp") for f in slow.failing)
+    pid = hover_margins("PID", base.controller_gains.PID, base)
+    assert pid.holds, pid.text()
