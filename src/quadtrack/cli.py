@@ -1,5 +1,5 @@
 """Command-line interface: ``quadtrack reproduce``, ``run``, ``campaign``, ``bench``, ``tune``,
-``replay``, ``stability``, ``margins``, ``scenario show``, ``controllers``.
+``replay``, ``report``, ``stability``, ``margins``, ``scenario show``, ``controllers``.
 
 Every user error is one line on stderr (``quadtrack: error: FIELD = VALUE: reason``) and exit
 status 2; nothing is written.
@@ -62,8 +62,9 @@ def _cmd_reproduce(args) -> int:
     from quadtrack.study.reproduce import reproduce
 
     t0 = time.perf_counter()
-    reproduce(args.preset, args.out, fmt=args.format, figures=not args.no_figures,
-              overrides=_overrides(args.set), overwrite=args.overwrite)
+    study = reproduce(args.preset, args.out, fmt=args.format, figures=not args.no_figures,
+                      overrides=_overrides(args.set), overwrite=args.overwrite)
+    _html(args, study.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -81,8 +82,9 @@ def _cmd_run(args) -> int:
     if args.controllers:
         scenario = scenario.with_overrides({"controllers": _names(args.controllers)},
                                            source="--controllers")
-    run_scenario(scenario, args.out, fmt=args.format, figures=not args.no_figures,
-                 overwrite=args.overwrite)
+    study = run_scenario(scenario, args.out, fmt=args.format, figures=not args.no_figures,
+                         overwrite=args.overwrite)
+    _html(args, study.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -96,8 +98,9 @@ def _cmd_campaign(args) -> int:
     if args.gains:
         base = spec.base.with_overrides(_gains(args.gains), source="--gains")
         spec = load_campaign_spec(spec.to_dict(), base_data=base.to_dict())
-    run_campaign(spec, args.out, scheduler=args.scheduler, figures=not args.no_figures,
-                 runs_per_chunk=args.chunk)
+    res = run_campaign(spec, args.out, scheduler=args.scheduler, figures=not args.no_figures,
+                       runs_per_chunk=args.chunk)
+    _html(args, res.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -115,8 +118,9 @@ def _cmd_bench(args) -> int:
     suite = load_suite(suite_path(args.suite), controllers=controllers, seeds=args.seeds,
                        overrides=_gains(args.gains))
     python = dict(_python_factory(text) for text in args.python_controller or [])
-    run_bench(suite, args.out, scheduler=args.scheduler, figures=not args.no_figures,
-              python_controllers=python)
+    res = run_bench(suite, args.out, scheduler=args.scheduler, figures=not args.no_figures,
+                    python_controllers=python)
+    _html(args, res.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -183,7 +187,28 @@ def _cmd_replay(args) -> int:
     from quadtrack.campaign.runner import replay
 
     controllers = _names(args.controllers) if args.controllers else None
-    replay(args.dir, args.run_index, controllers=controllers, figures=not args.no_figures)
+    study = replay(args.dir, args.run_index, controllers=controllers,
+                   figures=not args.no_figures)
+    _html(args, study.out)
+    return 0
+
+
+def _html(args, folder) -> None:
+    """``--html``: write the folder's report.html."""
+    if getattr(args, "html", False):
+        from quadtrack.report import write_report
+
+        t0 = time.perf_counter()
+        path = write_report(folder)
+        print(f"report: {path} ({path.stat().st_size / 1e6:.1f} MB, "
+              f"{time.perf_counter() - t0:.1f} s)")
+
+
+def _cmd_report(args) -> int:
+    from quadtrack.report import write_report
+
+    path = write_report(args.dir, args.out)
+    print(f"report: {path} ({path.stat().st_size / 1e6:.1f} MB)")
     return 0
 
 
@@ -232,6 +257,7 @@ def _output_arguments(p: argparse.ArgumentParser, default_folder: str) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="write into a non-empty folder that holds no earlier quadtrack result "
                         "(an earlier result in the folder is always replaced, never mixed)")
+    _html_argument(p)
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario field, e.g. --set vehicle.mass=2.2 "
                         "--set gains.k1=[1,1,0.3] (TOML values; repeatable); every key is "
@@ -282,6 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="runs per chunk, >= 1 (default 8 locally, 16 on Dask)")
     cp.add_argument("--no-figures", action="store_true", help="skip the figures")
     _gains_argument(cp)
+    _html_argument(cp)
     cp.set_defaults(func=_cmd_campaign)
 
     bp = sub.add_parser("bench", help="every controller over standard scenario ladders, with "
@@ -306,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "object with step/apply (the FlightController protocol); repeatable")
     bp.add_argument("--no-figures", action="store_true", help="skip the figures")
     _gains_argument(bp)
+    _html_argument(bp)
     bp.set_defaults(func=_cmd_bench)
 
     tp = sub.add_parser("tune", help="tune a controller's gains against robustness, every trial "
@@ -355,7 +383,18 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("run_index", type=int, help="run index (0-based)")
     rp.add_argument("--controllers", default=None, help="comma-separated subset")
     rp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _html_argument(rp)
     rp.set_defaults(func=_cmd_replay)
+
+    hp = sub.add_parser("report", help="one self-contained HTML page for an output folder",
+                        description="Write DIR/report.html for a reproduce, run, replay, "
+                                    "campaign or bench folder: tables, interactive plots "
+                                    "(zoom, pan, controllers toggled) and, for flights, a 3-D "
+                                    "replay; no network needed to view it.")
+    hp.add_argument("dir", help="the output folder")
+    hp.add_argument("--out", default=None, help="where to write the page (default "
+                                                "DIR/report.html)")
+    hp.set_defaults(func=_cmd_report)
 
     ct = sub.add_parser("controllers", help="list the controllers: source, measurements",
                         description="Every registered controller with what it is, what it "
@@ -397,6 +436,12 @@ def build_parser() -> argparse.ArgumentParser:
     _gains_argument(mg)
     mg.set_defaults(func=_cmd_margins)
     return p
+
+
+def _html_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--html", action="store_true",
+                   help="also write report.html: one self-contained page with interactive "
+                        "plots (and a 3-D replay of flights)")
 
 
 def _gains_argument(p: argparse.ArgumentParser) -> None:
