@@ -63,7 +63,8 @@ def _cmd_reproduce(args) -> int:
 
     t0 = time.perf_counter()
     study = reproduce(args.preset, args.out, fmt=args.format, figures=not args.no_figures,
-                      overrides=_overrides(args.set), overwrite=args.overwrite)
+                      overrides={**_gains(args.gains), **_overrides(args.set)},
+                      overwrite=args.overwrite)
     _html(args, study.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -277,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="readings of the paper's ambiguities (default: matched; see "
                         "docs/options.md)")
     _output_arguments(r, "reproduce-PRESET")
+    _gains_argument(r)
     r.set_defaults(func=_cmd_reproduce)
 
     u = sub.add_parser("run", help="fly any scenario (built-in name or TOML file)",
