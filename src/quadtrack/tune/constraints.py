@@ -13,6 +13,10 @@ SE3, PID, ADRC, INDI (:mod:`quadtrack.analysis.margins`)
     motor lag, the control period and the sensors' delays of the training scenario; every loop
     stable.
 
+A tuning certifies its gains on every distinct configuration of its training set
+(:func:`configurations`: the paper plant with ideal actuation and sensors, the F450 with its
+motors and sensors, a slower motor, ...): the gains must hold on each plant they are tuned on.
+
 BSC is not tuned: it is an ablation without the ESO, so neither theorem is about its law.
 """
 
@@ -121,3 +125,49 @@ def certify(controller: str, gains, eso, scenario) -> Verdict:
     if controller in ("RAS-BSC", "RA-BSC"):
         return _backstepping(gains, eso, scenario)
     return _margins(controller, gains, scenario)
+
+
+def configurations(controller: str, scenarios) -> list[tuple[str, object]]:
+    """The distinct configurations a certificate depends on among ``(label, scenario)`` pairs:
+    the controller's vehicle model for the theorems; for the hover margins also the actuation
+    (motor lag), the control period and the sensors' rates and latencies."""
+    import json
+
+    from quadtrack._config import to_dict
+
+    seen: dict[str, tuple[str, object]] = {}
+    for label, sc in scenarios:
+        key = {"vehicle": to_dict(sc.model)}
+        if controller not in ("RAS-BSC", "RA-BSC"):
+            sens = to_dict(sc.sensors)
+            key |= {"actuation": [sc.actuation.model, sc.actuation.motor_time_constant],
+                    "dt": sc.simulation.dt,
+                    "sensors": [sens["enabled"]] + [
+                        [sens[n]["rate_hz"], sens[n]["latency_s"]]
+                        for n in ("gps_position", "baro", "ins", "gps_velocity", "gyro")]}
+        k = json.dumps(key, sort_keys=True, default=str)
+        if k not in seen:
+            seen[k] = (label, sc)
+    return list(seen.values())
+
+
+def certify_all(controller: str, gains, eso, configs) -> Verdict:
+    """:func:`certify` on every ``(label, scenario)`` of ``configs``: it holds if it holds on
+    each; the violated conditions are named with the configuration's label."""
+    verdicts = [(label, certify(controller, gains, eso, sc)) for label, sc in configs]
+    if len(verdicts) == 1:
+        return verdicts[0][1]
+    holds = all(vd.holds for _, vd in verdicts)
+    violated = [f"[{label}] {x}" for label, vd in verdicts for x in vd.violated]
+    figs: dict[str, float] = {}
+    for _, vd in verdicts:
+        for k, x in vd.figures.items():
+            figs[k] = min(figs.get(k, x), x)  # the worst configuration's figure
+    labels = ", ".join(label for label, _ in verdicts)
+    cert = (verdicts[0][1].certificate.split(" (worst")[0] if holds else "none")
+    if holds and "worst_gm_db" in figs:
+        cert += (f" on each of {len(verdicts)} configurations ({labels}); worst "
+                 f"{figs['worst_gm_db']:.1f} dB, {figs['worst_pm_deg']:.1f} deg")
+    elif holds:
+        cert = verdicts[0][1].certificate + f" (the same model in {labels})"
+    return Verdict(holds, violated, cert, figs, sum(vd.deficit for _, vd in verdicts))

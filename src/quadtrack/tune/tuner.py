@@ -15,7 +15,8 @@ fraction of runs): robust, not nominal; the hand gains score about 1. With ``obj
 u_i(k-1)|`` over the runs, divided by the hand gains' (a failed run counts 20).
 
 **Constraints.** Before a trial flies, its gains must pass their certificate
-(:mod:`quadtrack.tune.constraints`); a trial that does not is not flown and is recorded with the
+(:mod:`quadtrack.tune.constraints`) on every distinct configuration of the training set; a
+trial that does not is not flown and is recorded with the
 violated conditions (its objective is 20, the worst value). A trial that flies must fail no
 training run. The returned trial is the feasible one with the lowest objective; when no trial
 is feasible, the certified trial with the fewest failed training runs (then the lowest
@@ -51,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from quadtrack.errors import InputError
-from quadtrack.tune.constraints import TUNABLE, certify
+from quadtrack.tune.constraints import TUNABLE, certify_all, configurations
 
 __all__ = ["DEFAULT_TRAINING", "TrainingSet", "TuneResult", "run_tune"]
 
@@ -463,11 +464,12 @@ def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: T
     import optuna
 
     base = training.runs[0][2]
+    configs = configurations(controller, [(k, sc) for k, _, sc in training.runs])
     checked = []
     trial_of = {tr.number: tr for tr, _ in asked}
     for tr, params in asked:
         gains, eso = apply_point(controller, base, params)
-        checked.append((tr.number, gains, eso, certify(controller, gains, eso, base)))
+        checked.append((tr.number, gains, eso, certify_all(controller, gains, eso, configs)))
     hand_first = ref is None
     to_fly = [c for c in checked if c[3].holds or (hand_first and c[0] == 0)]
     results = dict(zip([c[0] for c in to_fly],
