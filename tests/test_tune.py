@@ -237,3 +237,26 @@ def test_margins_shrink_with_motor_lag_and_name_the_failing_loop():
     assert any(f.startswith("att.rp") for f in slow.failing)
     pid = hover_margins("PID", base.controller_gains.PID, base)
     assert pid.holds, pid.text()
+
+
+def test_pareto_and_cmaes_studies(suite, tmp_path):
+    r = _tune(suite, tmp_path / "pareto", trials=12, objective="pareto", validate=False)
+    flown = r.trials.loc[r.trials["flown"]]
+    assert "effort" in r.trials and flown["effort"].notna().all()
+    assert (r.out / "figures" / "pareto.png").exists()
+    with pytest.raises(InputError, match="single-objective"):
+        _tune(suite, tmp_path / "bad", trials=4, objective="pareto", sampler="cmaes")
+    c = _tune(suite, tmp_path / "cma", trials=12, sampler="cmaes", validate=False,
+              figures=False)
+    assert c.trials["trial"].tolist() == list(range(12)) and c.best is not None
+
+
+def test_trials_flown_on_dask_give_the_local_numbers(suite, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    local = _tune(suite, tmp_path / "local", trials=8, validate=False, figures=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = _tune(suite, tmp_path / "dask", trials=8, validate=False, figures=False,
+                       scheduler=client)
+    assert remote.trials["objective"].tolist() == local.trials["objective"].tolist()
