@@ -13,9 +13,10 @@ SE3, PID, ADRC, INDI (:mod:`quadtrack.analysis.margins`)
     motor lag, the control period and the sensors' delays of the training scenario; every loop
     stable.
 
-A tuning certifies its gains on every distinct configuration of its training set
-(:func:`configurations`: the paper plant with ideal actuation and sensors, the F450 with its
-motors and sensors, a slower motor, ...): the gains must hold on each plant they are tuned on.
+A tuning certifies its gains on each design its training rungs perturb (:func:`configurations`
+of their families' base scenarios: the paper's plant with ideal actuation and sensors, the F450
+with its 40 ms motors and its sensors); the rungs' perturbations (mass, a slower motor, wind)
+are what the margins are there for, and the flights test them.
 
 BSC is not tuned: it is an ablation without the ESO, so neither theorem is about its law.
 """

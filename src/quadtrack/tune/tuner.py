@@ -15,8 +15,10 @@ fraction of runs): robust, not nominal; the hand gains score about 1. With ``obj
 u_i(k-1)|`` over the runs, divided by the hand gains' (a failed run counts 20).
 
 **Constraints.** Before a trial flies, its gains must pass their certificate
-(:mod:`quadtrack.tune.constraints`) on every distinct configuration of the training set; a
-trial that does not is not flown and is recorded with the
+(:mod:`quadtrack.tune.constraints`) on each design the training rungs perturb (their families'
+base scenarios: the paper's plant, the F450 with its motors and sensors), the plants the gains
+are designed for; the perturbations themselves (mass, motor lag, wind) are what the margins
+are for and what the flights test. A trial that does not is not flown and is recorded with the
 violated conditions (its objective is 20, the worst value). A trial that flies must fail no
 training run. The returned trial is the feasible one with the lowest objective; when no trial
 is feasible, the certified trial with the fewest failed training runs (then the lowest
@@ -132,6 +134,9 @@ class TrainingSet:
     seed: int
     lost_track_m: float
     runs: tuple[tuple[str, int, Any], ...]
+    #: ``(name, scenario)``: the scenarios the training rungs perturb (their families' bases),
+    #: the designs a certificate is evaluated on
+    designs: tuple[tuple[str, Any], ...] = ()
 
     def digest(self) -> str:
         return hashlib.sha256(repr((self.suite, self.keys, self.seeds, self.seed,
@@ -145,15 +150,23 @@ def training_set(suite="quick", keys: Sequence[str] = DEFAULT_TRAINING, seeds: i
     from quadtrack.bench.suite import BenchSuite, load_suite
 
     s = suite if isinstance(suite, BenchSuite) else load_suite(suite)
+    from quadtrack.scenario.builtin import BUILTIN_SCENARIOS, load_scenario
+
     by_key = {r.key: r for r in s.rungs}
-    runs = []
+    runs, designs = [], {}
     for k in keys:
         if k not in by_key:
             raise InputError("--train", k, "is not a rung of suite " + repr(s.name) + ": "
                              + ", ".join(by_key))
         spec = replace(by_key[k].spec, runs=seeds, seed=_seed_for(seed, s.name, k, "train"))
         runs += [(k, i, spec.scenario_for(i)) for i in range(seeds)]
-    return TrainingSet(s.name, tuple(keys), seeds, seed, s.lost_track_m, tuple(runs))
+        name = spec.scenario
+        if name not in designs:
+            path = name if name in BUILTIN_SCENARIOS or Path(name).is_absolute() \
+                else str(Path(spec.base_dir) / name)
+            designs[name] = load_scenario(path)
+    return TrainingSet(s.name, tuple(keys), seeds, seed, s.lost_track_m, tuple(runs),
+                       tuple(designs.items()))
 
 
 def _fly(scenarios: Sequence[Any], controller: str) -> list[dict[str, float | str]]:
@@ -464,7 +477,7 @@ def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: T
     import optuna
 
     base = training.runs[0][2]
-    configs = configurations(controller, [(k, sc) for k, _, sc in training.runs])
+    configs = configurations(controller, list(training.designs))
     checked = []
     trial_of = {tr.number: tr for tr, _ in asked}
     for tr, params in asked:
