@@ -22,9 +22,10 @@ are for and what the flights test. A trial that does not is not flown and is rec
 violated conditions (its objective is 20, the worst value). A trial that flies must fail no
 training run. The returned trial is the feasible one with the lowest objective; when no trial
 is feasible, the certified trial with the fewest failed training runs (then the lowest
-objective), marked ``feasible = false`` with its failures named. ``quadtrack tune`` never
-returns gains that fail their certificate. The hand gains are trial 0 (enqueued), so a tuned
-result is never worse on the training set than the hand gains when those are feasible.
+objective, then the lowest mean ratio), marked ``feasible = false`` with its failures
+named. ``quadtrack tune`` never returns gains that fail their certificate. The hand gains are
+trial 0 (enqueued), so a tuned result is never worse on the training set than the hand gains
+when those are feasible.
 
 **Search.** Each controller's declared space (:mod:`quadtrack.control.space`; RAS-BSC and
 RA-BSC also search the ESO's bandwidths), seeded TPE (multivariate, constant liar for batches,
@@ -528,13 +529,19 @@ def _best(study, pareto: bool) -> dict | None:
     """The returned trial: the feasible one with the lowest (first) objective (for a Pareto
     study: the lowest first objective, which is on the feasible front); with none feasible,
     the certified, flown trial with the fewest failed training runs, then the lowest
-    objective. ``None`` when no trial was certified."""
+    objective, then the lowest mean ratio over the rungs (the CVaR saturates when the worst
+    runs all fail). ``None`` when no trial was certified."""
     done = [t for t in study.get_trials(deepcopy=False)
             if t.state.is_finished() and t.values and t.user_attrs.get("certified")
             and t.user_attrs.get("flown")]
     if not done:
         return None
-    t = min(done, key=lambda t: (t.user_attrs.get("failures", 0), t.values[0], t.number))
+    def mean_ratio(t) -> float:
+        per = t.user_attrs.get("per_rung") or {}
+        return float(np.mean(list(per.values()))) if per else math.inf
+
+    t = min(done, key=lambda t: (t.user_attrs.get("failures", 0), t.values[0], mean_ratio(t),
+                                 t.number))
     return {"number": t.number, "values": list(t.values), "params": dict(t.params),
             "certificate": t.user_attrs.get("certificate", ""),
             "feasible": bool(t.user_attrs.get("feasible")),
