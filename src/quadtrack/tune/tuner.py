@@ -29,10 +29,11 @@ when those are feasible.
 
 **Search.** Each controller's declared space (:mod:`quadtrack.control.space`; RAS-BSC and
 RA-BSC also search the ESO's bandwidths), seeded TPE (multivariate, constant liar for batches,
-constraint-aware) or CMA-ES (started at the hand gains). Trials are asked ``batch`` at a time
-and their runs flown together on the batch engine (all cores) or a Dask scheduler. The sampler
-is re-seeded from the seed and the trial's number before each ask, so a study is the same
-whether it ran at once or was killed and resumed.
+constraint-aware) or CMA-ES (from the centre of the space, which is the hand gains where the
+space is symmetric around them; it ignores the constraints and sees the penalised values).
+Trials are asked ``batch`` at a time and their runs flown together on the batch engine (all
+cores) or a Dask scheduler. The sampler is re-seeded from the seed and the trial's number
+before each ask, so a study is the same whether it ran at once or was killed and resumed.
 
 **Storage.** ``<out>/study.db`` (Optuna's SQLite storage): a killed tuning resumes where it
 stopped. Trials a kill left running are flown again with the parameters they were given, so
@@ -315,7 +316,9 @@ def _sampler(kind: str, seed: int, n_done: int, hand: dict[str, float], space, p
         if pareto:
             raise InputError("--sampler", kind, "is single-objective; use tpe with "
                              "--objective pareto")
-        return optuna.samplers.CmaEsSampler(x0=hand, seed=s, warn_independent_sampling=False)
+        # it starts at the centre of the (log) space: the hand gains where the space is
+        # symmetric around them (x0 is deprecated in Optuna 4.9)
+        return optuna.samplers.CmaEsSampler(seed=s, warn_independent_sampling=False)
     return optuna.samplers.TPESampler(seed=s, multivariate=True, constant_liar=True,
                                       n_startup_trials=10)
 
@@ -521,7 +524,9 @@ def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: T
             tr.set_constraint("certificate", 0.0 if verdict.holds
                               else 1.0 + FAIL * len(training.runs) + 10.0 * verdict.deficit)
             tr.set_constraint("failures", float(attrs.get("severity", 0.0)))
-        study.tell(tr, vals, state=optuna.trial.TrialState.COMPLETE)
+        with warnings.catch_warnings():  # CMA-ES ignores the constraints; it sees the values
+            warnings.filterwarnings("ignore", "Constraints have been set")
+            study.tell(tr, vals, state=optuna.trial.TrialState.COMPLETE)
     return len(results)
 
 
