@@ -21,10 +21,10 @@ import numpy as np
 def main() -> None:
     from quadtrack.bench.report import format_leaderboard, leaderboard, summarize_runs
     from quadtrack.bench.runner import run_bench
+    from quadtrack.bench.stats import geomean
     from quadtrack.bench.suite import load_suite
     from quadtrack.control.gainsfile import load_gains_file
     from quadtrack.tune.constraints import TUNABLE
-    from quadtrack.tune.report import _geomean
     from quadtrack.tune.tuner import run_tune
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -44,7 +44,8 @@ def main() -> None:
         v = r.validation
         rows.append((c, dt, r.flown, int(df["flown"].sum()), int((~df["flown"]).sum()),
                      int(df["feasible"].sum()), r.hand, r.best, v))
-        print(f"{c}: {len(df)} trials in {dt:.1f} s this call ({r.flown} flown by it); "
+        print(f"{c}: {len(df)} trials in {dt:.1f} s this call ({r.seconds:.1f} s of trials, the "
+              f"rest validation; {r.flown} flown by it); "
               f"{int(df['flown'].sum())} flown, {int((~df['flown']).sum())} refused by the "
               f"certificate, {int(df['feasible'].sum())} feasible", flush=True)
         if r.best is None:
@@ -61,8 +62,8 @@ def main() -> None:
           "objective | certificate | held-out rungs tuned/hand | held-out seeds tuned/hand |")
     print("|---|---:|---|---:|---:|---|---:|---:|")
     for c, dt, _, fl, ref, feas, hand, best, v in rows:
-        g_r = _geomean(v.loc[v["held_out"] == "rung", "ratio"]) if v is not None else np.nan
-        g_s = _geomean(v.loc[v["held_out"] == "seeds", "ratio"]) if v is not None else np.nan
+        g_r = geomean(v.loc[v["held_out"] == "rung", "ratio"]) if v is not None else np.nan
+        g_s = geomean(v.loc[v["held_out"] == "seeds", "ratio"]) if v is not None else np.nan
         print(f"| {c} | {dt:.0f} | {fl} / {ref} / {feas} | {hand['values'][0]:.2f}"
               + ("" if hand["feasible"] else " (infeasible)") + " | "
               + (f"{best['values'][0]:.2f}" + ("" if best["feasible"] else

@@ -260,3 +260,22 @@ def test_trials_flown_on_dask_give_the_local_numbers(suite, tmp_path):
         remote = _tune(suite, tmp_path / "dask", trials=8, validate=False, figures=False,
                        scheduler=client)
     assert remote.trials["objective"].tolist() == local.trials["objective"].tolist()
+
+
+def test_tune_command_and_its_bad_input(suite, tmp_path, capsys):
+    out = tmp_path / "cli"
+    base = ["tune", "PID", "--suite", str(suite), "--train-seeds", "1", "--no-validate",
+            "--no-figures"]
+    assert main([*base, "--train", "hover-0", "--trials", "4", "--out", str(out)]) == 0
+    assert (out / "tuned-PID.toml").exists() and (out / "trials.csv").exists()
+    capsys.readouterr()
+    for args, field in ((["--train", "hover-0", "--trials", "0"], "--trials"),
+                        (["--train", "hover-9"], "--train"),
+                        (["--train", "hover-0", "--cvar-alpha", "1.5"], "--cvar-alpha")):
+        bad = tmp_path / "bad"
+        assert main([*base, *args, "--out", str(bad)]) == 2, args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and field in err[0], err
+        assert not bad.exists()
+    assert main(["tune", "BSC", "--out", str(tmp_path / "bsc")]) == 2
+    assert "controller" in capsys.readouterr().err

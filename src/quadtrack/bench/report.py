@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from quadtrack.bench.stats import bootstrap_ci, cvar, wilson
+from quadtrack.bench.stats import bootstrap_ci, cvar, geomean, wilson
 
 __all__ = ["bench_figures", "format_leaderboard", "leaderboard", "summarize_runs",
            "write_reports"]
@@ -107,12 +107,6 @@ def _mean(frame, *cols: str) -> float:
     return float(np.nanmean(x)) if np.isfinite(x).any() else math.nan
 
 
-def _geomean(x) -> float:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x) & (x > 0)]
-    return float(np.exp(np.log(x).mean())) if x.size else math.nan
-
-
 def leaderboard(summary, suite) -> Any:
     """One row per controller, best overall score first: the overall score, one per family,
     runs and failures."""
@@ -121,9 +115,9 @@ def leaderboard(summary, suite) -> Any:
     rows = []
     fams = [f["name"] for f in suite.families]
     for c, g in summary.groupby("controller", sort=False):
-        row = {"controller": c, "score": _geomean(g["ratio"])}
+        row = {"controller": c, "score": geomean(g["ratio"])}
         for f in fams:
-            row[f] = _geomean(g.loc[g["family"] == f, "ratio"])
+            row[f] = geomean(g.loc[g["family"] == f, "ratio"])
         row["runs"] = int(g["runs"].sum())
         row["failures"] = int(g["failures"].sum())
         rows.append(row)

@@ -64,6 +64,13 @@ def cvar(values, alpha: float = 0.1) -> float:
     return float(x[-k:].mean())
 
 
+def geomean(values) -> float:
+    """Geometric mean of the finite, positive values; nan if there are none."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x) & (x > 0)]
+    return float(np.exp(np.log(x).mean())) if x.size else math.nan
+
+
 def wilson(k: int, n: int, level: float = 0.95) -> tuple[float, float, float]:
     """``(k / n, low, high)``: a proportion and its Wilson score interval."""
     if n <= 0:

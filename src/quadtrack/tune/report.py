@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from quadtrack.bench.stats import geomean
+
 __all__ = ["finish", "validate_gains"]
 
 
@@ -90,12 +92,6 @@ def _penalised(df, failed, cap: float) -> float:
     e = np.where(failed.to_numpy() | df["rmse2_pos_m"].isna().to_numpy(), cap,
                  np.minimum(df["rmse2_pos_m"].to_numpy(dtype=float), cap))
     return float(e.mean()) if e.size else math.nan
-
-
-def _geomean(x) -> float:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x) & (x > 0)]
-    return float(np.exp(np.log(x).mean())) if x.size else math.nan
 
 
 def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, validate: bool,
@@ -186,8 +182,8 @@ def validation_text(val, train_ratio: float) -> list[str]:
         lines.append(f"| {r.family} {r.label} | {r.held_out} | {r.hand_rmse_m:.3f} | "
                      f"{r.tuned_rmse_m:.3f} | {r.ratio:.2f} | {r.hand_failures} / "
                      f"{r.tuned_failures} |")
-    g_rung = _geomean(val.loc[val["held_out"] == "rung", "ratio"])
-    g_seed = _geomean(val.loc[val["held_out"] == "seeds", "ratio"])
+    g_rung = geomean(val.loc[val["held_out"] == "rung", "ratio"])
+    g_seed = geomean(val.loc[val["held_out"] == "seeds", "ratio"])
     lines += ["", f"Training objective: tuned / hand = {train_ratio:.2f}. Validation "
               f"(geometric mean of tuned / hand): held-out rungs {g_rung:.2f}, training rungs "
               f"on held-out seeds {g_seed:.2f}; failures hand {int(val['hand_failures'].sum())}"

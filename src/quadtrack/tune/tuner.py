@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from quadtrack.bench.stats import cvar
 from quadtrack.errors import InputError
 from quadtrack.tune.constraints import TUNABLE, certify_all, configurations
 
@@ -220,13 +221,6 @@ class _Flyer:
 def _failed(r: dict, lost: float) -> bool:
     return (r["status"] != "ok" or not math.isfinite(r["rmse"])
             or not r["max_err"] <= lost)
-
-
-def cvar(x: Sequence[float], alpha: float) -> float:
-    """Mean of the worst ``ceil(alpha n)`` values of ``x``."""
-    a = np.sort(np.asarray(x, dtype=float))[::-1]
-    k = max(1, math.ceil(alpha * a.size))
-    return float(a[:k].mean())
 
 
 def objectives(results: Sequence[dict], training: TrainingSet, ref: dict[str, dict[str, float]],
