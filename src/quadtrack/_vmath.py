@@ -1,0 +1,147 @@
+"""Branch-free transcendentals that LLVM can vectorise (the lane-batched engine's, issue 13).
+
+``math.sin`` and friends compile to calls into libm, which keep a loop over lanes scalar (LLVM
+has no vector math library without SVML). These are written from arithmetic, ``floor``,
+``min`` / ``max``, ``sqrt`` and ``copysign`` only, with no data-dependent branch, so a loop over
+a block of lanes calling them compiles to vector instructions.
+
+- :func:`vsincos`, :func:`vsin`, :func:`vcos`: Cody-Waite reduction by pi/2 with a three-part
+  constant (``k = round(2 x / pi)``, ``r = x - k pi/2`` to about 2^-100 relative to ``k``), then
+  the Taylor series of sin to ``r^17`` and of cos to ``r^18`` on ``|r| <= pi/4`` (truncation
+  below 1e-19, far under half an ulp), Horner in ``r^2``; the quadrant by 0 / 1 blends.
+- :func:`vatan2`: ``t = min(|x|, |y|) / max(|x|, |y|)`` in [0, 1], reduced about 0, tan(pi/8) or 1
+  (whichever is nearest in angle: ``atan t = c0 + atan((t - c) / (1 + t c))`` with the residual
+  ``|u| <= tan(pi/16)``), Taylor series of atan to ``u^27``, then the octant by blends and the
+  sign of ``y`` (``atan2(+-0, -0) = +-pi`` as libm).
+- :func:`vasin`: ``atan2(x, sqrt((1 - x)(1 + x)))``.
+
+Accuracy, measured against ``math`` in ``tests/test_vmath.py`` (and stated there as the
+asserted bounds): sin and cos within 2 ulp for ``|x| <= 1e5`` (outside that the two-part
+reduction error grows; the closed loop's angles are within a few multiples of pi), atan2 within
+2 ulp for finite inputs of any magnitude, asin within 3 ulp for ``|x| <= 0.5`` (atan2's 2 and
+the rounding of the square root) and within 4.5e-16 absolute on [-1, 1]. Not handled: infinities and nan inputs (nan out).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quadtrack._jit import kernel
+
+__all__ = ["vasin", "vatan2", "vcos", "vsin", "vsincos"]
+
+_TWO_OVER_PI = 0.63661977236758134308
+# pi/2 = _P1 + _P2 + _P3 + ..., each with trailing zero bits so that k * _Pi is exact for
+# |k| < 2^20 (the split of fdlibm's __ieee754_rem_pio2, 33 + 33 + 33 bits)
+_P1 = 1.57079632673412561417e00
+_P2 = 6.07710050630396597660e-11
+_P3 = 2.02226624871116645580e-21
+_P3T = 8.47842766036889956997e-32
+
+# Taylor coefficients, exact to double precision: (-1)^n / (2n+1)! and (-1)^n / (2n)!
+_S = tuple((-1.0) ** n / math.factorial(2 * n + 1) for n in range(1, 9))  # r^3 .. r^17
+_C = tuple((-1.0) ** n / math.factorial(2 * n) for n in range(2, 10))  # r^4 .. r^18
+# atan: (-1)^n / (2n+1), n = 1 .. 13 (u^3 .. u^27)
+_A = tuple((-1.0) ** n / (2 * n + 1) for n in range(1, 14))
+
+_TAN_PI_8 = 0.41421356237309504880  # tan(pi/8)
+_TAN_PI_16 = 0.19891236737965800691  # the switch from centre 0 to tan(pi/8)
+_TAN_3PI_16 = 0.66817863791929891999  # from tan(pi/8) to 1
+_PI_8 = 0.39269908169872415481
+_PI_2 = 1.57079632679489661923
+_PI = 3.14159265358979323846
+
+
+@kernel(inline=True)
+def vsincos(x):
+    """``(sin x, cos x)``, branch-free (module docstring)."""
+    k = np.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - k * _P1) - k * _P2) - k * _P3
+    r = r - k * _P3T
+    z = r * r
+    ps = _S[7]
+    ps = ps * z + _S[6]
+    ps = ps * z + _S[5]
+    ps = ps * z + _S[4]
+    ps = ps * z + _S[3]
+    ps = ps * z + _S[2]
+    ps = ps * z + _S[1]
+    ps = ps * z + _S[0]
+    s = r + r * z * ps
+    pc = _C[7]
+    pc = pc * z + _C[6]
+    pc = pc * z + _C[5]
+    pc = pc * z + _C[4]
+    pc = pc * z + _C[3]
+    pc = pc * z + _C[2]
+    pc = pc * z + _C[1]
+    pc = pc * z + _C[0]
+    c = 1.0 - 0.5 * z + z * z * pc
+    q = k - 4.0 * np.floor(0.25 * k)  # k mod 4 in 0..3, exact
+    odd = q - 2.0 * np.floor(0.5 * q)  # 0 or 1
+    hi = np.floor(0.5 * q)  # 0 for q = 0, 1; 1 for q = 2, 3
+    q1 = q + 1.0
+    q1 = q1 - 4.0 * np.floor(0.25 * q1)
+    hic = np.floor(0.5 * q1)  # 0 for q = 0, 3; 1 for q = 1, 2
+    sn = (1.0 - 2.0 * hi) * ((1.0 - odd) * s + odd * c)
+    cs = (1.0 - 2.0 * hic) * ((1.0 - odd) * c + odd * s)
+    return sn, cs
+
+
+@kernel(inline=True)
+def vsin(x):
+    """``sin x``, branch-free."""
+    return vsincos(x)[0]
+
+
+@kernel(inline=True)
+def vcos(x):
+    """``cos x``, branch-free."""
+    return vsincos(x)[1]
+
+
+@kernel(inline=True)
+def _atan_poly(u):
+    z = u * u
+    p = _A[12]
+    p = p * z + _A[11]
+    p = p * z + _A[10]
+    p = p * z + _A[9]
+    p = p * z + _A[8]
+    p = p * z + _A[7]
+    p = p * z + _A[6]
+    p = p * z + _A[5]
+    p = p * z + _A[4]
+    p = p * z + _A[3]
+    p = p * z + _A[2]
+    p = p * z + _A[1]
+    p = p * z + _A[0]
+    return u + u * z * p
+
+
+@kernel(inline=True)
+def vatan2(y, x):
+    """``atan2(y, x)`` for finite inputs, branch-free (module docstring)."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = max(ax, ay)
+    mn = min(ax, ay)
+    t = mn / max(mx, 1e-308)  # 0 when both are 0
+    a1 = 1.0 * (t > _TAN_PI_16)
+    a2 = 1.0 * (t > _TAN_3PI_16)
+    c = a1 * _TAN_PI_8 + a2 * (1.0 - _TAN_PI_8)  # 0, tan(pi/8) or 1
+    u = (t - c) / (1.0 + t * c)
+    r = (a1 + a2) * _PI_8 + _atan_poly(u)  # atan(t) in [0, pi/4]
+    sw = 1.0 * (ay > ax)
+    r = sw * (_PI_2 - r) + (1.0 - sw) * r
+    neg = 1.0 * (math.copysign(1.0, x) < 0.0)
+    r = neg * (_PI - r) + (1.0 - neg) * r
+    return math.copysign(r, y)
+
+
+@kernel(inline=True)
+def vasin(x):
+    """``asin x`` for ``|x| <= 1``, branch-free."""
+    return vatan2(x, math.sqrt((1.0 - x) * (1.0 + x)))
