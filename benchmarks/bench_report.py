@@ -33,7 +33,7 @@ def main() -> None:
     size = path.stat().st_size
     firsts, loads, adv = [], [], []
     for i in range(args.repeats):
-        r = check_report(path, args.shots if i == 0 else None, play_s=2.0)
+        r = check_report(path, args.shots if i == 0 else None, play_s=2.0, seek_s=75.0)
         assert not r.page_errors and not r.console_errors, (r.page_errors, r.console_errors)
         firsts.append(r.first_s)
         loads.append(r.load_s)

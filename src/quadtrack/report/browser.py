@@ -16,6 +16,14 @@ from pathlib import Path
 __all__ = ["BrowserCheck", "check_report", "chromium_path"]
 
 
+_SEEK = """t => { const gd = document.getElementById('fig-replay');
+  const names = gd._transitionData._frames.map(f => f.name);
+  let best = names[0];
+  for (const n of names) if (Math.abs(n - t) < Math.abs(best - t)) best = n;
+  return Plotly.animate(gd, [best], {mode: 'immediate', frame: {duration: 0, redraw: true},
+                                     transition: {duration: 0}}); }"""
+
+
 def chromium_path() -> str | None:
     """The system Chromium, or ``None``."""
     env = os.environ.get("QUADTRACK_CHROMIUM")
@@ -45,10 +53,11 @@ class BrowserCheck:
 
 
 def check_report(path: str | Path, shots: str | Path | None = None, *, play_s: float = 2.0,
-                 width: int = 1360, height: int = 900, timeout_s: float = 60.0
-                 ) -> BrowserCheck:
+                 width: int = 1360, height: int = 900, timeout_s: float = 60.0,
+                 seek_s: float | None = None) -> BrowserCheck:
     """Load ``path`` (a report.html) in headless Chromium, wait for every figure, press the
-    replay's first play button (if any) and sample its time; screenshots into ``shots``."""
+    replay's first play button (if any) and sample its time; screenshots into ``shots``
+    (the replay's after seeking to the frame nearest ``seek_s``, when given)."""
     from playwright.sync_api import sync_playwright
 
     exe = chromium_path()
@@ -100,13 +109,19 @@ def check_report(path: str | Path, shots: str | Path | None = None, *, play_s: f
             if "fig-replay" in out.figures:
                 el = page.locator("#fig-replay")
                 el.scroll_into_view_if_needed()
+                if seek_s is not None:  # to a frame mid-flight, for the screenshot
+                    page.evaluate(_SEEK, seek_s)
+                    page.wait_for_timeout(500)
+                    if shots is not None:
+                        el.screenshot(path=str(shots / "replay.png"))
+                        out.screenshots["replay"] = shots / "replay.png"
                 out.replay_t.append(page.evaluate("window.quadtrackReplay.t"))
                 page.locator("#fig-replay .updatemenu-button").first.click()
                 t1 = time.perf_counter()
                 while time.perf_counter() - t1 < play_s:
                     page.wait_for_timeout(250)
                     out.replay_t.append(page.evaluate("window.quadtrackReplay.t"))
-                if shots is not None:
+                if shots is not None and seek_s is None:
                     el.screenshot(path=str(shots / "replay.png"))
                     out.screenshots["replay"] = shots / "replay.png"
         finally:

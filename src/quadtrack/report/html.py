@@ -560,7 +560,7 @@ def _replay_figure(series: dict[str, Any], arm_length: float) -> dict:
                                                            mode="immediate")])])],
         sliders=[dict(x=0.3, len=0.68, y=0.02, yanchor="bottom", ticklen=0,
                       font=dict(color="rgba(0,0,0,0)"),
-                      currentvalue=dict(prefix="t = ", suffix=" s",
+                      currentvalue=dict(prefix="t = ", suffix=" s", xanchor="right",
                                         font=dict(color="#1d2733", size=13)),
                       steps=[dict(label=f["name"], method="animate",
                                   args=[[f["name"]], dict(mode="immediate",
