@@ -302,14 +302,12 @@ class TuneResult:
     flown: int
 
 
-def _sampler(kind: str, seed: int, n_done: int, hand: dict[str, float], space, pareto: bool):
+def _sampler(kind: str, seed: int, number: int):
+    """The sampler that asks trial ``number`` (seeded by the seed and the number)."""
     import optuna
 
-    s = _seed_for(seed, n_done)
+    s = _seed_for(seed, number)
     if kind == "cmaes":
-        if pareto:
-            raise InputError("--sampler", kind, "is single-objective; use tpe with "
-                             "--objective pareto")
         # it starts at the centre of the (log) space: the hand gains where the space is
         # symmetric around them (x0 is deprecated in Optuna 4.9)
         return optuna.samplers.CmaEsSampler(seed=s, warn_independent_sampling=False)
@@ -439,7 +437,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
             asked = [(optuna.trial.Trial(study, storage.get_trial_id_from_study_id_trial_number(
                 sid, t.number)), dict(t.params)) for t in running]
             for n in range(n_all, end):
-                study.sampler = _sampler(sampler, seed, n, hand, space, pareto)
+                study.sampler = _sampler(sampler, seed, n)
                 tr = study.ask(fixed_distributions=dists)
                 asked.append((tr, dict(tr.params)))
             if not asked:
