@@ -147,3 +147,19 @@ def test_page_in_headless_chromium_renders_and_the_replay_plays(study, tmp_path)
         keep.mkdir(exist_ok=True)
         for name, p in r.screenshots.items():
             shutil.copy(p, keep / f"report-{name}.png")
+
+
+def test_downsampling_keeps_spikes_and_time_order():
+    import numpy as np
+
+    from quadtrack.report.html import MAX_POINTS, _xy
+
+    t = np.linspace(0.0, 150.0, 60_001)
+    y = np.sin(t)
+    y[12_345] = 50.0  # a one-sample spike
+    y[40_000] = np.nan
+    d = _xy(t, y)
+    assert len(d["x"]) <= MAX_POINTS + 2 and np.all(np.diff(d["x"]) > 0)
+    assert d["y"].max() == 50.0 and d["x"][0] == 0.0 and d["x"][-1] == 150.0
+    small = _xy(t[:100], y[:100])
+    assert len(small["x"]) == 100 and small["y"].dtype == np.float32

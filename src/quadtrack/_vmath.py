@@ -19,7 +19,8 @@ Accuracy, measured against ``math`` in ``tests/test_vmath.py`` (and stated there
 asserted bounds): sin and cos within 2 ulp for ``|x| <= 1e5`` (outside that the two-part
 reduction error grows; the closed loop's angles are within a few multiples of pi), atan2 within
 2 ulp for finite inputs of any magnitude, asin within 3 ulp for ``|x| <= 0.5`` (atan2's 2 and
-the rounding of the square root) and within 4.5e-16 absolute on [-1, 1]. Not handled: infinities and nan inputs (nan out).
+the rounding of the square root) and within 4.5e-16 absolute on [-1, 1]. Not handled:
+infinities and nan inputs (nan out).
 """
 
 from __future__ import annotations

@@ -6,9 +6,10 @@
 writes ``report.html`` beside it. The page needs no network: plotly.js (from the plotly package)
 is inlined once, the figures are plotly JSON drawn by it.
 
-Display data are downsampled to at most :data:`MAX_POINTS` samples per trace (every k-th
-sample; the saturation intervals are found on the full data); the full data stay in the folder's
-Parquet files. The 3-D replay has :data:`REPLAY_FRAMES` frames: the reference path, each
+Display data are downsampled to at most :data:`MAX_POINTS` samples per trace (the smallest and
+the largest sample of each bucket, so spikes survive; the saturation intervals are found on the
+full data); the full data stay in the folder's Parquet files. The 3-D replay has
+:data:`REPLAY_FRAMES` frames: the reference path, each
 controller's path, a trail and the vehicle drawn as its body frame (arms, rotor discs, the front
 arm marked, the thrust axis) at its flown attitude, every controller on one timeline, with play,
 pause, speeds and a time slider. Each page sets ``window.quadtrackReport`` (its kind and figure
@@ -294,9 +295,23 @@ def _stride(n: int, limit: int = MAX_POINTS) -> int:
     return max(1, math.ceil(n / limit))
 
 
-def _ds(a, k: int) -> np.ndarray:
-    """Every ``k``-th sample, as float32 (what a screen shows; the files keep float64)."""
-    return np.asarray(a, dtype=float)[::k].astype(np.float32)
+def _xy(t, y, limit: int = MAX_POINTS) -> dict[str, np.ndarray]:
+    """``x``, ``y`` of a trace with at most ``limit`` points, as float32 (the files keep
+    float64): the smallest and the largest sample of each of ``limit / 2`` buckets, in time
+    order, so that a spike or a saturated stretch survives the downsampling."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = len(y)
+    if n <= limit:
+        return {"x": t.astype(np.float32), "y": y.astype(np.float32)}
+    b = math.ceil(n / (limit // 2))
+    m = n // b * b
+    blocks = y[:m].reshape(-1, b)
+    off = np.arange(0, m, b)
+    lo = np.where(np.isnan(blocks), np.inf, blocks).argmin(axis=1) + off
+    hi = np.where(np.isnan(blocks), -np.inf, blocks).argmax(axis=1) + off
+    idx = np.unique(np.concatenate([lo, hi, np.arange(m, n), [n - 1]]))
+    return {"x": t[idx].astype(np.float32), "y": y[idx].astype(np.float32)}
 
 
 def _intervals(t: np.ndarray, mask: np.ndarray, min_gap: float) -> list[tuple[float, float]]:
@@ -343,16 +358,14 @@ def _series_figures(series: dict[str, Any], doc: dict) -> dict[str, dict]:
     # position with reference
     fig = make_subplots(rows=3, cols=1, shared_xaxes=True, vertical_spacing=0.04)
     for i, ax in enumerate("xyz"):
-        k = _stride(len(first))
-        fig.add_trace(go.Scattergl(x=_ds(first["t"], k),
-                                   y=_ds(first[f"{ax}_ref"], k), name="reference",
+        fig.add_trace(go.Scattergl(**_xy(first["t"], first[f"{ax}_ref"]),
+                                   name="reference",
                                    legendgroup="reference", showlegend=i == 0,
                                    line=dict(color="black", dash="dash", width=1.2)),
                       row=i + 1, col=1)
         for c in ctrls:
             df = series[c]
-            k = _stride(len(df))
-            fig.add_trace(go.Scattergl(x=_ds(df["t"], k), y=_ds(df[ax], k),
+            fig.add_trace(go.Scattergl(**_xy(df["t"], df[ax]),
                                        name=c, legendgroup=c, showlegend=i == 0,
                                        line=dict(color=_color(c), width=1.5)),
                           row=i + 1, col=1)
@@ -364,15 +377,14 @@ def _series_figures(series: dict[str, Any], doc: dict) -> dict[str, dict]:
     fig = make_subplots(rows=4, cols=1, shared_xaxes=True, vertical_spacing=0.035)
     for c in ctrls:
         df = series[c]
-        k = _stride(len(df))
-        t = _ds(df["t"], k)
+        t = df["t"].to_numpy()
         for i, ax in enumerate("xyz"):
-            fig.add_trace(go.Scattergl(x=t, y=_ds(df[ax] - df[f"{ax}_ref"], k),
+            fig.add_trace(go.Scattergl(**_xy(t, df[ax] - df[f"{ax}_ref"]),
                                        name=c, legendgroup=c, showlegend=i == 0,
                                        line=dict(color=_color(c), width=1.3)),
                           row=i + 1, col=1)
         e = np.degrees(np.angle(np.exp(1j * (df["psi"] - df["psi_ref"]).to_numpy())))
-        fig.add_trace(go.Scattergl(x=t, y=_ds(e, k), name=c, legendgroup=c, showlegend=False,
+        fig.add_trace(go.Scattergl(**_xy(t, e), name=c, legendgroup=c, showlegend=False,
                                    line=dict(color=_color(c), width=1.3)), row=4, col=1)
     for i, lab in enumerate(("e_x [m]", "e_y [m]", "e_z [m]", "e_psi [deg]")):
         fig.update_yaxes(title_text=lab, row=i + 1, col=1)
@@ -382,16 +394,15 @@ def _series_figures(series: dict[str, Any], doc: dict) -> dict[str, dict]:
     fig = make_subplots(rows=3, cols=1, shared_xaxes=True, vertical_spacing=0.04)
     for c in ctrls:
         df = series[c]
-        k = _stride(len(df))
-        t = _ds(df["t"], k)
+        t = df["t"].to_numpy()
         for i, (ang, des) in enumerate((("phi", "phi_des"), ("theta", "theta_des"),
                                         ("psi", "psi_ref"))):
-            fig.add_trace(go.Scattergl(x=t, y=_ds(np.degrees(df[ang]), k), name=c,
+            fig.add_trace(go.Scattergl(**_xy(t, np.degrees(df[ang])), name=c,
                                        legendgroup=c, showlegend=i == 0,
                                        line=dict(color=_color(c), width=1.4)),
                           row=i + 1, col=1)
             if des in df:
-                fig.add_trace(go.Scattergl(x=t, y=_ds(np.degrees(df[des]), k),
+                fig.add_trace(go.Scattergl(**_xy(t, np.degrees(df[des])),
                                            name=f"{c} desired", legendgroup=c,
                                            showlegend=False, opacity=0.7,
                                            line=dict(color=_color(c), width=1, dash="dot")),
@@ -404,16 +415,15 @@ def _series_figures(series: dict[str, Any], doc: dict) -> dict[str, dict]:
     fig = make_subplots(rows=4, cols=1, shared_xaxes=True, vertical_spacing=0.035)
     for c in ctrls:
         df = series[c]
-        k = _stride(len(df))
         t_full = df["t"].to_numpy()
-        t = _ds(t_full, k)
+        t = t_full
         for i in range(4):
             cmd, app = df[f"u{i + 1}_cmd"].to_numpy(), df[f"u{i + 1}"].to_numpy()
-            fig.add_trace(go.Scattergl(x=t, y=_ds(app, k), name=c, legendgroup=c,
+            fig.add_trace(go.Scattergl(**_xy(t, app), name=c, legendgroup=c,
                                        showlegend=i == 0,
                                        line=dict(color=_color(c), width=1.4)),
                           row=i + 1, col=1)
-            fig.add_trace(go.Scattergl(x=t, y=_ds(cmd, k), name=f"{c} commanded",
+            fig.add_trace(go.Scattergl(**_xy(t, cmd), name=f"{c} commanded",
                                        legendgroup=c, showlegend=False, opacity=0.6,
                                        line=dict(color=_color(c), width=1, dash="dot")),
                           row=i + 1, col=1)
