@@ -159,7 +159,7 @@ def test_downsampling_keeps_spikes_and_time_order():
     y[12_345] = 50.0  # a one-sample spike
     y[40_000] = np.nan
     d = _xy(t, y)
-    assert len(d["x"]) <= MAX_POINTS + 2 and np.all(np.diff(d["x"]) > 0)
+    assert len(d["x"]) <= MAX_POINTS and np.all(np.diff(d["x"]) > 0)
     assert d["y"].max() == 50.0 and d["x"][0] == 0.0 and d["x"][-1] == 150.0
     small = _xy(t[:100], y[:100])
     assert len(small["x"]) == 100 and small["y"].dtype == np.float32

@@ -304,13 +304,14 @@ def _xy(t, y, limit: int = MAX_POINTS) -> dict[str, np.ndarray]:
     n = len(y)
     if n <= limit:
         return {"x": t.astype(np.float32), "y": y.astype(np.float32)}
-    b = math.ceil(n / (limit // 2))
+    b = math.ceil(n / (limit // 2 - 1))  # full buckets, a partial one, and the last sample
     m = n // b * b
-    blocks = y[:m].reshape(-1, b)
-    off = np.arange(0, m, b)
+    pad = np.full(m + b - n if m < n else 0, np.nan)
+    blocks = np.concatenate([y, pad]).reshape(-1, b)
+    off = np.arange(0, len(blocks) * b, b)
     lo = np.where(np.isnan(blocks), np.inf, blocks).argmin(axis=1) + off
     hi = np.where(np.isnan(blocks), -np.inf, blocks).argmax(axis=1) + off
-    idx = np.unique(np.concatenate([lo, hi, np.arange(m, n), [n - 1]]))
+    idx = np.unique(np.concatenate([np.minimum(lo, n - 1), np.minimum(hi, n - 1), [0, n - 1]]))
     return {"x": t[idx].astype(np.float32), "y": y[idx].astype(np.float32)}
 
 
