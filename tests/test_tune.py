@@ -279,3 +279,35 @@ def test_tune_command_and_its_bad_input(suite, tmp_path, capsys):
         assert not bad.exists()
     assert main(["tune", "BSC", "--out", str(tmp_path / "bsc")]) == 2
     assert "controller" in capsys.readouterr().err
+
+
+def test_campaign_and_bench_fly_a_gains_file(suite, tmp_path):
+    import tomllib
+
+    import pandas as pd
+
+    f = str(write_gains_file(tmp_path / "pid.toml", TunedGains("PID", PIDGains(
+        kp=(0.5, 0.5, 0.3), kv=(2.0, 2.0, 1.5)), meta={"trial": 1})))
+    spec = tmp_path / "c.toml"
+    spec.write_text('name = "g"\nscenario = "f450-bench"\ncontrollers = ["PID"]\nruns = 2\n'
+                    'seed = 3\n[overrides]\n"simulation.duration" = 3.0\n')
+    assert main(["campaign", str(spec), "--gains", f, "--out", str(tmp_path / "c"),
+                 "--no-figures"]) == 0
+    assert main(["campaign", str(spec), "--out", str(tmp_path / "h"), "--no-figures"]) == 0
+    tuned = pd.read_parquet(tmp_path / "c" / "results.parquet")
+    hand = pd.read_parquet(tmp_path / "h" / "results.parquet")
+    assert not tuned["rmse_x_m"].equals(hand["rmse_x_m"])  # other gains flew
+    assert main(["bench", "--suite", str(suite), "--controllers", "PID", "--gains", f,
+                 "--out", str(tmp_path / "b"), "--no-figures"]) == 0
+    meta = tomllib.loads(Path(f).read_text())["controller_gains"]["PID"]
+    from quadtrack.bench.suite import load_suite
+
+    s = load_suite(suite, controllers=["PID"], overrides=load_gains_file(f).overrides())
+    assert s.rungs[0].spec.base.controller_gains.PID.kp == tuple(meta["kp"])
+    # two backstepping files at once are refused: they share [gains]
+    bs = tmp_path / "bs.toml"
+    from quadtrack.control.gains import BacksteppingGains
+
+    write_gains_file(bs, TunedGains("RAS-BSC", BacksteppingGains()))
+    assert main(["run", "paper", "--gains", str(bs), "--gains", str(bs),
+                 "--out", str(tmp_path / "r")]) == 2
