@@ -5,8 +5,10 @@ wind with turbulence, mass +30 %, a 0.15 s motor, the 1.5 m/s minimum-snap gates
 ``train_seeds`` draws of their random parameters from a master seed of the tuning's own, so the
 bench's seeds stay unseen (held-out validation flies them).
 
-**Objective.** Each training run's stage-2 3-D position RMSE is divided by the hand gains'
-mean RMSE on that rung (so every rung counts alike) and capped at 10; a failed run (crashed,
+**Objective.** Each training run's stage-2 3-D position RMSE and heading RMSE are divided by
+the hand gains' means on that rung (so every rung counts alike; the heading's below 0.5 deg
+are not told apart), each capped at 10, and combined as the root mean square of the two
+ratios (so neither is traded for the other unseen); a failed run (crashed,
 diverged, or lost track: a stage-2 axis error above the suite's ``lost_track_m``) counts 10 plus
 its capped ratio (20 without a finite RMSE), so trials that fail still rank. The objective is
 the CVaR of these ratios at ``cvar_alpha`` (the mean of the worst ``alpha``
@@ -66,6 +68,8 @@ DEFAULT_TRAINING = ("paper-0", "wind-1", "mismatch-0", "motor-1", "gates-0")
 #: What a failed run (or an unflown, infeasible trial) counts, in hand-gain RMSEs.
 FAIL = 10.0
 SAMPLERS = ("tpe", "cmaes")
+#: Bumped when the objective's definition changes: a study stored under another one is refused.
+OBJECTIVE_VERSION = 2
 OBJECTIVES = ("robust", "pareto")
 
 
@@ -190,6 +194,7 @@ def _fly(scenarios: Sequence[Any], controller: str) -> list[dict[str, float | st
         rmse = math.sqrt(f["rmse2_x_m"] ** 2 + f["rmse2_y_m"] ** 2 + f["rmse2_z_m"] ** 2)
         out.append({"status": st, "rmse": rmse,
                     "max_err": max(f["max2_x_m"], f["max2_y_m"], f["max2_z_m"]),
+                    "head": f["rmse2_heading_deg"],
                     "smooth": sum(f[f"smooth_u{i}_N"] for i in range(1, 5))})
     return out
 
@@ -242,7 +247,7 @@ def objectives(results: Sequence[dict], training: TrainingSet, ref: dict[str, di
             ratios.append(FAIL + (min(FAIL, x) if math.isfinite(x) else FAIL))
             effort.append(2 * FAIL)
         else:
-            ratios.append(min(FAIL, r["rmse"] / ref[key]["rmse"]))
+            ratios.append(_ratio(r, ref[key]))
             effort.append(min(FAIL, r["smooth"] / ref[key]["smooth"]))
         per.setdefault(key, []).append(ratios[-1])
     vals = [cvar(ratios, alpha)]
@@ -251,16 +256,33 @@ def objectives(results: Sequence[dict], training: TrainingSet, ref: dict[str, di
     return vals, fails, severity, {k: float(np.mean(v)) for k, v in per.items()}
 
 
+#: Heading RMSE below which heading errors are not told apart [deg] (the floor of its
+#: normalisation: a hand heading error of 0.05 deg must not make 0.2 deg count four times).
+HEADING_FLOOR_DEG = 0.5
+
+
+def _ratio(r: dict, ref: dict[str, float]) -> float:
+    """A run's error relative to the hand gains' on its rung: the root mean square of the
+    position and the heading ratios (each capped at 10), so that neither can be traded for the
+    other unseen."""
+    rp = min(FAIL, r["rmse"] / ref["rmse"])
+    h = r["head"] if math.isfinite(r["head"]) else FAIL * ref["head"]
+    rh = min(FAIL, max(h, HEADING_FLOOR_DEG) / max(ref["head"], HEADING_FLOOR_DEG))
+    return math.sqrt(0.5 * (rp * rp + rh * rh))
+
+
 def reference(results: Sequence[dict], training: TrainingSet) -> dict[str, dict[str, float]]:
-    """Per rung, the hand gains' mean RMSE and smoothness over the runs they did not fail
-    (the suite's ``lost_track_m`` where they failed them all)."""
+    """Per rung, the hand gains' mean RMSE, heading RMSE and smoothness over the runs they did
+    not fail (the suite's ``lost_track_m`` and 10 deg where they failed them all)."""
     acc: dict[str, dict[str, list]] = {}
     for (key, _, _), r in zip(training.runs, results, strict=True):
-        a = acc.setdefault(key, {"rmse": [], "smooth": []})
+        a = acc.setdefault(key, {"rmse": [], "head": [], "smooth": []})
         if not _failed(r, training.lost_track_m):
             a["rmse"].append(r["rmse"])
+            a["head"].append(r["head"])
             a["smooth"].append(r["smooth"])
     return {k: {"rmse": float(np.mean(a["rmse"])) if a["rmse"] else training.lost_track_m,
+                "head": float(np.nanmean(a["head"])) if a["head"] else 10.0,
                 "smooth": float(np.mean(a["smooth"])) if a["smooth"] else math.inf}
             for k, a in acc.items()}
 
@@ -395,8 +417,9 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         hand |= {"omega1": hand_e.omega1, "omega2": hand_e.omega2}
     flyer = _Flyer(training, controller, client)
     study_attrs = {"controller": controller, "training": training.digest(),
-                   "objective": objective, "cvar_alpha": cvar_alpha, "sampler": sampler,
-                   "seed": seed, "space": [(d.name, d.low, d.high, d.log) for d in space]}
+                   "objective": objective, "objective_version": OBJECTIVE_VERSION,
+                   "cvar_alpha": cvar_alpha, "sampler": sampler, "seed": seed,
+                   "space": [(d.name, d.low, d.high, d.log) for d in space]}
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     t0 = time.perf_counter()
     flown = 0
