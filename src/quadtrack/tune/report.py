@@ -10,10 +10,11 @@
 **Validation.** The suite is flown twice for the controller alone, with the hand and with the
 tuned gains (``validation/hand``, ``validation/tuned``: bench folders, resumable). The suite's
 seeds are not the training seeds, so every rung is held out in its draws; the rungs not in the
-training set are held out altogether. Per rung the penalised mean RMSE of each (a failed run,
-and any RMSE above it, counts ``cap = max(0.1 m, 10 x the hand gains' median RMSE on the rung)``,
-the bench's rule) and their ratio; the summary is the geometric mean of the ratios over the
-held-out rungs and over the training rungs' new seeds.
+training set are held out altogether. Per rung the penalised mean RMSE of each, from the bench's
+own summary of both sets of runs together (a failed run, and any RMSE above it, counts ``cap =
+max(0.1 m, 10 x the median successful RMSE on the rung)``), and their ratio; the summary is
+the geometric mean of the ratios over the held-out rungs and over the training rungs' new
+seeds.
 """
 
 from __future__ import annotations
@@ -53,45 +54,34 @@ def trials_frame(study) -> Any:
 
 
 def validate_gains(controller: str, tuned, suite, out: Path, training_keys, *,
-                   lost_track_m: float = 3.0, scheduler=None, say=print) -> Any:
+                   scheduler=None) -> Any:
     """Fly ``suite`` for ``controller`` with its hand gains and with ``tuned``
-    (:class:`~quadtrack.control.gainsfile.TunedGains`); one row per rung (module docstring)."""
+    (:class:`~quadtrack.control.gainsfile.TunedGains`); one row per rung, scored by the bench's
+    own summary (:func:`~quadtrack.bench.report.summarize_runs`: lost track, the cap, the
+    penalised mean) over both sets of runs together."""
     import pandas as pd
 
+    from quadtrack.bench.report import summarize_runs
     from quadtrack.bench.runner import run_bench
+    from quadtrack.bench.suite import BenchSuite, load_suite
 
-    quiet = None
     hand = run_bench(suite, out / "hand", controllers=[controller], scheduler=scheduler,
-                     figures=False, echo=quiet)
+                     figures=False, echo=None)
     tune = run_bench(suite, out / "tuned", controllers=[controller], scheduler=scheduler,
-                     figures=False, overrides=tuned.overrides(), echo=quiet)
-    rows = []
-    for (fam, rung), h in hand.runs.groupby(["family", "rung"], sort=False):
-        t = tune.runs.loc[(tune.runs["family"] == fam) & (tune.runs["rung"] == rung)]
-        key = f"{fam}-{rung}"
-        lost_h, lost_t = _lost(h, lost_track_m), _lost(t, lost_track_m)
-        ok_h = h.loc[~lost_h, "rmse2_pos_m"]
-        cap = max(0.1, 10.0 * float(ok_h.median())) if len(ok_h) else 10.0
-        pen_h = _penalised(h, lost_h, cap)
-        pen_t = _penalised(t, lost_t, cap)
-        rows.append({"family": fam, "rung": int(rung), "label": h["label"].iloc[0],
-                     "held_out": "seeds" if key in training_keys else "rung",
-                     "hand_rmse_m": pen_h, "tuned_rmse_m": pen_t, "ratio": pen_t / pen_h,
-                     "hand_failures": int(lost_h.sum()),
-                     "tuned_failures": int(lost_t.sum()), "runs": len(h),
-                     "cap_m": cap})
-    return pd.DataFrame(rows)
-
-
-def _lost(df, lost_m: float):
-    """Failed runs: stopped, or farther off than the suite's lost-track distance."""
-    return (df["status"] != "ok") | ~(df["max2_pos_m"] <= lost_m)
-
-
-def _penalised(df, failed, cap: float) -> float:
-    e = np.where(failed.to_numpy() | df["rmse2_pos_m"].isna().to_numpy(), cap,
-                 np.minimum(df["rmse2_pos_m"].to_numpy(dtype=float), cap))
-    return float(e.mean()) if e.size else math.nan
+                     figures=False, overrides=tuned.overrides(), echo=None)
+    named = f"{controller} (tuned)"
+    runs = pd.concat([hand.runs, tune.runs.assign(controller=named)], ignore_index=True)
+    s = suite if isinstance(suite, BenchSuite) else load_suite(suite)
+    summary = summarize_runs(runs, s, controllers=[controller, named])
+    h = summary.loc[summary["controller"] == controller].reset_index(drop=True)
+    t = summary.loc[summary["controller"] == named].reset_index(drop=True)
+    keys = h["family"] + "-" + h["rung"].astype(str)
+    return pd.DataFrame({
+        "family": h["family"], "rung": h["rung"].astype(int), "label": h["label"],
+        "held_out": np.where(keys.isin(set(training_keys)), "seeds", "rung"),
+        "hand_rmse_m": h["penalised_m"], "tuned_rmse_m": t["penalised_m"],
+        "ratio": t["penalised_m"] / h["penalised_m"], "hand_failures": h["failures"],
+        "tuned_failures": t["failures"], "runs": h["runs"], "cap_m": h["cap_m"]})
 
 
 def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, validate: bool,
@@ -151,9 +141,7 @@ def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, val
         if validate:
             say("validation: the suite's held-out rungs and seeds, hand against tuned gains")
             validation = validate_gains(controller, tg, suite, out_dir / "validation",
-                                        set(training.keys),
-                                        lost_track_m=training.lost_track_m,
-                                        scheduler=scheduler, say=say)
+                                        set(training.keys), scheduler=scheduler)
             validation.to_csv(out_dir / "validation.csv", index=False)
             lines += validation_text(validation, best["values"][0] / hand["values"][0])
             for ln in validation_text(validation, best["values"][0] / hand["values"][0]):
