@@ -174,10 +174,10 @@ def _cmd_margins(args) -> int:
         sc = sc.with_overrides(_gains(args.gains), source="--gains")
     if args.set:
         sc = sc.with_overrides(_overrides(args.set))
+    from quadtrack import _validate as v
+
     names = _names(args.controllers) if args.controllers else list(MARGIN_CONTROLLERS)
     for c in names:
-        from quadtrack import _validate as v
-
         v.choice("--controllers", c, MARGIN_CONTROLLERS)
     for c in names:
         print(hover_margins(c, gains_of(c, sc)[0], sc).text())

@@ -117,6 +117,21 @@ def apply_point(controller: str, scenario, point: dict[str, float]) -> tuple[Any
     return gains, eso
 
 
+def point_of_scenario(controller: str, scenario) -> dict[str, float]:
+    """The point of the space (:func:`space_of`) that ``controller`` flies in ``scenario``:
+    the inverse of :func:`apply_point`."""
+    from quadtrack.control.gains import ESO_SPACE
+    from quadtrack.control.registry import controller_spec
+    from quadtrack.control.space import point_of
+
+    gains, eso = gains_of(controller, scenario)
+    spec = controller_spec(controller)
+    point = point_of(gains, spec.search_space)
+    if spec.uses_estimate:
+        point |= point_of(eso, ESO_SPACE)
+    return point
+
+
 def with_gains(controller: str, scenario, gains, eso):
     """``scenario`` flying ``gains`` (and ``eso``) for ``controller``."""
     from quadtrack.control.gains import BacksteppingGains
@@ -384,7 +399,6 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
 
     from quadtrack import _validate as v
     from quadtrack.campaign.runner import DEFAULT_OUT, connect_scheduler
-    from quadtrack.control.space import point_of
     from quadtrack.study.outputs import check_writable, folder_lock, safe_name
 
     say = echo or (lambda s: None)
@@ -411,10 +425,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     space = space_of(controller)
     dists = _distributions(space)
     base = training.runs[0][2]
-    hand_g, hand_e = gains_of(controller, base)
-    hand = point_of(hand_g, [d for d in space if d.name not in ("omega1", "omega2")])
-    if any(d.name == "omega1" for d in space):
-        hand |= {"omega1": hand_e.omega1, "omega2": hand_e.omega2}
+    hand = point_of_scenario(controller, base)
     flyer = _Flyer(training, controller, client)
     study_attrs = {"controller": controller, "training": training.digest(),
                    "objective": objective, "objective_version": OBJECTIVE_VERSION,
