@@ -43,8 +43,26 @@ def _is_top(mod: str) -> bool:
     return any(mod == t or mod.startswith(t + ".") for t in TOP)
 
 
+def _compiles(path: Path) -> bool:
+    """Whether the module defines a compiled function (a ``kernel`` / ``njit`` decorator or
+    call at module level); source it writes for elsewhere (the lane engine's) does not count."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.FunctionDef):
+            for d in node.decorator_list:
+                f = d.func if isinstance(d, ast.Call) else d
+                name = f.id if isinstance(f, ast.Name) else getattr(f, "attr", "")
+                if name in ("kernel", "njit", "jit", "vectorize", "guvectorize"):
+                    return True
+        if isinstance(node, ast.Call):
+            f = node.func
+            name = f.id if isinstance(f, ast.Name) else getattr(f, "attr", "")
+            if name in ("kernel", "njit", "jit"):
+                return True
+    return False
+
+
 def test_compiled_code_does_not_depend_on_the_top_layers():
-    kernels = [m for m, p in MODULES.items() if "@kernel" in p.read_text()]
+    kernels = [m for m, p in MODULES.items() if _compiles(p)]
     assert len(kernels) > 10
     offenders = []
     for start in kernels:
@@ -61,6 +79,6 @@ def test_compiled_code_does_not_depend_on_the_top_layers():
 
 
 def test_top_layers_hold_no_kernels():
-    offenders = [m for m, p in MODULES.items()
-                 if _is_top(m) and ("@kernel" in p.read_text() or "njit" in p.read_text())]
+    offenders = [m for m, p in MODULES.items() if _is_top(m) and _compiles(p)]
     assert offenders == []
+    assert _compiles(PKG / "sim" / "loop.py")  # the rule sees a kernel where there is one

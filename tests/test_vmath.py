@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quadtrack._jit import kernel
-from quadtrack._vmath import vasin, vatan2, vsincos
+from quadtrack._vmath import select, vacos, vasin, vatan2, vsincos
 
 
 @kernel
@@ -83,3 +83,37 @@ def test_asin_within_3_ulp_away_from_the_ends_and_close_at_them():
     # near |x| = 1 the argument (1 - x)(1 + x) carries its own rounding: absolute error only
     assert np.abs(o - ref).max() <= 4.5e-16
     assert o[-3] == pytest.approx(math.pi / 2, abs=0) and o[-2] == -o[-3]
+
+
+@kernel
+def _acos(x, o):
+    for i in range(x.size):
+        o[i] = vacos(x[i])
+
+
+@kernel
+def _select(c, a, b, o):
+    for i in range(a.size):
+        o[i] = select(c[i], a[i], b[i])
+
+
+def test_acos_close_to_libm_on_the_whole_domain():
+    x = np.concatenate([RNG.uniform(-1.0, 1.0, 200_000), [1.0, -1.0, 0.0]])
+    o = np.empty_like(x)
+    _acos(x, o)
+    ref = np.array([math.acos(v) for v in x])
+    away = np.abs(x) <= 0.5  # acos is in [pi/3, 2 pi/3] there
+    assert _ulp(o[away], ref[away]).max() <= 3.0
+    assert np.abs(o - ref).max() <= 4.5e-16
+    assert o[-3] == 0.0 and o[-2] == pytest.approx(math.pi, abs=0)
+
+
+def test_select_is_a_conditional_expression():
+    a = np.array([1.0, -0.0, np.nan, np.inf])
+    b = np.array([2.0, 0.0, 3.0, -np.inf])
+    c = np.array([True, True, False, False])
+    o = np.empty(4)
+    _select(c, a, b, o)
+    want = np.array([x if k else y for k, x, y in zip(c, a, b, strict=True)])
+    np.testing.assert_array_equal(o, want)
+    assert math.copysign(1.0, o[1]) == -1.0  # the signed zero kept

@@ -24,7 +24,7 @@ __all__ = ["kernel"]
 
 
 #: Top-level modules and subpackages without compiled code, left out of the cache's hash.
-UNCOMPILED = ("bench", "tune", "plotting", "study", "report", "cli.py", "__main__.py")
+UNCOMPILED = ("bench", "tune", "plotting", "study", "report", "lanes", "cli.py", "__main__.py")
 
 
 def _drop_stale_cache() -> None:
@@ -34,7 +34,9 @@ def _drop_stale_cache() -> None:
     changed kernel in another file would load stale machine code. The package's sources are
     hashed at import; when the hash differs from the one the cache was built from, the cache is
     cleared (a fresh install or an edit triggers one recompilation). The top layers
-    (:data:`UNCOMPILED`: the CLI, studies, figures, bench, tuning, reports) hold no kernel and
+    (:data:`UNCOMPILED`: the CLI, studies, figures, bench, tuning, reports, and the lane tracer,
+    whose generated kernels live in files of their own, named by their source's hash) hold no
+    kernel and
     no lower layer imports them (``tests/test_layers.py``), so editing them keeps the cache.
     """
     pkg = Path(__file__).resolve().parent

@@ -13,7 +13,8 @@ a block of lanes calling them compiles to vector instructions.
   (whichever is nearest in angle: ``atan t = c0 + atan((t - c) / (1 + t c))`` with the residual
   ``|u| <= tan(pi/16)``), Taylor series of atan to ``u^27``, then the octant by blends and the
   sign of ``y`` (``atan2(+-0, -0) = +-pi`` as libm).
-- :func:`vasin`: ``atan2(x, sqrt((1 - x)(1 + x)))``.
+- :func:`vasin`: ``atan2(x, sqrt((1 - x)(1 + x)))``; :func:`vacos`:
+  ``atan2(sqrt((1 - x)(1 + x)), x)``. :func:`select`: ``a if c else b`` as one instruction.
 
 Accuracy, measured against ``math`` in ``tests/test_vmath.py`` (and stated there as the
 asserted bounds): sin and cos within 2 ulp for ``|x| <= 1e5`` (outside that the two-part
@@ -28,10 +29,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from quadtrack._jit import kernel
 
-__all__ = ["vasin", "vatan2", "vcos", "vsin", "vsincos"]
+__all__ = ["select", "vacos", "vasin", "vatan2", "vcos", "vsin", "vsincos"]
 
 _TWO_OVER_PI = 0.63661977236758134308
 # pi/2 = _P1 + _P2 + _P3 + ..., each with trailing zero bits so that k * _Pi is exact for
@@ -127,17 +130,17 @@ def vatan2(y, x):
     """``atan2(y, x)`` for finite inputs, branch-free (module docstring)."""
     ax = abs(x)
     ay = abs(y)
-    mx = max(ax, ay)
-    mn = min(ax, ay)
-    t = mn / max(mx, 1e-308)  # 0 when both are 0
-    a1 = 1.0 * (t > _TAN_PI_16)
-    a2 = 1.0 * (t > _TAN_3PI_16)
+    mx = select(ay > ax, ay, ax)  # max and min as selects: numba calls a helper for max / min
+    mn = select(ay < ax, ay, ax)
+    t = mn / select(1e-308 > mx, 1e-308, mx)  # 0 when both are 0
+    a1 = select(t > _TAN_PI_16, 1.0, 0.0)
+    a2 = select(t > _TAN_3PI_16, 1.0, 0.0)
     c = a1 * _TAN_PI_8 + a2 * (1.0 - _TAN_PI_8)  # 0, tan(pi/8) or 1
     u = (t - c) / (1.0 + t * c)
     r = (a1 + a2) * _PI_8 + _atan_poly(u)  # atan(t) in [0, pi/4]
-    sw = 1.0 * (ay > ax)
+    sw = select(ay > ax, 1.0, 0.0)
     r = sw * (_PI_2 - r) + (1.0 - sw) * r
-    neg = 1.0 * (math.copysign(1.0, x) < 0.0)
+    neg = select(math.copysign(1.0, x) < 0.0, 1.0, 0.0)
     r = neg * (_PI - r) + (1.0 - neg) * r
     return math.copysign(r, y)
 
@@ -146,3 +149,29 @@ def vatan2(y, x):
 def vasin(x):
     """``asin x`` for ``|x| <= 1``, branch-free."""
     return vatan2(x, math.sqrt((1.0 - x) * (1.0 + x)))
+
+
+@kernel(inline=True)
+def vacos(x):
+    """``acos x`` for ``|x| <= 1``, branch-free."""
+    return vatan2(math.sqrt((1.0 - x) * (1.0 + x)), x)
+
+
+@intrinsic
+def select(typingctx, c, a, b):
+    """``a if c else b`` as one LLVM ``select`` instruction: no branch and no basic block in
+    numba's IR (a conditional expression makes two; the lane kernels have thousands)."""
+    ta, tb = types.unliteral(a), types.unliteral(b)
+    rt = ta if ta == tb else typingctx.unify_types(ta, tb)
+    if rt is None or not isinstance(rt, (types.Number, types.Boolean)):
+        return None
+    sig = rt(c, a, b)
+
+    def codegen(context, builder, signature, args):
+        cv, av, bv = args
+        cb = context.cast(builder, cv, signature.args[0], types.boolean)
+        av = context.cast(builder, av, signature.args[1], rt)
+        bv = context.cast(builder, bv, signature.args[2], rt)
+        return builder.select(cb, av, bv)
+
+    return sig, codegen

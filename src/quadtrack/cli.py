@@ -90,6 +90,13 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _engine_argument(p) -> None:
+    p.add_argument("--engine", choices=("auto", "lanes", "scalar"), default=None,
+                   help="batch engine: lane-batched (runs advance together in blocks of 16, "
+                        "vectorised), scalar, or auto (lanes from 256 runs; default, or "
+                        "$QUADTRACK_ENGINE)")
+
+
 def _cmd_campaign(args) -> int:
     from quadtrack.campaign.runner import run_campaign
     from quadtrack.campaign.spec import campaign_path, load_campaign_spec
@@ -100,7 +107,7 @@ def _cmd_campaign(args) -> int:
         base = spec.base.with_overrides(_gains(args.gains), source="--gains")
         spec = load_campaign_spec(spec.to_dict(), base_data=base.to_dict())
     res = run_campaign(spec, args.out, scheduler=args.scheduler, figures=not args.no_figures,
-                       runs_per_chunk=args.chunk)
+                       runs_per_chunk=args.chunk, engine=args.engine)
     _html(args, res.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -307,7 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:port) to send chunks of runs to")
     cp.add_argument("--chunk", type=int, default=None, metavar="RUNS",
-                   help="runs per chunk, >= 1 (default 8 locally, 16 on Dask)")
+                   help="runs per chunk, >= 1 (default 8 locally, 16 on Dask, 64 in lanes)")
+    _engine_argument(cp)
     cp.add_argument("--no-figures", action="store_true", help="skip the figures")
     _gains_argument(cp)
     _html_argument(cp)

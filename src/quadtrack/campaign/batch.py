@@ -8,6 +8,7 @@ a trace.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -69,13 +70,15 @@ def _stack(arrays: Sequence[np.ndarray], fill: float = 0.0) -> np.ndarray:
 _FILL = {"faults": -1.0}
 
 
-def fly_batch(runs: Sequence[PackedRun], final: list | None = None
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Fly packed runs in parallel; returns ``(status, periods, accumulators, seconds)``.
-    ``final``, if given, receives each run's last plant state."""
+#: Engines that fly a batch (``engine`` argument, or ``$QUADTRACK_ENGINE``).
+ENGINES = ("auto", "lanes", "scalar")
+#: ``auto`` flies the runs of one lane program in lanes from this many on (fewer do not repay
+#: its trace and, the first time on a machine, its compile).
+AUTO_LANES_MIN = 64
+
+
+def _fly_scalar(runs: Sequence[PackedRun]):
     R = len(runs)
-    if R == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, ACC_SIZE)), 0.0
     # every per-run array stacked along a leading run axis (padded where lengths differ: the
     # controllers' gains, faults, noise and wind)
     stacked = RunArrays(*(_stack([getattr(r, name) for r in runs], _FILL.get(name, 0.0))
@@ -86,7 +89,6 @@ def fly_batch(runs: Sequence[PackedRun], final: list | None = None
     bufs = buffers(int(ring_lens.max()), runs=R)
     status = np.zeros(R, dtype=np.int64)
     periods = np.zeros(R, dtype=np.int64)
-    t0 = time.perf_counter()
     # one run per work item: a thread that finishes (or that a busy core slows) takes the next
     # run, instead of each thread owning a fixed half of the chunk (measured on 2 shared cores:
     # 1.07-1.17 against 0.95-1.10 M steps/s)
@@ -97,9 +99,61 @@ def fly_batch(runs: Sequence[PackedRun], final: list | None = None
                np.array([r.dt for r in runs]),
                np.array([r.substeps for r in runs], dtype=np.int64), stacked, accs, recs, bufs,
                ring_lens, status, periods)
+    return status, periods, accs, list(x)
+
+
+def engine_choice(engine: str | None) -> str:
+    """The engine to use: ``engine``, else ``$QUADTRACK_ENGINE``, else ``"auto"``."""
+    e = engine or os.environ.get("QUADTRACK_ENGINE") or "auto"
+    if e not in ENGINES:
+        raise InputError(f"engine: must be one of {', '.join(ENGINES)}, got {e!r}")
+    return e
+
+
+def fly_batch(runs: Sequence[PackedRun], final: list | None = None, engine: str | None = None,
+              report: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Fly packed runs in parallel; returns ``(status, periods, accumulators, seconds)``.
+
+    ``final``, if given, receives each run's last plant state. ``engine``: ``"lanes"`` (the
+    lane-batched engine, :mod:`quadtrack.lanes`, for every run it can fly; the others on the
+    scalar engine), ``"scalar"`` (one compiled scalar loop per run) or ``"auto"`` (lanes for
+    the runs of a lane program with at least :data:`AUTO_LANES_MIN` runs). ``report``, if
+    given, receives ``lanes`` (runs flown in lanes), ``scalar`` (runs flown scalar) and
+    ``fallback`` (reason -> number of runs the lane engine could not fly).
+    """
+    R = len(runs)
+    if R == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, ACC_SIZE)), 0.0
+    e = engine_choice(engine)
+    status = np.zeros(R, dtype=np.int64)
+    periods = np.zeros(R, dtype=np.int64)
+    accs = np.zeros((R, ACC_SIZE))
+    finals: list = [None] * R
+    scalar = list(range(R))
+    rep = {"lanes": 0, "scalar": 0, "fallback": {}}
+    t0 = time.perf_counter()
+    if e == "lanes" or (e == "auto" and R >= AUTO_LANES_MIN):
+        from quadtrack.lanes.engine import fly_lanes  # a higher layer, imported when used
+
+        lane_final: list = []
+        st, per, acc, lrep = fly_lanes(runs, final=lane_final,
+                                       min_runs=AUTO_LANES_MIN if e == "auto" else 1)
+        scalar = [i for i in range(R) if st[i] < 0]
+        for i in range(R):
+            if st[i] >= 0:
+                status[i], periods[i], accs[i], finals[i] = st[i], per[i], acc[i], lane_final[i]
+        rep["lanes"] = R - len(scalar)
+        rep["fallback"] = {k: len(v) for k, v in lrep.fallback.items()}
+    if scalar:
+        st, per, acc, xs = _fly_scalar([runs[i] for i in scalar])
+        for j, i in enumerate(scalar):
+            status[i], periods[i], accs[i], finals[i] = st[j], per[j], acc[j], xs[j]
+    rep["scalar"] = len(scalar)
     seconds = time.perf_counter() - t0
     if final is not None:
-        final.extend(x)
+        final.extend(finals)
+    if report is not None:
+        report.update(rep)
     return status, periods, accs, seconds
 
 
@@ -114,8 +168,10 @@ def invalid_metrics(reason: str) -> dict[str, Any]:
     return m
 
 
-def run_chunk(spec, pairs: Sequence[tuple[int, str]]) -> list[RunResult]:
-    """Fly the (run index, controller) ``pairs`` of ``spec`` and return their results.
+def run_chunk(spec, pairs: Sequence[tuple[int, str]], engine: str | None = None
+              ) -> list[RunResult]:
+    """Fly the (run index, controller) ``pairs`` of ``spec`` and return their results
+    (``engine``: see :func:`fly_batch`).
 
     A run whose draws make an invalid scenario (a mass u1max cannot hold, say) is a result too:
     status ``invalid`` with the reason, nothing flown.
@@ -141,7 +197,7 @@ def run_chunk(spec, pairs: Sequence[tuple[int, str]]) -> list[RunResult]:
             continue
         flown.append((i, c))
     final: list = []
-    status, periods, accs, wall = fly_batch(packed, final)
+    status, periods, accs, wall = fly_batch(packed, final, engine=engine)
     per_run = wall / max(1, len(flown))
     by_pair = {}
     for k, (i, c) in enumerate(flown):

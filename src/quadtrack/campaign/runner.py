@@ -67,7 +67,23 @@ def connect_scheduler(address):
 
 def _remote_chunk(payload: dict, pairs: list[tuple[int, str]]):
     spec = load_campaign_spec(payload["source"], base_data=payload["base"])
-    return run_chunk(spec, pairs)
+    return run_chunk(spec, pairs, engine=payload.get("engine"))
+
+
+#: ``engine="auto"`` flies a campaign in lanes from this many runs on (below, the lane
+#: program's trace and, the first time on a machine, its compile do not pay off).
+AUTO_LANE_RUNS = 256
+
+
+def campaign_engine(spec: CampaignSpec, engine: str | None) -> str:
+    """The batch engine a campaign uses: ``engine`` (or ``$QUADTRACK_ENGINE``); ``auto`` is
+    ``lanes`` for campaigns of at least :data:`AUTO_LANE_RUNS` runs, else ``scalar``."""
+    from quadtrack.campaign.batch import engine_choice
+
+    e = engine_choice(engine)
+    if e == "auto":
+        e = "lanes" if spec.runs >= AUTO_LANE_RUNS else "scalar"
+    return e
 
 
 def _chunks(spec: CampaignSpec, done: set, runs_per_chunk: int):
@@ -138,7 +154,8 @@ class _Progress:
 def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None, *,
                  scheduler=None, runs_per_chunk: int | None = None, figures: bool = True,
                  progress: bool | None = None,
-                 echo: Callable[[str], None] | None = print) -> CampaignResult:
+                 echo: Callable[[str], None] | None = print,
+                 engine: str | None = None) -> CampaignResult:
     """Run (or resume) a campaign and write its results.
 
     Parameters
@@ -151,11 +168,16 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     scheduler : str or dask client, optional
         Send chunks of runs to this Dask scheduler instead of the local engine.
     runs_per_chunk : int, optional
-        Runs per chunk (default 8 locally, 16 on Dask).
+        Runs per chunk (default 8 locally, 16 on Dask; 64 with the lane engine, whose blocks of
+        16 lanes then keep every core busy).
     figures : bool
     progress : bool, optional
         Force the progress bar on or off (default: on when stderr is a terminal).
     echo : callable or None
+    engine : {"auto", "lanes", "scalar"}, optional
+        The batch engine (:func:`campaign_engine`; default ``$QUADTRACK_ENGINE`` or ``auto``).
+        Results agree to about 1e-10 relative, not bit for bit (the lanes' sin, cos, atan2 and
+        asin are branch-free polynomials within 2 ulp of libm's).
     """
     say = echo or (lambda s: None)
     if not isinstance(spec, CampaignSpec):
@@ -166,6 +188,7 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
         raise InputError("--chunk", runs_per_chunk, "must be an integer >= 1")
     out_dir = check_writable(out if out is not None
                              else DEFAULT_OUT / f"campaign-{safe_name(spec.name)}")
+    eng = campaign_engine(spec, engine)
     client = connect_scheduler(scheduler) if scheduler is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -176,19 +199,21 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
             n_pending = spec.runs * len(spec.controllers) - len(done)
             where = f"Dask at {client.scheduler.address}" if client else \
                 f"{os.cpu_count()} local cores"
+            where += f", {eng} engine"
             say(f"quadtrack campaign '{spec.name}': {spec.runs} runs x {len(spec.controllers)} "
                 f"controllers on {where}; {len(done)} stored, {n_pending} to fly")
             note = _invalid_draws_note(spec) if n_pending else None
             if note:
                 say(note)
             bar = _Progress(n_pending, spec.name, progress)
-            chunks = _chunks(spec, done, runs_per_chunk or (16 if client else 8))
+            chunks = _chunks(spec, done, runs_per_chunk
+                             or (64 if eng == "lanes" else 16 if client else 8))
             if client is None:
                 for pairs in chunks:
-                    store.add(run_chunk(spec, pairs))
+                    store.add(run_chunk(spec, pairs, engine=eng))
                     bar.update(len(pairs))
             else:
-                _run_on_dask(client, spec, chunks, store, bar)
+                _run_on_dask(client, spec, chunks, store, bar, eng)
             bar.close()
         finally:
             store.close()
@@ -199,12 +224,13 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     return _finish(spec, out_dir, n_pending, figures, say, {"fly_s": fly_s})
 
 
-def _run_on_dask(client, spec: CampaignSpec, chunks, store: ResultStore, bar) -> None:
+def _run_on_dask(client, spec: CampaignSpec, chunks, store: ResultStore, bar,
+                 engine: str = "scalar") -> None:
     """Submit chunks to the cluster, at most a few per worker in flight (memory stays bounded
     whatever the run count), storing each as it completes."""
     from dask.distributed import as_completed
 
-    payload = {"source": spec.to_dict(), "base": spec.base.to_dict()}
+    payload = {"source": spec.to_dict(), "base": spec.base.to_dict(), "engine": engine}
     workers = max(1, len(client.scheduler_info().get("workers", {})))
     limit = 4 * workers
     it = iter(chunks)

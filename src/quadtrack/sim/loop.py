@@ -263,21 +263,21 @@ def _out_of_bounds(x, truth, state, bounds):
         p2 += truth[i] * truth[i]
         v2 += truth[6 + i] * truth[6 + i]
         w2 += state[3 + i] * state[3 + i]
+    bad = False
     for i in range(STATE_SIZE):
         if not math.isfinite(x[i]):
-            return True
-    return (p2 > bounds[B_POSITION] ** 2 or v2 > bounds[B_SPEED] ** 2
+            bad = True
+    return (bad or p2 > bounds[B_POSITION] ** 2 or v2 > bounds[B_SPEED] ** 2
             or w2 > bounds[B_RATE] ** 2)
 
 
 @kernel(inline=True)
 def _crashed(x, pc):
-    if tilt_cosine(x, pc) < pc[PC_CRASH_COS]:
-        return True
+    out = tilt_cosine(x, pc) < pc[PC_CRASH_COS]
     for i in range(3):
         if x[i] < pc[PC_BOX_MIN + i] or x[i] > pc[PC_BOX_MAX + i]:
-            return True
-    return False
+            out = True
+    return out
 
 
 def crash_reason(x: np.ndarray, pc: np.ndarray) -> str:
@@ -337,6 +337,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
         scratch[i] = 0.0
     sensors_init(ss)
     streaming = acc.shape[0] > 0
+    recording = rec.shape[0] > 0
     if streaming:
         acc_reset(acc)
     ring_len = ring.shape[0]
@@ -413,7 +414,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
             acc_update(acc, ms, t, truth[0] - ref[REF_P], truth[1] - ref[REF_P + 1],
                        truth[2] - ref[REF_P + 2], hd, u_cmd, u_app,
                        math.acos(min(1.0, max(-1.0, tilt_cosine(x, pc)))), ev2)
-        if k % rec_every == 0 and n_rec < rec.shape[0]:
+        if recording and k % rec_every == 0 and n_rec < rec.shape[0]:
             row = rec[n_rec]
             row[C_T] = t
             for i in range(3):

@@ -1,0 +1,113 @@
+"""Throughput of the lane-batched engine against the scalar batch engine and plain C.
+
+    python benchmarks/bench_lanes.py [--sizes 8 64 1024] [--duration 10] [--controllers ...]
+                                     [--scenarios paper f450-realistic] [--repeats 3]
+
+For each scenario and controller: M run-steps/s (control periods of all runs per second) of
+``fly_batch(engine="lanes")`` and ``fly_batch(engine="scalar")`` for N runs (the plant's mass
+drawn from -20 % to +20 %) on one core and on all cores, best of the repeats, after a warm-up
+call that compiles or loads the programs; the lane engine's fallbacks, if any; and the plain C
+reference loop (``benchmarks/c_reference``, one core, the paper plant and RAS-BSC) measured in
+the same process, with its ideal on all cores. Also the agreement of the two engines (largest
+relative difference of the final states and of the streamed metrics).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _machine import c_reference, machine
+
+from quadtrack.campaign.batch import fly_batch
+from quadtrack.scenario.builtin import load_scenario
+from quadtrack.sim.engine import pack
+from quadtrack.vehicle.params import V_MASS
+
+
+def runs_for(scenario: str, controller: str, n: int, duration: float):
+    sc = load_scenario(scenario).with_overrides({"simulation.duration": duration})
+    base = pack(sc, controller)
+    out = []
+    for k in range(n):
+        v = base.vehicle.copy()
+        v[V_MASS] *= 0.8 + 0.4 * k / max(1, n - 1)
+        out.append(dataclasses.replace(base, vehicle=v))
+    return out
+
+
+def rate(runs, engine: str, threads: int, repeats: int) -> tuple[float, dict]:
+    numba.set_num_threads(threads)
+    best = 0.0
+    rep: dict = {}
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        _, per, _, _ = fly_batch(runs, engine=engine, report=rep)
+        dt = time.perf_counter() - t0
+        best = max(best, int(per.sum()) / dt / 1e6)
+    return best, rep
+
+
+def agreement(runs) -> tuple[float, float]:
+    fl: list = []
+    fs: list = []
+    _, _, al, _ = fly_batch(runs, fl, engine="lanes")
+    _, _, as_, _ = fly_batch(runs, fs, engine="scalar")
+    dx = max(float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300))) for a, b in
+             zip(fl, fs, strict=False) if a is not None)
+    m = np.isfinite(as_) & (as_ != 0)
+    da = float(np.max(np.abs(al[m] - as_[m]) / np.abs(as_[m])))
+    return dx, da
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[8, 64, 1024])
+    ap.add_argument("--duration", type=float, default=10.0, help="seconds of flight per run")
+    ap.add_argument("--scenarios", nargs="+", default=["paper"])
+    ap.add_argument("--controllers", nargs="+", default=["RAS-BSC"])
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    cores = numba.config.NUMBA_NUM_THREADS
+    print(f"machine: {machine()}; numba threads {cores}\n")
+    for scenario in args.scenarios:
+        for ctrl in args.controllers:
+            warm = runs_for(scenario, ctrl, 16, 1.0)
+            t0 = time.perf_counter()
+            rep: dict = {}
+            fly_batch(warm, engine="lanes", report=rep)
+            fly_batch(warm[:2], engine="scalar")
+            print(f"{scenario} / {ctrl}: programs ready in {time.perf_counter() - t0:.1f} s"
+                  f"{'; lane fallback: ' + str(rep['fallback']) if rep['fallback'] else ''}")
+            dx, da = agreement(runs_for(scenario, ctrl, 20, args.duration))
+            print(f"  lanes vs scalar, 20 runs of {args.duration:g} s: final state max rel "
+                  f"{dx:.2e}, metrics max rel {da:.2e}")
+            for n in args.sizes:
+                runs = runs_for(scenario, ctrl, n, args.duration)
+                cells = []
+                for threads in sorted({1, cores}):
+                    lr, lrep = rate(runs, "lanes", threads, args.repeats)
+                    sr, _ = rate(runs, "scalar", threads, args.repeats)
+                    cells.append(f"{threads} core{'s' if threads > 1 else ''}: lanes "
+                                 f"{lr:6.2f}, scalar {sr:5.2f} ({lr / sr:4.1f}x)")
+                    if lrep.get("scalar"):
+                        cells[-1] += f" [{lrep['scalar']} runs fell back]"
+                print(f"  N = {n:5d}  " + ";  ".join(cells) + "  M run-steps/s")
+            numba.set_num_threads(cores)
+    ref = c_reference(3)
+    if ref is not None:
+        c = 60000 / ref[0] / 1e6
+        print(f"\nplain C reference (paper plant, RAS-BSC, cc -O2, one core): {c:.2f} M "
+              f"run-steps/s; x {cores} cores = {cores * c:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,257 @@
+"""The lane-batched engine: runs of one configuration advance together in blocks of lanes.
+
+:func:`fly_lanes` takes packed runs (:class:`quadtrack.sim.engine.PackedRun`), groups them by
+what the traced program depends on (controller, period, substeps, array shapes, the values shared
+by a block: options, reference, disturbance, sensor and metric settings; and the guards of the
+trace: the plant kind, the options and gains it branches on), and flies each group in blocks of
+``L`` lanes on all cores (one block per work item). The program of a group is traced from
+:func:`quadtrack.sim.loop.closed_loop` itself (:mod:`quadtrack.lanes.trace`), printed as a
+numba kernel (:mod:`quadtrack.lanes.codegen`) into the user's cache directory and compiled once
+per program and CPU (numba's cache keys on the CPU and its features: the widest vectors the host
+has are used, and a different CPU gets its own compile).
+
+A group whose configuration cannot be traced is returned to the caller to fly on the scalar
+batch engine, with the reason (:attr:`LaneReport.fallback`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from quadtrack.analysis.streaming import ACC_SIZE
+from quadtrack.lanes import codegen
+from quadtrack.lanes import trace as tr
+from quadtrack.sensors.model import TRUTH_SIZE
+from quadtrack.sim.layout import N_COLUMNS
+from quadtrack.sim.loop import (
+    ESO_WORK_SHAPE,
+    PLANT_WORK_SHAPE,
+    SCRATCH_SIZE,
+    Buffers,
+    RunArrays,
+    closed_loop,
+)
+
+__all__ = ["LANES", "LaneReport", "fly_lanes"]
+
+#: Lanes per block (numba vectorises a loop of 16 with per-lane locals; see issue 13).
+LANES = 16
+
+#: Role of each field of RunArrays in a lane block.
+ROLES = {"vehicle": "param", "model": "param", "umax_plant": "param", "umax_model": "param",
+         "options": "uniform", "disturbance": "uniform", "reference": "uniform",
+         "gains": "param", "eso": "param", "bounds": "param", "plant": "param",
+         "actuation": "param", "sensors": "uniform", "faults": "param", "noise": "stream",
+         "wind": "stream", "metrics": "uniform"}
+_UNIFORM = [f for f in RunArrays._fields if ROLES[f] == "uniform"]
+_OUTPUTS = {"x", "acc"}
+
+
+@dataclass
+class _Program:
+    key: tuple
+    guards: list
+    signature: tuple
+    layout: codegen.Layout
+    module: object | None
+    error: str | None = None
+
+
+@dataclass
+class LaneReport:
+    """What :func:`fly_lanes` did: runs flown in lanes, and the runs left for the scalar engine
+    by reason."""
+
+    lanes: int = 0
+    blocks: int = 0
+    fallback: dict[str, list[int]] = field(default_factory=dict)
+    programs: int = 0
+
+
+_PROGRAMS: dict[tuple, list[_Program]] = {}
+_LOCK = threading.Lock()
+
+
+def cache_dir() -> Path:
+    """Where generated kernels are written: ``$QUADTRACK_CACHE_DIR`` or
+    ``$XDG_CACHE_HOME/quadtrack`` (``~/.cache/quadtrack``), subfolder ``lanes``."""
+    base = os.environ.get("QUADTRACK_CACHE_DIR")
+    if not base:
+        base = os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")),
+                            "quadtrack")
+    d = Path(base) / "lanes"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def _key(run) -> tuple:
+    shapes = tuple(np.shape(getattr(run, f)) for f in RunArrays._fields)
+    return (int(run.kind), float(run.dt), int(run.substeps), int(run.ring_len), shapes,
+            int(np.shape(run.x0)[0]))
+
+
+def _uniform_bytes(run) -> bytes:
+    h = hashlib.sha256()
+    for f in _UNIFORM:
+        h.update(np.ascontiguousarray(getattr(run, f), dtype=float).tobytes())
+    h.update(np.int64(run.n_steps).tobytes())
+    return h.digest()
+
+
+def _env(run) -> dict[str, np.ndarray]:
+    return {f: np.ascontiguousarray(getattr(run, f), dtype=float).ravel()
+            for f in RunArrays._fields}
+
+
+def _trace_args(run):
+    arrays = RunArrays(*(tr.TArray.of(f, ROLES[f], getattr(run, f))
+                         for f in RunArrays._fields))
+    x = tr.TArray.of("x", "state", run.x0)
+    n_steps = tr.TArray.of("n_steps", "uniform", np.array([float(run.n_steps)]), opaque=True)
+    acc = tr.TArray.of("acc", "state", np.zeros(ACC_SIZE))
+    rec = tr.TArray.of("rec", "state", np.zeros((0, N_COLUMNS)))
+    buf = Buffers(tr.TArray.of("scratch", "state", np.zeros(SCRATCH_SIZE)),
+                  tr.TArray.of("work_p", "state", np.zeros(PLANT_WORK_SHAPE)),
+                  tr.TArray.of("work_e", "state", np.zeros(ESO_WORK_SHAPE)),
+                  tr.TArray.of("ring", "ring", np.zeros((max(1, run.ring_len), TRUTH_SIZE))))
+    n = n_steps[0]
+    return (int(run.kind), x, n, float(run.dt), int(run.substeps), arrays, acc, rec, 1, buf)
+
+
+def _load(src: str):
+    h = codegen.source_hash(src)
+    name = f"quadtrack_lanes_{h}"
+    if name in sys.modules:
+        return sys.modules[name]
+    path = cache_dir() / f"{name}.py"
+    if not path.exists() or path.read_text() != src:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(src)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def program_for(run, lanes: int = LANES) -> _Program:
+    """The lane program that flies ``run`` (traced, generated and loaded on first use)."""
+    key = (_key(run), lanes)
+    env = _env(run)
+    with _LOCK:
+        for p in _PROGRAMS.get(key, []):
+            if tr.evaluate_guards(p.guards, env) == p.signature:
+                return p
+        try:
+            t = tr.trace(closed_loop, lambda: _trace_args(run))
+            src, lay = codegen.generate(t, _OUTPUTS, lanes)
+            guards = [g for g, _ in t.guards]
+            sig = tuple(v for _, v in t.guards)
+            p = _Program(key, guards, sig, lay, _load(src))
+        except tr.TraceError as err:
+            p = _Program(key, [], (), None, None, str(err))
+            # an untraceable configuration: remembered for every run of this key
+            p.guards, p.signature = [], ()
+        _PROGRAMS.setdefault(key, []).append(p)
+        return p
+
+
+def _pack_block(prog: _Program, runs: Sequence, M: np.ndarray, S: np.ndarray):
+    lay = prog.layout
+    L = lay.lanes
+    Mv = M[:lay.m_slots * L].reshape(lay.m_slots, L)
+    Sv = S[:max(lay.s_slots, 1) * L].reshape(max(lay.s_slots, 1), L)
+    Mv[:] = 0.0
+    for ln in range(L):
+        r = runs[min(ln, len(runs) - 1)]  # padding lanes copy the last run (kept finite)
+        for name, base in lay.m_base.items():
+            if name == "x":
+                v = np.asarray(r.x0, dtype=float).ravel()
+            elif name in ROLES and ROLES[name] == "param":
+                v = np.ascontiguousarray(getattr(r, name), dtype=float).ravel()
+            else:
+                continue
+            Mv[base:base + v.size, ln] = v
+        for name, base in lay.s_base.items():
+            v = np.ascontiguousarray(getattr(r, name), dtype=float).ravel()
+            Sv[base:base + v.size, ln] = v
+        Mv[lay.alive, ln] = 1.0 if ln < len(runs) else 0.0
+
+
+def fly_lanes(runs: Sequence, lanes: int = LANES, final: list | None = None,
+              min_runs: int = 1):
+    """Fly packed runs in lane blocks; returns ``(status, periods, accumulators, report)``.
+
+    Runs the lane engine cannot fly have status ``-1`` and are listed in
+    ``report.fallback``; so are the runs of a program with fewer than ``min_runs`` runs.
+    ``final`` (if given) receives each run's last plant state (``None`` for those)."""
+    R = len(runs)
+    status = np.full(R, -1, dtype=np.int64)
+    periods = np.zeros(R, dtype=np.int64)
+    accs = np.zeros((R, ACC_SIZE))
+    finals: list = [None] * R
+    rep = LaneReport()
+    groups: dict[tuple, list[int]] = {}
+    progs: dict[tuple, _Program] = {}
+    for i, r in enumerate(runs):
+        p = program_for(r, lanes)
+        if p.module is None:
+            rep.fallback.setdefault(p.error, []).append(i)
+            continue
+        gk = (id(p), _uniform_bytes(r))
+        groups.setdefault(gk, []).append(i)
+        progs[gk] = p
+    per_prog: dict[int, int] = {}
+    for gk, idx in groups.items():
+        per_prog[id(progs[gk])] = per_prog.get(id(progs[gk]), 0) + len(idx)
+    for gk in list(groups):
+        if per_prog[id(progs[gk])] < min_runs:
+            why = f"fewer than {min_runs} runs of one lane program"
+            rep.fallback.setdefault(why, []).extend(groups.pop(gk))
+    rep.programs = len({id(progs[gk]) for gk in groups})
+    for gk, idx in groups.items():
+        p = progs[gk]
+        lay = p.layout
+        L = lay.lanes
+        nb = (len(idx) + L - 1) // L
+        mrow = -(-lay.m_slots * L // 8) * 8  # rows padded to 64 bytes
+        srow = -(-max(lay.s_slots, 1) * L // 8) * 8
+        Ms = np.zeros((nb, mrow))
+        Ss = np.zeros((nb, srow))
+        Rs = np.zeros((nb, -(-max(lay.r_slots, 1) * L // 8) * 8))
+        blocks = [idx[b * L:(b + 1) * L] for b in range(nb)]
+        for b, members in enumerate(blocks):
+            _pack_block(p, [runs[i] for i in members], Ms[b], Ss[b])
+        rep0 = runs[idx[0]]
+        U = np.zeros(max(lay.u_size, 1))
+        for name, base in lay.u_base.items():
+            v = (np.array([float(rep0.n_steps)]) if name == "n_steps"
+                 else np.ascontiguousarray(getattr(rep0, name), dtype=float).ravel())
+            U[base:base + v.size] = v
+        with numba.parallel_chunksize(1):
+            p.module.blocks(Ms, Ss, U, Rs)
+        rep.blocks += nb
+        for b, members in enumerate(blocks):
+            Mv = Ms[b, :lay.m_slots * L].reshape(lay.m_slots, L)
+            for ln, i in enumerate(members):
+                status[i] = int(Mv[lay.results[0], ln])
+                periods[i] = int(Mv[lay.results[2], ln])
+                a0 = lay.m_base["acc"]
+                accs[i] = Mv[a0:a0 + ACC_SIZE, ln]
+                x0 = lay.m_base["x"]
+                finals[i] = Mv[x0:x0 + np.size(runs[i].x0), ln].copy()
+        rep.lanes += len(idx)
+    if final is not None:
+        final.extend(finals)
+    return status, periods, accs, rep

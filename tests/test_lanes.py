@@ -1,0 +1,203 @@
+"""The lane-batched engine (issue 13): the tracer turns scalar kernels into branch-free lane
+programs that compute what the kernels compute; the engine flies runs in lane blocks and agrees
+with the scalar engine."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from quadtrack._jit import kernel
+from quadtrack.analysis.streaming import metrics_from_accumulator
+from quadtrack.campaign.batch import fly_batch
+from quadtrack.lanes import trace as tr
+from quadtrack.scenario.builtin import load_scenario
+from quadtrack.sim.engine import pack
+from quadtrack.sim.loop import B_POSITION
+from quadtrack.sim.status import DIVERGED, OK
+from quadtrack.vehicle.params import V_MASS
+
+
+@kernel(inline=True)
+def _clip(v, lo, hi):
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
+@kernel(inline=True)
+def _sign_and_scale(v, p):
+    s = 1.0
+    if v < 0.0:
+        s = -1.0
+        v = -v
+    return s, v * p
+
+
+@kernel
+def _toy(x, p, out):
+    a = x[0] * p[0]
+    if p[1] > 0.0:  # a parameter: a guard
+        a = a + 1.0
+    b = _clip(x[1], -1.0, 1.0)
+    c = math.sin(a) if x[2] > 0.0 else math.cos(a)
+    total = 0.0
+    for i in range(3):
+        if x[i] > 0.5 and not x[i] > 2.0:
+            total += x[i]
+        elif x[i] < -1.0 or x[i] != x[i]:
+            total -= 1.0
+    s, q = _sign_and_scale(x[3], p[2])
+    out[0] = a
+    out[1] = b
+    out[2] = c
+    out[3] = total
+    out[4] = s * q + min(x[0], x[1]) - max(abs(x[2]), 0.25)
+    if x[0] < 0.0:
+        out[5] = math.atan2(x[1], x[0])
+    else:
+        out[5] = math.sqrt(x[0])
+        if x[1] > 0.0:
+            out[5] += 1.0
+
+
+@kernel
+def _break_on_state(x, out):
+    for i in range(3):
+        if x[i] > 0.0:
+            break
+        out[i] = 1.0
+
+
+@kernel
+def _return_in_loop(x):
+    for i in range(3):
+        if x[i] > 0.0:
+            return i
+    return -1
+
+
+def _trace_toy(p):
+    holder = {}
+
+    def make():
+        x = tr.TArray.of("x", "state", np.zeros(4))
+        pa = tr.TArray.of("p", "param", p)
+        out = tr.TArray.of("out", "state", np.zeros(6))
+        holder["out"] = out
+        return x, pa, out
+
+    t = tr.trace(_toy, make)
+    stores = t.stores["pro"]
+    return t, [stores.get((holder["out"].st, i), 0.0) for i in range(6)]
+
+
+def test_traced_program_computes_what_the_kernel_computes():
+    """Branches on the state become selects, early returns and short-circuit conditions keep
+    their meaning: the traced values equal the compiled kernel's, bit for bit, on 400 random
+    states (nan included)."""
+    p = np.array([1.3, 1.0, 0.7])
+    t, outs = _trace_toy(p)
+    assert all(n.op != "sel" or n.lane for n in t.nodes if isinstance(n, tr.Node))
+    assert sum(n.op == "sel" for n in t.nodes) >= 6  # the branches on x were merged
+    rng = np.random.default_rng(3)
+    xs = rng.normal(0.0, 1.5, (400, 4))
+    xs[::37, 1] = np.nan
+    xs[::41, 0] = 0.0
+    for x in xs:
+        want = np.zeros(6)
+        _toy(x, p, want)
+        got = np.array(tr.evaluate(outs, {"x": x, "p": p, "out": np.zeros(6)}), dtype=float)
+        np.testing.assert_array_equal(got, want)
+
+
+def test_guards_tell_which_runs_a_program_serves():
+    p = np.array([1.3, 1.0, 0.7])
+    t, _ = _trace_toy(p)
+    guards = [g for g, _ in t.guards]
+    sig = tuple(v for _, v in t.guards)
+    assert tr.evaluate_guards(guards, {"p": p}) == sig
+    assert tr.evaluate_guards(guards, {"p": np.array([9.0, 2.0, -1.0])}) == sig  # same branch
+    assert tr.evaluate_guards(guards, {"p": np.array([1.3, -1.0, 0.7])}) != sig  # the other
+
+
+def test_untraceable_constructs_are_named():
+    def make():
+        return tr.TArray.of("x", "state", np.zeros(3)), tr.TArray.of("out", "state", np.zeros(3))
+
+    with pytest.raises(tr.TraceError, match="break on the state"):
+        tr.trace(_break_on_state, make)
+    with pytest.raises(tr.TraceError, match="return inside a loop"):
+        tr.trace(_return_in_loop, lambda: (tr.TArray.of("x", "state", np.zeros(3)),))
+
+
+def _paper_runs(duration=12.0):
+    sc = load_scenario("paper").with_overrides({"simulation.duration": duration})
+    base = pack(sc, "RAS-BSC")
+    runs = []
+    for k in range(21):  # the plant's mass from -20 % to +20 %
+        v = base.vehicle.copy()
+        v[V_MASS] *= 0.8 + 0.02 * k
+        runs.append(dataclasses.replace(base, vehicle=v))
+    b = base.bounds.copy()
+    b[B_POSITION] = 0.05  # leaves its bounds within the first second: stops early
+    runs.insert(5, dataclasses.replace(base, bounds=b))
+    return runs
+
+
+@pytest.fixture(scope="module")
+def paper_lanes():
+    runs = _paper_runs()
+    rep: dict = {}
+    final: list = []
+    out = fly_batch(runs, final, engine="lanes", report=rep)
+    return runs, out, final, rep
+
+
+def test_lane_engine_agrees_with_the_scalar_engine(paper_lanes):
+    """RAS-BSC on the paper's plant, 22 runs in two lane blocks (one padded), one of them
+    stopping early: status and periods equal, final states within 1e-9 relative of the scalar
+    engine (measured: 2.5e-11), every stored metric within 1e-9 (measured: 8e-15)."""
+    runs, (st, per, acc, _), final, rep = paper_lanes
+    assert rep["lanes"] == len(runs) and rep["scalar"] == 0
+    sfinal: list = []
+    st2, per2, acc2, _ = fly_batch(runs, sfinal, engine="scalar")
+    np.testing.assert_array_equal(st, st2)
+    np.testing.assert_array_equal(per, per2)
+    assert st[5] == DIVERGED and per[5] < per[0] / 5 and (st[np.arange(22) != 5] == OK).all()
+    for a, b in zip(final, sfinal, strict=False):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(np.isnan(acc), np.isnan(acc2))
+    # the accumulators (their last-input entries are moments near 0: an absolute floor)
+    np.testing.assert_allclose(acc, acc2, rtol=1e-9, atol=1e-10)
+    worst = 0.0
+    for r, a, b in zip(runs, acc, acc2, strict=False):  # the metrics a campaign stores
+        ma = metrics_from_accumulator(a, r.metrics, "ok")
+        mb = metrics_from_accumulator(b, r.metrics, "ok")
+        for k, v in mb.items():
+            if isinstance(v, float) and math.isfinite(v) and v != 0.0:
+                worst = max(worst, abs(ma[k] - v) / abs(v))
+            elif isinstance(v, float):
+                assert ma[k] == v or (math.isnan(ma[k]) and math.isnan(v)), k
+    assert worst <= 1e-9
+
+
+def test_lane_engine_is_deterministic_and_lanes_are_independent(paper_lanes):
+    """The same runs give bit-identical results run after run, and a run's result does not
+    depend on its lane or on its block's other runs."""
+    runs, (st, _per, acc, _), final, _ = paper_lanes
+    order = list(range(len(runs)))[::-1]
+    f2: list = []
+    st2, _per2, acc2, _ = fly_batch([runs[i] for i in order], f2, engine="lanes")
+    np.testing.assert_array_equal(st2, st[order])
+    np.testing.assert_array_equal(acc2, acc[order])
+    for j, i in enumerate(order):
+        np.testing.assert_array_equal(f2[j], final[i])
+    f3: list = []
+    _, _, acc3, _ = fly_batch(runs[:3], f3, engine="lanes")
+    np.testing.assert_array_equal(acc3, acc[:3])
