@@ -54,7 +54,7 @@ class Layout:
 
     lanes: int
     m_base: dict[str, int] = field(default_factory=dict)
-    s_base: dict[str, int] = field(default_factory=dict)
+    s_ubase: dict[str, int] = field(default_factory=dict)  #: U index of each stream's S base
     r_base: dict[str, int] = field(default_factory=dict)
     r_slots: int = 0
     u_base: dict[str, int] = field(default_factory=dict)
@@ -99,15 +99,17 @@ def _generate(t, outputs, L):
         if st.role in ("state", "param"):
             lay.m_base[st.name] = lay.m_slots
             lay.m_slots += st.size
-        elif st.role == "stream":
-            lay.s_base[st.name] = lay.s_slots
-            lay.s_slots += st.size
+        elif st.role == "stream":  # its base in S is read from U (lengths vary by run)
+            lay.s_ubase[st.name] = -1
         elif st.role == "ring":
             lay.r_base[st.name] = lay.r_slots
             lay.r_slots += st.size
         else:
             lay.u_base[st.name] = lay.u_size
             lay.u_size += st.size
+    for name in lay.s_ubase:
+        lay.s_ubase[name] = lay.u_size
+        lay.u_size += 1
     lp = t.loop
     lay.alive = lay.m_base["carry"] + lp["alive"]
     res = t.result if isinstance(t.result, tuple) else (t.result,)
@@ -198,7 +200,7 @@ def _generate(t, outputs, L):
                 slot = lay.m_slots
                 lay.m_slots += 1
                 st, idx = n.args
-                src = f"S[({lay.s_base[st.name]} + {P}{idx.id}) * {L} + q]"
+                src = f"S[(sb_{_ident(st.name)} + {P}{idx.id}) * {L} + q]"
                 staging.append(f"for q in range(L):\n    M[{slot * L} + q] = {src}")
                 lane_lines.append(f"{P}{n.id} = M[{slot * L} + l]")
                 continue
@@ -219,6 +221,8 @@ def _generate(t, outputs, L):
         st, flat = key
         return f"M[{(lay.m_base[st.name] + flat) * L} + l]"
 
+    for name, ub in lay.s_ubase.items():
+        lines.append(f"    sb_{_ident(name)} = int(U[{ub}])")
     # prologue
     stop = lp["stop"]
     pu, pl = emit_phase("pro", [*list(stores["pro"].values()), stop])
@@ -258,6 +262,10 @@ def _generate(t, outputs, L):
     lines = _lanes(lines, lvar)
     src = "\n".join(lines)
     return src, lay
+
+
+def _ident(name: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in name)
 
 
 def _powi(x: str, n: int) -> str:
@@ -302,10 +310,12 @@ def _stmt(n: tr.Node, lay: Layout, lane: bool, P: str) -> str:
     elif op == "ldu":
         st, flat = n.args
         e = f"U[{lay.u_base[st.name] + flat}]"
+        if st.integer:
+            e = f"int({e})"
     elif op == "ldd":
         st, idx = n.args
         if st.role == "stream":
-            e = f"S[({lay.s_base[st.name]} + {P}{idx.id}) * {L} + l]"
+            e = f"S[(sb_{_ident(st.name)} + {P}{idx.id}) * {L} + l]"
         elif st.role == "uniform":
             e = f"U[{lay.u_base[st.name]} + {P}{idx.id}]"
         else:

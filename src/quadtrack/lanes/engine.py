@@ -54,6 +54,7 @@ ROLES = {"vehicle": "param", "model": "param", "umax_plant": "param", "umax_mode
          "actuation": "param", "sensors": "uniform", "faults": "param", "noise": "stream",
          "wind": "stream", "metrics": "uniform"}
 _UNIFORM = [f for f in RunArrays._fields if ROLES[f] == "uniform"]
+STREAMS = [f for f in RunArrays._fields if ROLES[f] == "stream"]
 _OUTPUTS = {"x", "acc"}
 
 
@@ -95,7 +96,7 @@ def cache_dir() -> Path:
 
 
 def _key(run) -> tuple:
-    shapes = tuple(np.shape(getattr(run, f)) for f in RunArrays._fields)
+    shapes = tuple(np.shape(getattr(run, f))[f in STREAMS:] for f in RunArrays._fields)
     return (int(run.kind), float(run.dt), int(run.substeps), int(run.ring_len), shapes,
             int(np.shape(run.x0)[0]))
 
@@ -105,6 +106,8 @@ def _uniform_bytes(run) -> bytes:
     for f in _UNIFORM:
         h.update(np.ascontiguousarray(getattr(run, f), dtype=float).tobytes())
     h.update(np.int64(run.n_steps).tobytes())
+    for f in STREAMS:
+        h.update(np.int64(np.shape(getattr(run, f))[0]).tobytes())
     return h.digest()
 
 
@@ -116,6 +119,10 @@ def _env(run) -> dict[str, np.ndarray]:
 def _trace_args(run):
     arrays = RunArrays(*(tr.TArray.of(f, ROLES[f], getattr(run, f))
                          for f in RunArrays._fields))
+    for f in STREAMS:  # their lengths are read at run time: one program for every duration
+        a = getattr(arrays, f)
+        a.rows = tr.TArray.of(f"{f}#len", "uniform", np.array([float(a._shape[0])]),
+                              opaque=True, integer=True)[0]
     x = tr.TArray.of("x", "state", run.x0)
     n_steps = tr.TArray.of("n_steps", "uniform", np.array([float(run.n_steps)]), opaque=True)
     acc = tr.TArray.of("acc", "state", np.zeros(ACC_SIZE))
@@ -167,11 +174,20 @@ def program_for(run, lanes: int = LANES) -> _Program:
         return p
 
 
+def _stream_bases(lay, run) -> tuple[dict[str, int], int]:
+    bases, n = {}, 0
+    for name in lay.s_ubase:
+        bases[name] = n
+        n += int(np.size(getattr(run, name)))
+    return bases, max(n, 1)
+
+
 def _pack_block(prog: _Program, runs: Sequence, M: np.ndarray, S: np.ndarray):
     lay = prog.layout
     L = lay.lanes
     Mv = M[:lay.m_slots * L].reshape(lay.m_slots, L)
-    Sv = S[:max(lay.s_slots, 1) * L].reshape(max(lay.s_slots, 1), L)
+    sbase, s_slots = _stream_bases(lay, runs[0])
+    Sv = S[:s_slots * L].reshape(s_slots, L)
     Mv[:] = 0.0
     for ln in range(L):
         r = runs[min(ln, len(runs) - 1)]  # padding lanes copy the last run (kept finite)
@@ -183,7 +199,7 @@ def _pack_block(prog: _Program, runs: Sequence, M: np.ndarray, S: np.ndarray):
             else:
                 continue
             Mv[base:base + v.size, ln] = v
-        for name, base in lay.s_base.items():
+        for name, base in sbase.items():
             v = np.ascontiguousarray(getattr(r, name), dtype=float).ravel()
             Sv[base:base + v.size, ln] = v
         Mv[lay.alive, ln] = 1.0 if ln < len(runs) else 0.0
@@ -226,7 +242,8 @@ def fly_lanes(runs: Sequence, lanes: int = LANES, final: list | None = None,
         L = lay.lanes
         nb = (len(idx) + L - 1) // L
         mrow = -(-lay.m_slots * L // 8) * 8  # rows padded to 64 bytes
-        srow = -(-max(lay.s_slots, 1) * L // 8) * 8
+        sbase, s_slots = _stream_bases(lay, runs[idx[0]])
+        srow = -(-s_slots * L // 8) * 8
         Ms = np.zeros((nb, mrow))
         Ss = np.zeros((nb, srow))
         Rs = np.zeros((nb, -(-max(lay.r_slots, 1) * L // 8) * 8))
@@ -236,9 +253,15 @@ def fly_lanes(runs: Sequence, lanes: int = LANES, final: list | None = None,
         rep0 = runs[idx[0]]
         U = np.zeros(max(lay.u_size, 1))
         for name, base in lay.u_base.items():
-            v = (np.array([float(rep0.n_steps)]) if name == "n_steps"
-                 else np.ascontiguousarray(getattr(rep0, name), dtype=float).ravel())
+            if name == "n_steps":
+                v = np.array([float(rep0.n_steps)])
+            elif name.endswith("#len"):
+                v = np.array([float(np.shape(getattr(rep0, name[:-4]))[0])])
+            else:
+                v = np.ascontiguousarray(getattr(rep0, name), dtype=float).ravel()
             U[base:base + v.size] = v
+        for name, ub in lay.s_ubase.items():
+            U[ub] = sbase[name]
         with numba.parallel_chunksize(1):
             p.module.blocks(Ms, Ss, U, Rs)
         rep.blocks += nb

@@ -200,9 +200,10 @@ class Storage:
     on time: noise, wind).
     """
 
-    def __init__(self, name, role, values, opaque=False):
+    def __init__(self, name, role, values, opaque=False, integer=False):
         self.name = name
         self.role = role
+        self.integer = integer  # loads are integers (a length)
         self.opaque = opaque  # uniform values never taken as known (a loop bound)
         self.values = np.ascontiguousarray(values, dtype=float).ravel()
         self.size = self.values.size
@@ -243,7 +244,7 @@ class Storage:
         if n is None:
             v = _py(self.values[flat])
             n = _T.node("ldp" if self.role != "uniform" else "ldu", (self, flat),
-                        lane=self.role != "uniform",
+                        lane=self.role != "uniform", kind="i" if self.integer else "f",
                         cval=None if self.role == "stream" or self.opaque else v)
             self.loads[flat] = n
         return n
@@ -278,7 +279,7 @@ class Storage:
         if not 0 <= flat < self.size:
             raise TraceError(f"index {flat} out of {self.name} ({self.size}) at {_T.where()}")
         v = _py(v)
-        mask = _T.mask()
+        mask = _T.branch_mask()  # a break of the period loop is applied at its end
         if mask is not True:
             v = _T.select(mask, v, self.read(off))
         self.cur[flat] = v
@@ -288,23 +289,32 @@ class Storage:
 class TArray:
     """A traced view of a :class:`Storage` (C order, like the numpy array it stands for)."""
 
-    def __init__(self, st, offset, shape, strides):
+    def __init__(self, st, offset, shape, strides, rows=None):
         self.st = st
         self.offset = offset
-        self.shape = tuple(shape)
+        self._shape = tuple(shape)
         self.strides = tuple(strides)
-        self.ndim = len(self.shape)
-        self.size = int(np.prod(self.shape)) if self.shape else 1
+        self.ndim = len(self._shape)
+        self.size = int(np.prod(self._shape)) if self._shape else 1
+        self.rows = rows  # a symbolic first dimension (a stream whose length is not compiled in)
+
+    @property
+    def shape(self):
+        """The shape the kernel sees (a stream's rows symbolic, so one program serves every
+        run length)."""
+        if self.rows is not None and self._shape:
+            return (self.rows, *self._shape[1:])
+        return self._shape
 
     @classmethod
-    def of(cls, name, role, values, opaque=False):
+    def of(cls, name, role, values, opaque=False, integer=False):
         values = np.asarray(values, dtype=float)
         shape = values.shape
         strides = tuple(int(np.prod(shape[i + 1:])) for i in range(len(shape)))
-        return cls(Storage(name, role, values, opaque), (None, 0), shape, strides)
+        return cls(Storage(name, role, values, opaque, integer), (None, 0), shape, strides)
 
     def __len__(self):
-        return self.shape[0]
+        return self._shape[0]
 
     def _locate(self, idx):
         """Offset ``(symbolic part or None, constant part)``, shape and strides of an index."""
@@ -316,7 +326,7 @@ class TArray:
         for ix in idx:
             if d >= self.ndim:
                 raise TraceError(f"too many indices at {_T.where()}")
-            n, s = self.shape[d], self.strides[d]
+            n, s = self._shape[d], self.strides[d]
             if isinstance(ix, slice):
                 start, stop, step = (_T.concrete_int(p) if isinstance(p, Node) else p
                                      for p in (ix.start, ix.stop, ix.step))
@@ -335,7 +345,7 @@ class TArray:
                     raise TraceError(f"index {i} out of range {n} at {_T.where()}")
                 c += i * s
             d += 1
-        shape.extend(self.shape[d:])
+        shape.extend(self._shape[d:])
         strides.extend(self.strides[d:])
         return (sym, c), shape, strides
 
@@ -372,6 +382,7 @@ class Tracer:
         self.cse: dict[tuple, Node] = {}
         self.masks: list[Any] = []
         self.brk: Any = True  # the alive mask inside the period loop
+        self.breaks: list = []  # (lanes taking it, memory then) per break of the period loop
         self.guards: list[tuple[Node, Any]] = []
         self.phase = "pro"
         self.read_first: dict[str, set] = {"pro": set(), "body": set(), "epi": set()}
@@ -463,7 +474,15 @@ class Tracer:
         return v
 
     def mask(self):
+        """The lanes a statement applies to: the enclosing branches', still in the period."""
         m = self.brk
+        for c in self.masks:
+            m = c if m is True else self.op("and", m, c)
+        return m
+
+    def branch_mask(self):
+        """The enclosing branches' condition alone."""
+        m = True
         for c in self.masks:
             m = c if m is True else self.op("and", m, c)
         return m
@@ -690,6 +709,17 @@ def _qt_loop_enter(r, carried):
 def _qt_loop_leave(carried):
     lp = _T.loop
     carry = lp["carry"]
+    for st in _T.storages:  # lanes that broke keep the memory they had at their break
+        if st.role != "state" or st is carry:
+            continue
+        for f, v in list(st.cur.items()):
+            for m, snap in _T.breaks:
+                old = snap.get((st, f))
+                if old is None:
+                    old = _T.node("ldm", (st, f, "body"), lane=True, cval=None)
+                v = _T.select(m, old, v)
+            st.cur[f] = v
+    _T.breaks = []
     brk, _T.brk = _T.brk, True  # carried locals were masked where they were assigned
     for i, n in enumerate(lp["names"]):
         carry.write((None, i), carried[n])
@@ -707,6 +737,10 @@ def _qt_break():
     if m is True:
         raise TraceError(f"an unconditional break in the period loop at {_T.where()}")
     _T.brk = _T.op("not", m) if _T.brk is True else _T.op("and", _T.brk, _T.op("not", m))
+    # the memory as the lanes taking it leave it (applied when the period ends: one select per
+    # element written after the break, instead of one per write)
+    _T.breaks.append((m, {(st, f): v for st in _T.storages if st.role == "state"
+                          for f, v in st.cur.items()}))
 
 
 def _qt_depth():
