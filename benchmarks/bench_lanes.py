@@ -26,6 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _machine import c_reference, machine
 
+from quadtrack.analysis.streaming import metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
 from quadtrack.scenario.builtin import load_scenario
 from quadtrack.sim.engine import pack
@@ -55,16 +56,25 @@ def rate(runs, engine: str, threads: int, repeats: int) -> tuple[float, dict]:
     return best, rep
 
 
-def agreement(runs) -> tuple[float, float]:
+def agreement(runs) -> tuple[float, float, str]:
+    """Largest relative difference lanes / scalar of the final states and of the stored
+    metrics (the worst metric's name)."""
     fl: list = []
     fs: list = []
     _, _, al, _ = fly_batch(runs, fl, engine="lanes")
     _, _, as_, _ = fly_batch(runs, fs, engine="scalar")
     dx = max(float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300))) for a, b in
-             zip(fl, fs, strict=False) if a is not None)
-    m = np.isfinite(as_) & (as_ != 0)
-    da = float(np.max(np.abs(al[m] - as_[m]) / np.abs(as_[m])))
-    return dx, da
+             zip(fl, fs, strict=True) if a is not None)
+    worst, name = 0.0, ""
+    for r, a, b in zip(runs, al, as_, strict=True):
+        ma = metrics_from_accumulator(a, r.metrics, "ok")
+        mb = metrics_from_accumulator(b, r.metrics, "ok")
+        for k, v in mb.items():
+            if isinstance(v, float) and np.isfinite(v) and v != 0.0:
+                e = abs(ma[k] - v) / abs(v)
+                if e > worst:
+                    worst, name = e, k
+    return dx, worst, name
 
 
 def main() -> int:
@@ -86,9 +96,9 @@ def main() -> int:
             fly_batch(warm[:2], engine="scalar")
             print(f"{scenario} / {ctrl}: programs ready in {time.perf_counter() - t0:.1f} s"
                   f"{'; lane fallback: ' + str(rep['fallback']) if rep['fallback'] else ''}")
-            dx, da = agreement(runs_for(scenario, ctrl, 20, args.duration))
+            dx, da, worst = agreement(runs_for(scenario, ctrl, 20, args.duration))
             print(f"  lanes vs scalar, 20 runs of {args.duration:g} s: final state max rel "
-                  f"{dx:.2e}, metrics max rel {da:.2e}")
+                  f"{dx:.2e}, stored metrics max rel {da:.2e} ({worst})")
             for n in args.sizes:
                 runs = runs_for(scenario, ctrl, n, args.duration)
                 cells = []

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from quadtrack._jit import kernel
-from quadtrack.analysis.streaming import metrics_from_accumulator
+from quadtrack.analysis.streaming import G_SAT, metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
 from quadtrack.lanes import trace as tr
 from quadtrack.scenario.builtin import load_scenario
@@ -201,3 +201,35 @@ def test_lane_engine_is_deterministic_and_lanes_are_independent(paper_lanes):
     f3: list = []
     _, _, acc3, _ = fly_batch(runs[:3], f3, engine="lanes")
     np.testing.assert_array_equal(acc3, acc[:3])
+
+
+def test_lane_engine_agrees_on_the_realistic_f450():
+    """The F450 with rotor dynamics, rotor-level allocation, sensor noise and latency (the
+    history ring), Dryden wind: lanes agree with the scalar engine (measured: final states
+    2.7e-12, metrics 7e-15 relative)."""
+    sc = load_scenario("f450-realistic").with_overrides({"simulation.duration": 3.0})
+    base = pack(sc, "RAS-BSC")
+    runs = []
+    for k in range(5):
+        v = base.vehicle.copy()
+        v[V_MASS] *= 0.9 + 0.05 * k
+        runs.append(dataclasses.replace(base, vehicle=v))
+    fl: list = []
+    fs: list = []
+    rep: dict = {}
+    st, per, acc, _ = fly_batch(runs, fl, engine="lanes", report=rep)
+    st2, per2, acc2, _ = fly_batch(runs, fs, engine="scalar")
+    assert rep["lanes"] == 5
+    np.testing.assert_array_equal(st, st2)
+    np.testing.assert_array_equal(per, per2)
+    for a, b in zip(fl, fs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    # every continuous accumulator within 1e-9; the counts of saturated periods are not
+    # continuous: with rotor allocation a command sits on a rotor's limit to within rounding in
+    # some periods, and a 1e-15 difference decides whether such a period counts (measured: at
+    # most 2 of 1201 periods in one run, the others exact)
+    sat = slice(G_SAT, G_SAT + 4)
+    cont = np.ones(acc.shape[1], bool)
+    cont[sat] = False
+    np.testing.assert_allclose(acc[:, cont], acc2[:, cont], rtol=1e-9, atol=1e-10)
+    assert np.abs(acc[:, sat] - acc2[:, sat]).max() <= 0.005 * per.max()

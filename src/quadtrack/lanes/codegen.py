@@ -151,26 +151,25 @@ def _generate(t, outputs, L):
         seen.add(n.id)
         if n.op == "ldr":
             live_rings.add(n.args[0].name)
-        stack.extend(a for a in n.args if isinstance(a, tr.Node) and a.op != "str")
-    for ph in t.phase_effects:
-        t.phase_effects[ph] = [e for e in t.phase_effects[ph] if e.args[0].name in live_rings]
+        stack.extend(a for a in n.args if isinstance(a, tr.Node))
+    ring_writes = {ph: [w for w in t.ring_writes[ph] if w[0].name in live_rings]
+                   for ph in t.ring_writes}
 
     def emit_phase(phase, roots):
         P = pre[phase]
         need: dict[int, tr.Node] = {}
-        mine = {e.id for e in t.phase_effects[phase]}
-        stack = [r for r in roots if isinstance(r, tr.Node)] + t.phase_effects[phase]
+        writes = ring_writes[phase]
+        stack = [r for r in roots if isinstance(r, tr.Node)]
+        stack += [x for w in writes for x in w[1:] if isinstance(x, tr.Node)]
         while stack:
             n = stack.pop()
             if n.id in need:
                 continue
-            if n.op == "ldm" and n.args[2] != phase:
+            if n.op in ("ldm", "ldr") and n.args[2] != phase:
                 raise tr.TraceError(f"a value read in phase {n.args[2]} is used in {phase}")
             need[n.id] = n
             for a in n.args:
                 if isinstance(a, tr.Node):
-                    if a.op == "str" and a.id not in mine:
-                        continue  # an effect of an earlier phase: already in memory
                     stack.append(a)
         order = sorted(need.values(), key=lambda n: n.id)
         pairs: dict[tuple, list] = {}
@@ -194,6 +193,15 @@ def _generate(t, outputs, L):
                 xs = f"{P}{x.id}" if isinstance(x, tr.Node) else _const(x)
                 lane_lines.append(f"{P}{sn.id}, {P}{cn.id} = vsincos({xs})")
                 continue
+            if n.op == "ldr":  # a history row, staged into M before the loop over lanes
+                slot = lay.m_slots
+                lay.m_slots += 1
+                st, flat = n.args[0], n.args[1]
+                fx = f"{P}{flat.id}" if isinstance(flat, tr.Node) else _const(flat)
+                src = f"R[({lay.r_base[st.name]} + {fx}) * {L} + q]"
+                staging.append(f"for q in range(L):\n    M[{slot * L} + q] = {src}")
+                lane_lines.append(f"{P}{n.id} = M[{slot * L} + l]")
+                continue
             if n.op == "ldd" and n.args[0].role == "stream":
                 # staged into M before the loop over lanes, which then touches M alone (LLVM
                 # would need a run-time overlap check per access pair of two arrays)
@@ -205,11 +213,20 @@ def _generate(t, outputs, L):
                 lane_lines.append(f"{P}{n.id} = M[{slot * L} + l]")
                 continue
             lane_lines.append(_stmt(n, lay, True, P))
+        post: list[str] = []
+        for st, flat, v in writes:  # history writes: via M, copied to R after the loop
+            slot = lay.m_slots
+            lay.m_slots += 1
+            vx = f"{P}{v.id}" if isinstance(v, tr.Node) else _const(v)
+            fx = f"{P}{flat.id}" if isinstance(flat, tr.Node) else _const(flat)
+            lane_lines.append(f"M[{slot * L} + l] = {vx}")
+            post += ["for q in range(L):",
+                     f"    R[({lay.r_base[st.name]} + {fx}) * {L} + q] = M[{slot * L} + q]"]
         uni_lines = [_stmt(n, lay, False, P) for n in uni]
         for blk in staging:
             uni_lines.extend(blk.split("\n"))
         staging.clear()
-        return uni_lines, lane_lines
+        return uni_lines, lane_lines, post
 
     def ref(v, phase):
         return f"{pre[phase]}{v.id}" if isinstance(v, tr.Node) else _const(v)
@@ -225,15 +242,16 @@ def _generate(t, outputs, L):
         lines.append(f"    sb_{_ident(name)} = int(U[{ub}])")
     # prologue
     stop = lp["stop"]
-    pu, pl = emit_phase("pro", [*list(stores["pro"].values()), stop])
+    pu, pl, pp = emit_phase("pro", [*list(stores["pro"].values()), stop])
     lines += ["    " + s for s in pu]
     lines.append("    for l in range(L):")
     lines += ["        " + s for s in pl]
     for key, v in stores["pro"].items():
         lines.append(f"        {m_at(key)} = {ref(v, 'pro')}")
     lines.append("        pass")
+    lines += ["    " + s for s in pp]
     # the period loop
-    bu, bl = emit_phase("body", [*list(stores["body"].values()), lp["alive_out"]])
+    bu, bl, bp = emit_phase("body", [*list(stores["body"].values()), lp["alive_out"]])
     lines.append(f"    hi = int({ref(stop, 'pro')})")
     lines.append("    for k in range(hi):")
     lines += ["        " + s for s in bu]
@@ -245,10 +263,11 @@ def _generate(t, outputs, L):
     alive = ref(lp['alive_out'], 'body')
     lines.append(f"            M[{lay.alive * L} + l] = select({alive}, 1.0, 0.0)")
     lines.append(f"            n_alive += select({alive}, 1, 0)  # an integer sum vectorises")
+    lines += ["        " + s for s in bp]
     lines.append("        if n_alive == 0:")
     lines.append("            break")
     # epilogue
-    eu, el = emit_phase("epi", list(stores["epi"].values()) + [r for r in res])
+    eu, el, ep = emit_phase("epi", list(stores["epi"].values()) + [r for r in res])
     lines += ["    " + s for s in eu]
     lines.append("    for l in range(L):")
     lines += ["        " + s for s in el]
@@ -256,6 +275,7 @@ def _generate(t, outputs, L):
         lines.append(f"        {m_at(key)} = {ref(v, 'epi')}")
     for slot, r in zip(lay.results, res, strict=False):
         lines.append(f"        M[{slot * L} + l] = {ref(r, 'epi')}")
+    lines += ["    " + s for s in ep]
     lines += ["", "", "@kernel(parallel=True)", "def blocks(Ms, Ss, U, Rs):",
               "    for b in prange(Ms.shape[0]):", "        block(Ms[b], Ss[b], U, Rs[b])", ""]
     lay.libm_calls = sum(1 for n in t.nodes if n.lane and n.op in LIBM)

@@ -210,18 +210,27 @@ class Storage:
         self.cur: dict[int, Any] = {}
         self.loads: dict[int, Node] = {}
         self.forward: dict[tuple, Any] = {}  # ring: values stored this phase, by (row, offset)
+        self.writes: list = []  # ring: this phase's writes (flat, key, value), in order
         if _T is not None:
             _T.storages.append(self)
 
     def read(self, off):
         sym, c = off
-        if self.role == "ring":
+        if self.role == "ring":  # a history read back by a time-dependent row
             key = (None if sym is None else sym.id, c)
-            if key in self.forward:  # the value this period stored there
+            if key in self.forward:  # the value this lane stored there this period
                 return self.forward[key]
             flat = c if sym is None else sym + c
-            return _T.node("ldr", (self, flat, _T.effects[-1] if _T.effects else 0),
-                           lane=True, cval=None)
+            # memory as the period found it, then this period's writes that may be the same
+            # element (rows equal at run time), in program order
+            v = _T.node("ldr", (self, flat, _T.phase), lane=True, cval=None)
+            for wflat, wkey, wv in self.writes:
+                if wkey[1] != c and wkey[0] is not None and key[0] is not None:
+                    continue  # another column of some row: never the same element
+                same = _T.op("eq", flat, wflat)
+                if same is not False:
+                    v = _T.select(same, wv, v)
+            return v
         flat = c if sym is None else sym + c
         if isinstance(flat, Node):
             if flat.lane:
@@ -252,24 +261,21 @@ class Storage:
     def write(self, off, v):
         sym, c = off
         flat = c if sym is None else sym + c
-        if self.role == "ring":  # memory in program order (a history read back by index)
+        if self.role == "ring":
             m = _T.mask()
             v = _py(v)
+            old = self.read(off)
             if m is not True:
-                v = _T.select(m, v, self.read(off))
+                v = _T.select(m, v, old)
             key = (None if sym is None else sym.id, c)
-            # a write at another symbolic row may alias every forwarded value but its own row's
-            self.forward = {k: x for k, x in self.forward.items() if k[0] == key[0]}
+            # a forwarded value of another row of this column may be this element: drop it
+            self.forward = {k: x for k, x in self.forward.items()
+                            if k[1] != c or k[0] == key[0]}
             self.forward[key] = v  # what this lane reads back (a stopped lane's is discarded)
             if _T.phase == "body":  # memory: a stopped lane keeps its own
-                v = _T.select(_T.op("ne", _T.loop["alive_in"], 0.0), v,
-                              _T.node("ldr", (self, flat, _T.effects[-1] if _T.effects else 0),
-                                      lane=True, cval=None))
-            n = Node("str", (self, flat, v, _T.effects[-1] if _T.effects else 0), True, None,
-                     "f", len(_T.nodes))
-            _T.nodes.append(n)
-            _T.effects.append(n)
-            _T.phase_effects[_T.phase].append(n)
+                v = _T.select(_T.op("ne", _T.loop["alive_in"], 0.0), v, old)
+            self.writes.append((flat, key, v))
+            _T.ring_writes[_T.phase].append((self, flat, v))
             return
         if self.role != "state":
             raise TraceError(f"write to read-only {self.name} at {_T.where()}")
@@ -390,8 +396,7 @@ class Tracer:
         self.loop: dict | None = None
         self.lines: list[str] = []
         self.storages: list[Storage] = []
-        self.effects: list[Node] = []
-        self.phase_effects: dict[str, list] = {"pro": [], "body": [], "epi": []}
+        self.ring_writes: dict[str, list] = {"pro": [], "body": [], "epi": []}
 
     # nodes ------------------------------------------------------------------------------
     def node(self, op, args, lane, cval, kind="f", phase=None):
@@ -420,6 +425,10 @@ class Tracer:
         return self.node(op, args, lane, cv, _kind_of(op, args))
 
     def select(self, c, a, b):
+        if a is UNDEF:  # assigned on one side only: what the other side holds
+            return b
+        if b is UNDEF:
+            return a
         if isinstance(a, tuple) or isinstance(b, tuple):
             if not (isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b)):
                 raise TraceError(f"branches give different tuples at {self.where()}")
@@ -778,6 +787,7 @@ def _end_phase(phase):
         st.cur = {}
     for st in _T.storages:
         st.forward = {}
+        st.writes = []
     _T.__dict__.setdefault("stores", {})[phase] = stores
 
 
