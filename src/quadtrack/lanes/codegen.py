@@ -123,10 +123,13 @@ def _generate(t, outputs, L):
     stores = {ph: {k: v for k, v in t.stores.get(ph, {}).items() if live(k)}
               for ph in ("pro", "body")}
     stores["epi"] = {k: v for k, v in t.stores.get("epi", {}).items() if k[0].name in outputs}
-    # body: a lane that was not alive at the start of the period keeps its memory
+    # body: a lane that was not alive at the start of the period keeps its outputs and carried
+    # locals (the rest of a stopped lane's memory is dead: it computes on, unread)
     alive_in = t.op("ne", lp["alive_in"], 0.0)
     for key, v in list(stores["body"].items()):
         st, flat = key
+        if st.name not in outputs and st.name != "carry":
+            continue
         old = t.node("ldm", (st, flat, "body"), lane=True, cval=None)
         stores["body"][key] = t.select(alive_in, v, old)
 

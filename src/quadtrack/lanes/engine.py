@@ -161,7 +161,7 @@ def program_for(run, lanes: int = LANES) -> _Program:
             if tr.evaluate_guards(p.guards, env) == p.signature:
                 return p
         try:
-            t = tr.trace(closed_loop, lambda: _trace_args(run))
+            t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
             src, lay = codegen.generate(t, _OUTPUTS, lanes)
             guards = [g for g, _ in t.guards]
             sig = tuple(v for _, v in t.guards)

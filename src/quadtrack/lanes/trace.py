@@ -389,6 +389,7 @@ class Tracer:
         self.masks: list[Any] = []
         self.brk: Any = True  # the alive mask inside the period loop
         self.breaks: list = []  # (lanes taking it, memory then) per break of the period loop
+        self.keep: set[str] = set()  # storages a stopped lane keeps (its outputs)
         self.guards: list[tuple[Node, Any]] = []
         self.phase = "pro"
         self.read_first: dict[str, set] = {"pro": set(), "body": set(), "epi": set()}
@@ -718,8 +719,8 @@ def _qt_loop_enter(r, carried):
 def _qt_loop_leave(carried):
     lp = _T.loop
     carry = lp["carry"]
-    for st in _T.storages:  # lanes that broke keep the memory they had at their break
-        if st.role != "state" or st is carry:
+    for st in _T.storages:  # lanes that broke keep the outputs they had at their break
+        if st.role != "state" or st is carry or st.name not in _T.keep:
             continue
         for f, v in list(st.cur.items()):
             for m, snap in _T.breaks:
@@ -1126,12 +1127,14 @@ class _Lazy:
         return self.conv.convert(self.disp)(*a, **k)
 
 
-def trace(fn: CPUDispatcher, make_args) -> Tracer:
+def trace(fn: CPUDispatcher, make_args, keep: frozenset = frozenset()) -> Tracer:
     """Execute kernel ``fn`` on the traced arguments ``make_args()`` returns (TArrays, nodes,
     numbers); returns the tracer with its nodes, phases, stores and guards (``tracer.result``
-    holds the return value)."""
+    holds the return value). ``keep`` names the state storages read after the run: a lane that
+    stops keeps those as they were (the rest of its memory is dead from then on)."""
     global _T
     t = Tracer()
+    t.keep = set(keep)
     _T = t
     try:
         args = make_args()
