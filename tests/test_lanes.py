@@ -233,3 +233,37 @@ def test_lane_engine_agrees_on_the_realistic_f450():
     cont[sat] = False
     np.testing.assert_allclose(acc[:, cont], acc2[:, cont], rtol=1e-9, atol=1e-10)
     assert np.abs(acc[:, sat] - acc2[:, sat]).max() <= 0.005 * per.max()
+
+
+def test_lane_campaign_local_and_on_dask_are_bit_identical(tmp_path):
+    """A campaign in lanes gives the same stored results locally and on a Dask cluster of two
+    worker processes (chunks of 2 runs there, one chunk of 6 locally)."""
+    distributed = pytest.importorskip("distributed")
+    import pandas as pd
+
+    from quadtrack.campaign import load_campaign_spec, load_results, run_campaign
+
+    spec = load_campaign_spec({
+        "name": "lanes-dask", "scenario": "paper", "controllers": ["RAS-BSC"], "runs": 6,
+        "seed": 3, "overrides": {"simulation.duration": 5.0},
+        "parameters": [{"field": "mismatch.mass", "distribution": "uniform", "low": 0.9,
+                        "high": 1.1}]})
+    kw = {"figures": False, "progress": False, "echo": None, "engine": "lanes"}
+    local = run_campaign(spec, tmp_path / "local", **kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = run_campaign(spec, tmp_path / "dask", scheduler=client, runs_per_chunk=2, **kw)
+    assert remote.flown == 6
+
+    def frame(d):
+        df = load_results(d).drop(columns=["wall_time_s"], errors="ignore")
+        return df.sort_values(["run", "controller"]).reset_index(drop=True)
+
+    pd.testing.assert_frame_equal(frame(local.out), frame(remote.out), check_exact=True)
+    scalar = run_campaign(spec, tmp_path / "scalar", **dict(kw, engine="scalar"))
+    a, b = frame(local.out), frame(scalar.out)
+    cols = [c for c in a.columns if c.startswith(("rmse", "control_effort", "max_tilt"))]
+    assert len(cols) >= 4
+    for col in cols:
+        np.testing.assert_allclose(a[col], b[col], rtol=1e-9, err_msg=col)

@@ -27,7 +27,7 @@ __all__ = ["kernel"]
 UNCOMPILED = ("bench", "tune", "plotting", "study", "report", "lanes", "cli.py", "__main__.py")
 
 
-def _drop_stale_cache() -> None:
+def _drop_stale_cache() -> str:
     """Delete cached kernels compiled from other sources than these.
 
     numba checks only the source file of the cached function itself, so a kernel that calls a
@@ -50,7 +50,7 @@ def _drop_stale_cache() -> None:
     stamp = pkg / "__pycache__" / "kernels.sha256"
     try:
         if stamp.read_text() == digest:
-            return
+            return digest
     except OSError:
         pass
     try:
@@ -60,9 +60,12 @@ def _drop_stale_cache() -> None:
         stamp.write_text(digest)
     except OSError:  # read-only install: numba uses its user-wide cache directory instead
         pass
+    return digest
 
 
-_drop_stale_cache()
+#: Hash of the compiled layers' sources (what the kernel cache was built from); generated lane
+#: kernels carry it, so they are recompiled when a kernel they inline changes.
+SOURCE_DIGEST = _drop_stale_cache()
 
 _OPTIONS = {"cache": True, "error_model": "numpy"}
 

@@ -8,7 +8,7 @@ a block of lanes calling them compiles to vector instructions.
 - :func:`vsincos`, :func:`vsin`, :func:`vcos`: Cody-Waite reduction by pi/2 with a three-part
   constant (``k = round(2 x / pi)``, ``r = x - k pi/2`` to about 2^-100 relative to ``k``), then
   the Taylor series of sin to ``r^17`` and of cos to ``r^18`` on ``|r| <= pi/4`` (truncation
-  below 1e-19, far under half an ulp), Horner in ``r^2``; the quadrant by 0 / 1 blends.
+  below 1e-19, far under half an ulp), Horner in ``r^2``; the quadrant by selects.
 - :func:`vatan2`: ``t = min(|x|, |y|) / max(|x|, |y|)`` in [0, 1], reduced about 0, tan(pi/8) or 1
   (whichever is nearest in angle: ``atan t = c0 + atan((t - c) / (1 + t c))`` with the residual
   ``|u| <= tan(pi/16)``), Taylor series of atan to ``u^27``, then the octant by blends and the
@@ -84,13 +84,11 @@ def vsincos(x):
     pc = pc * z + _C[0]
     c = 1.0 - 0.5 * z + z * z * pc
     q = k - 4.0 * np.floor(0.25 * k)  # k mod 4 in 0..3, exact
-    odd = q - 2.0 * np.floor(0.5 * q)  # 0 or 1
-    hi = np.floor(0.5 * q)  # 0 for q = 0, 1; 1 for q = 2, 3
-    q1 = q + 1.0
-    q1 = q1 - 4.0 * np.floor(0.25 * q1)
-    hic = np.floor(0.5 * q1)  # 0 for q = 0, 3; 1 for q = 1, 2
-    sn = (1.0 - 2.0 * hi) * ((1.0 - odd) * s + odd * c)
-    cs = (1.0 - 2.0 * hic) * ((1.0 - odd) * c + odd * s)
+    odd = (q == 1.0) | (q == 3.0)
+    sw = select(odd, c, s)
+    cw = select(odd, s, c)
+    sn = select(q > 1.5, -sw, sw)  # quadrants 2, 3
+    cs = select((q > 0.5) & (q < 2.5), -cw, cw)  # quadrants 1, 2
     return sn, cs
 
 

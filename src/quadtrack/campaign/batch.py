@@ -74,7 +74,7 @@ _FILL = {"faults": -1.0}
 ENGINES = ("auto", "lanes", "scalar")
 #: ``auto`` flies the runs of one lane program in lanes from this many on (fewer do not repay
 #: its trace and, the first time on a machine, its compile).
-AUTO_LANES_MIN = 64
+AUTO_LANES_MIN = 256
 
 
 def _fly_scalar(runs: Sequence[PackedRun]):

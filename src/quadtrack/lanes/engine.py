@@ -46,6 +46,8 @@ __all__ = ["LANES", "LaneReport", "fly_lanes"]
 
 #: Lanes per block (numba vectorises a loop of 16 with per-lane locals; see issue 13).
 LANES = 16
+#: Lanes per block for a group of at most this many runs (a program of its own).
+SMALL_LANES = 8
 
 #: Role of each field of RunArrays in a lane block.
 ROLES = {"vehicle": "param", "model": "param", "umax_plant": "param", "umax_model": "param",
@@ -235,6 +237,11 @@ def fly_lanes(runs: Sequence, lanes: int = LANES, final: list | None = None,
         if per_prog[id(progs[gk])] < min_runs:
             why = f"fewer than {min_runs} runs of one lane program"
             rep.fallback.setdefault(why, []).extend(groups.pop(gk))
+    for gk, idx in groups.items():  # a group of a few runs: blocks of 8 lanes, half the waste
+        if len(idx) <= SMALL_LANES < lanes:
+            small = program_for(runs[idx[0]], SMALL_LANES)
+            if small.module is not None:
+                progs[gk] = small
     rep.programs = len({id(progs[gk]) for gk in groups})
     for gk, idx in groups.items():
         p = progs[gk]
