@@ -267,3 +267,31 @@ def test_lane_campaign_local_and_on_dask_are_bit_identical(tmp_path):
     assert len(cols) >= 4
     for col in cols:
         np.testing.assert_allclose(a[col], b[col], rtol=1e-9, err_msg=col)
+
+
+def test_an_untraceable_configuration_flies_scalar_and_says_so(tmp_path, monkeypatch):
+    """When the tracer meets a construct it cannot batch, those runs fly on the scalar engine,
+    with the same results, and the campaign says how many and why."""
+    from quadtrack.campaign import load_campaign_spec, load_results, run_campaign
+    from quadtrack.lanes import engine as le
+
+    def refuse(*a, **k):
+        raise tr.TraceError("a while loop in some_kernel (somewhere.py:1)")
+
+    monkeypatch.setattr(le.tr, "trace", refuse)
+    monkeypatch.setattr(le, "_PROGRAMS", {})
+    spec = load_campaign_spec({"name": "fallback", "scenario": "paper",
+                               "controllers": ["RAS-BSC"], "runs": 3, "seed": 1,
+                               "overrides": {"simulation.duration": 2.0}})
+    said: list[str] = []
+    res = run_campaign(spec, tmp_path / "lanes", figures=False, progress=False,
+                       echo=said.append, engine="lanes")
+    assert any("3 runs flown on the scalar engine (a while loop in some_kernel" in s
+               for s in said)
+    ref = run_campaign(spec, tmp_path / "scalar", figures=False, progress=False, echo=None,
+                       engine="scalar")
+    a = load_results(res.out).drop(columns=["wall_time_s"])
+    b = load_results(ref.out).drop(columns=["wall_time_s"])
+    import pandas as pd
+
+    pd.testing.assert_frame_equal(a, b, check_exact=True)

@@ -168,10 +168,10 @@ def invalid_metrics(reason: str) -> dict[str, Any]:
     return m
 
 
-def run_chunk(spec, pairs: Sequence[tuple[int, str]], engine: str | None = None
-              ) -> list[RunResult]:
+def run_chunk(spec, pairs: Sequence[tuple[int, str]], engine: str | None = None,
+              report: dict | None = None) -> list[RunResult]:
     """Fly the (run index, controller) ``pairs`` of ``spec`` and return their results
-    (``engine``: see :func:`fly_batch`).
+    (``engine``, ``report``: see :func:`fly_batch`).
 
     A run whose draws make an invalid scenario (a mass u1max cannot hold, say) is a result too:
     status ``invalid`` with the reason, nothing flown.
@@ -197,7 +197,7 @@ def run_chunk(spec, pairs: Sequence[tuple[int, str]], engine: str | None = None
             continue
         flown.append((i, c))
     final: list = []
-    status, periods, accs, wall = fly_batch(packed, final, engine=engine)
+    status, periods, accs, wall = fly_batch(packed, final, engine=engine, report=report)
     per_run = wall / max(1, len(flown))
     by_pair = {}
     for k, (i, c) in enumerate(flown):

@@ -209,9 +209,15 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
             chunks = _chunks(spec, done, runs_per_chunk
                              or (64 if eng == "lanes" else 16 if client else 8))
             if client is None:
+                fallback: dict[str, int] = {}
                 for pairs in chunks:
-                    store.add(run_chunk(spec, pairs, engine=eng))
+                    rep: dict = {}
+                    store.add(run_chunk(spec, pairs, engine=eng, report=rep))
+                    for why, n in rep.get("fallback", {}).items():
+                        fallback[why] = fallback.get(why, 0) + n
                     bar.update(len(pairs))
+                for why, n in fallback.items():
+                    say(f"lane engine: {n} runs flown on the scalar engine ({why})")
             else:
                 _run_on_dask(client, spec, chunks, store, bar, eng)
             bar.close()
