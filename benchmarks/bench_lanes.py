@@ -9,7 +9,9 @@ drawn from -20 % to +20 %) on one core and on all cores, best of the repeats, af
 call that compiles or loads the programs; the lane engine's fallbacks, if any; and the plain C
 reference loop (``benchmarks/c_reference``, one core, the paper plant and RAS-BSC) measured in
 the same process, with its ideal on all cores. Also the agreement of the two engines (largest
-relative difference of the final states and of the streamed metrics).
+relative difference of the final states and of the stored metrics), beside how much the scalar
+engine's own final states move when the plant's mass is one ulp larger (the closed loop's
+sensitivity: a floor for any agreement).
 """
 
 from __future__ import annotations
@@ -56,6 +58,23 @@ def rate(runs, engine: str, threads: int, repeats: int) -> tuple[float, dict]:
     return best, rep
 
 
+def sensitivity(runs) -> float:
+    """Largest relative change of the scalar engine's final states when the plant's mass is one
+    ulp larger: how much the closed loop itself amplifies a rounding difference (the floor
+    below which lanes vs scalar cannot be expected to agree)."""
+    pert = []
+    for r in runs:
+        v = r.vehicle.copy()
+        v[V_MASS] = np.nextafter(v[V_MASS], np.inf)
+        pert.append(dataclasses.replace(r, vehicle=v))
+    fa: list = []
+    fb: list = []
+    fly_batch(runs, fa, engine="scalar")
+    fly_batch(pert, fb, engine="scalar")
+    return max(float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
+               for a, b in zip(fa, fb, strict=True))
+
+
 def agreement(runs) -> tuple[float, float, str]:
     """Largest relative difference lanes / scalar of the final states and of the stored
     metrics (the worst metric's name)."""
@@ -86,7 +105,12 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     cores = numba.config.NUMBA_NUM_THREADS
-    print(f"machine: {machine()}; numba threads {cores}\n")
+    import llvmlite.binding as ll
+
+    feats = ll.get_host_cpu_features()
+    vec = [f for f in ("avx512f", "avx2", "sse2") if feats.get(f)]
+    print(f"machine: {machine()}; numba threads {cores}; LLVM target "
+          f"{ll.get_host_cpu_name()} ({', '.join(vec)}: the lane kernels compile for it)\n")
     for scenario in args.scenarios:
         for ctrl in args.controllers:
             warm = runs_for(scenario, ctrl, 16, 1.0)
@@ -96,9 +120,11 @@ def main() -> int:
             fly_batch(warm[:2], engine="scalar")
             print(f"{scenario} / {ctrl}: programs ready in {time.perf_counter() - t0:.1f} s"
                   f"{'; lane fallback: ' + str(rep['fallback']) if rep['fallback'] else ''}")
-            dx, da, worst = agreement(runs_for(scenario, ctrl, 20, args.duration))
+            twenty = runs_for(scenario, ctrl, 20, args.duration)
+            dx, da, worst = agreement(twenty)
             print(f"  lanes vs scalar, 20 runs of {args.duration:g} s: final state max rel "
-                  f"{dx:.2e}, stored metrics max rel {da:.2e} ({worst})")
+                  f"{dx:.2e}, stored metrics max rel {da:.2e} ({worst}); scalar vs scalar "
+                  f"with the mass one ulp off: {sensitivity(twenty):.2e}")
             for n in args.sizes:
                 runs = runs_for(scenario, ctrl, n, args.duration)
                 cells = []
