@@ -173,10 +173,6 @@ def _kind_of(op, args):
     return "f"
 
 
-def _is_num(v):
-    return isinstance(v, (bool, int, float, np.integer, np.floating, np.bool_))
-
-
 def _py(v):
     if isinstance(v, np.bool_):
         return bool(v)
@@ -641,26 +637,30 @@ def _qt_ifexp(c, fa, fb):
 
 
 def _qt_and(*fs):
+    """``a and b and ...`` (each operand a thunk, evaluated in order as Python would): a known
+    false operand ends it; known true ones drop out; the rest are combined per lane."""
     r = True
     for f in fs:
         v = f()
         cv = _T.concrete(v)
         if cv is False:
-            return v if r is True else _T.op("and", r, False)
+            return False
         if cv is True:
-            r = v if r is True else _T.op("and", r, v)
             continue
         r = v if r is True else _T.op("and", r, v)
     return r
 
 
 def _qt_or(*fs):
+    """``a or b or ...``, the dual of :func:`_qt_and`."""
     r = False
     for f in fs:
         v = f()
         cv = _T.concrete(v)
         if cv is True:
-            return v if r is False else _T.op("or", r, True)
+            return True
+        if cv is False:
+            continue
         r = v if r is False else _T.op("or", r, v)
     return r
 
