@@ -70,19 +70,15 @@ def _remote_chunk(payload: dict, pairs: list[tuple[int, str]]):
     return run_chunk(spec, pairs, engine=payload.get("engine"))
 
 
-#: ``engine="auto"`` flies a campaign in lanes from this many runs on (below, the lane
-#: program's trace and, the first time on a machine, its compile do not pay off).
-AUTO_LANE_RUNS = 256
-
-
 def campaign_engine(spec: CampaignSpec, engine: str | None) -> str:
     """The batch engine a campaign uses: ``engine`` (or ``$QUADTRACK_ENGINE``); ``auto`` is
-    ``lanes`` for campaigns of at least :data:`AUTO_LANE_RUNS` runs, else ``scalar``."""
-    from quadtrack.campaign.batch import engine_choice
+    ``lanes`` for campaigns of at least :data:`~quadtrack.campaign.batch.AUTO_LANES_MIN` runs
+    (the batch engine's own threshold), else ``scalar``."""
+    from quadtrack.campaign.batch import AUTO_LANES_MIN, engine_choice
 
     e = engine_choice(engine)
     if e == "auto":
-        e = "lanes" if spec.runs >= AUTO_LANE_RUNS else "scalar"
+        e = "lanes" if spec.runs >= AUTO_LANES_MIN else "scalar"
     return e
 
 

@@ -44,8 +44,6 @@ _LANE_FN = {"sin": "vsin", "cos": "vcos", "atan2": "vatan2", "asin": "vasin", "a
             "tanh": "math.tanh", "tan": "math.tan"}
 _UNIFORM_FN = dict(_LANE_FN, sin="math.sin", cos="math.cos", atan2="math.atan2",
                    asin="math.asin", acos="math.acos")
-#: lane functions that call libm (they keep the loop over lanes scalar)
-LIBM = {"exp", "log", "tanh", "tan"}
 
 
 @dataclass
@@ -59,11 +57,9 @@ class Layout:
     r_slots: int = 0
     u_base: dict[str, int] = field(default_factory=dict)
     m_slots: int = 0
-    s_slots: int = 0
     u_size: int = 0
     alive: int = -1  #: M slot of the alive flag
     results: list[int] = field(default_factory=list)  #: M slots of the return values
-    libm_calls: int = 0  #: lane operations left on libm
 
 
 def _const(v) -> str:
@@ -142,7 +138,9 @@ def _generate(t, outputs, L):
              "", f"L = {L}", "", "", "@kernel", "def block(M, S, U, R):"]
 
     pre = {"pro": "p", "body": "b", "epi": "e"}
-    lvar = {"pro": "lp", "body": "lb", "epi": "le"}  # a loop variable per loop (see _lanes)
+    # a loop variable per loop over lanes: numba keeps a Python loop variable alive after its
+    # loop, and LLVM then refuses to vectorise a loop that reuses it ("value used outside")
+    lvar = {"pro": "lp", "body": "lb", "epi": "le"}
 
     # rings nobody reads back (sensors without latency): their stores are dead
     roots_all = (list(stores["pro"].values()) + list(stores["body"].values())
@@ -162,7 +160,7 @@ def _generate(t, outputs, L):
                    for ph in t.ring_writes}
 
     def emit_phase(phase, roots):
-        P = pre[phase]
+        P, lv = pre[phase], lvar[phase]
         need: dict[int, tr.Node] = {}
         writes = ring_writes[phase]
         stack = [r for r in roots if isinstance(r, tr.Node)]
@@ -206,7 +204,7 @@ def _generate(t, outputs, L):
                 fx = f"{P}{flat.id}" if isinstance(flat, tr.Node) else _const(flat)
                 src = f"R[({lay.r_base[st.name]} + {fx}) * {L} + q]"
                 staging.append(f"for q in range(L):\n    M[{slot * L} + q] = {src}")
-                lane_lines.append(f"{P}{n.id} = M[{slot * L} + l]")
+                lane_lines.append(f"{P}{n.id} = M[{slot * L} + {lv}]")
                 continue
             if n.op == "ldd" and n.args[0].role == "stream":
                 # staged into M before the loop over lanes, which then touches M alone (LLVM
@@ -216,19 +214,19 @@ def _generate(t, outputs, L):
                 st, idx = n.args
                 src = f"S[(sb_{_ident(st.name)} + {P}{idx.id}) * {L} + q]"
                 staging.append(f"for q in range(L):\n    M[{slot * L} + q] = {src}")
-                lane_lines.append(f"{P}{n.id} = M[{slot * L} + l]")
+                lane_lines.append(f"{P}{n.id} = M[{slot * L} + {lv}]")
                 continue
-            lane_lines.append(_stmt(n, lay, True, P))
+            lane_lines.append(_stmt(n, lay, True, P, lv))
         post: list[str] = []
         for st, flat, v in writes:  # history writes: via M, copied to R after the loop
             slot = lay.m_slots
             lay.m_slots += 1
             vx = f"{P}{v.id}" if isinstance(v, tr.Node) else _const(v)
             fx = f"{P}{flat.id}" if isinstance(flat, tr.Node) else _const(flat)
-            lane_lines.append(f"M[{slot * L} + l] = {vx}")
+            lane_lines.append(f"M[{slot * L} + {lv}] = {vx}")
             post += ["for q in range(L):",
                      f"    R[({lay.r_base[st.name]} + {fx}) * {L} + q] = M[{slot * L} + q]"]
-        uni_lines = [_stmt(n, lay, False, P) for n in uni]
+        uni_lines = [_stmt(n, lay, False, P, lv) for n in uni]
         for blk in staging:
             uni_lines.extend(blk.split("\n"))
         staging.clear()
@@ -240,9 +238,9 @@ def _generate(t, outputs, L):
     sincos: dict[int, tuple] = {}  # sin and cos of one argument: one vsincos
     staging: list[str] = []
 
-    def m_at(key):
+    def m_at(key, phase):
         st, flat = key
-        return f"M[{(lay.m_base[st.name] + flat) * L} + l]"
+        return f"M[{(lay.m_base[st.name] + flat) * L} + {lvar[phase]}]"
 
     for name, ub in lay.s_ubase.items():
         lines.append(f"    sb_{_ident(name)} = int(U[{ub}])")
@@ -250,10 +248,10 @@ def _generate(t, outputs, L):
     stop = lp["stop"]
     pu, pl, pp = emit_phase("pro", [*list(stores["pro"].values()), stop])
     lines += ["    " + s for s in pu]
-    lines.append("    for l in range(L):")
+    lines.append("    for lp in range(L):")
     lines += ["        " + s for s in pl]
     for key, v in stores["pro"].items():
-        lines.append(f"        {m_at(key)} = {ref(v, 'pro')}")
+        lines.append(f"        {m_at(key, 'pro')} = {ref(v, 'pro')}")
     lines.append("        pass")
     lines += ["    " + s for s in pp]
     # the period loop
@@ -262,12 +260,12 @@ def _generate(t, outputs, L):
     lines.append("    for k in range(hi):")
     lines += ["        " + s for s in bu]
     lines.append("        n_alive = 0")
-    lines.append("        for l in range(L):")
+    lines.append("        for lb in range(L):")
     lines += ["            " + s for s in bl]
     for key, v in stores["body"].items():
-        lines.append(f"            {m_at(key)} = {ref(v, 'body')}")
+        lines.append(f"            {m_at(key, 'body')} = {ref(v, 'body')}")
     alive = ref(lp['alive_out'], 'body')
-    lines.append(f"            M[{lay.alive * L} + l] = select({alive}, 1.0, 0.0)")
+    lines.append(f"            M[{lay.alive * L} + lb] = select({alive}, 1.0, 0.0)")
     lines.append(f"            n_alive += select({alive}, 1, 0)  # an integer sum vectorises")
     lines += ["        " + s for s in bp]
     lines.append("        if n_alive == 0:")
@@ -275,17 +273,15 @@ def _generate(t, outputs, L):
     # epilogue
     eu, el, ep = emit_phase("epi", list(stores["epi"].values()) + [r for r in res])
     lines += ["    " + s for s in eu]
-    lines.append("    for l in range(L):")
+    lines.append("    for le in range(L):")
     lines += ["        " + s for s in el]
     for key, v in stores["epi"].items():
-        lines.append(f"        {m_at(key)} = {ref(v, 'epi')}")
+        lines.append(f"        {m_at(key, 'epi')} = {ref(v, 'epi')}")
     for slot, r in zip(lay.results, res, strict=False):
-        lines.append(f"        M[{slot * L} + l] = {ref(r, 'epi')}")
+        lines.append(f"        M[{slot * L} + le] = {ref(r, 'epi')}")
     lines += ["    " + s for s in ep]
     lines += ["", "", "@kernel(parallel=True)", "def blocks(Ms, Ss, U, Rs):",
               "    for b in prange(Ms.shape[0]):", "        block(Ms[b], Ss[b], U, Rs[b])", ""]
-    lay.libm_calls = sum(1 for n in t.nodes if n.lane and n.op in LIBM)
-    lines = _lanes(lines, lvar)
     src = "\n".join(lines)
     return src, lay
 
@@ -307,22 +303,8 @@ def _powi(x: str, n: int) -> str:
     return f"(1.0 / {res})" if n < 0 else res
 
 
-def _lanes(lines: list[str], lvar: dict[str, str]) -> list[str]:
-    """Give each loop over lanes its own variable: numba keeps a Python loop variable alive
-    after its loop, and LLVM then refuses to vectorise ("value used outside the loop")."""
-    out, cur = [], "l"
-    order = iter(["pro", "body", "epi"])
-    for line in lines:
-        if line.strip() == "for l in range(L):":
-            cur = lvar[next(order)]
-            line = line.replace("for l in", f"for {cur} in")
-        elif "+ l]" in line:
-            line = line.replace("+ l]", f"+ {cur}]")
-        out.append(line)
-    return out
-
-
-def _stmt(n: tr.Node, lay: Layout, lane: bool, P: str) -> str:
+def _stmt(n: tr.Node, lay: Layout, lane: bool, P: str, lv: str) -> str:
+    """``P<id> = <expression>`` of node ``n`` (``lv``: the loop variable over lanes)."""
     L = lay.lanes
 
     def a(i):
@@ -332,26 +314,18 @@ def _stmt(n: tr.Node, lay: Layout, lane: bool, P: str) -> str:
     op = n.op
     if op == "ldm" or op == "ldp":
         st, flat = n.args[0], n.args[1]
-        e = f"M[{(lay.m_base[st.name] + flat) * L} + l]"
+        e = f"M[{(lay.m_base[st.name] + flat) * L} + {lv}]"
     elif op == "ldu":
         st, flat = n.args
         e = f"U[{lay.u_base[st.name] + flat}]"
         if st.integer:
             e = f"int({e})"
-    elif op == "ldd":
+    elif op == "ldd":  # a stream's or a history's row is staged by emit_phase
         st, idx = n.args
-        if st.role == "stream":
-            e = f"S[(sb_{_ident(st.name)} + {P}{idx.id}) * {L} + l]"
-        elif st.role == "uniform":
+        if st.role == "uniform":
             e = f"U[{lay.u_base[st.name]} + {P}{idx.id}]"
         else:
-            e = f"M[({lay.m_base[st.name]} + {P}{idx.id}) * {L} + l]"
-    elif op == "ldr":
-        st, idx = n.args[0], n.args[1]
-        e = f"R[({lay.r_base[st.name]} + {a(1)}) * {L} + l]"
-    elif op == "str":
-        st = n.args[0]
-        return f"R[({lay.r_base[st.name]} + {a(1)}) * {L} + l] = {a(2)}"
+            e = f"M[({lay.m_base[st.name]} + {P}{idx.id}) * {L} + {lv}]"
     elif op == "k":
         e = "k"
     elif op == "sel":

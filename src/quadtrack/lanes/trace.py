@@ -391,7 +391,6 @@ class Tracer:
         self.read_first: dict[str, set] = {"pro": set(), "body": set(), "epi": set()}
         self.written: dict[str, set] = {"pro": set(), "body": set(), "epi": set()}
         self.loop: dict | None = None
-        self.lines: list[str] = []
         self.storages: list[Storage] = []
         self.ring_writes: dict[str, list] = {"pro": [], "body": [], "epi": []}
 
