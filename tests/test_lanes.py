@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from quadtrack._jit import kernel
 from quadtrack.analysis.streaming import G_SAT, metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
 from quadtrack.lanes import trace as tr
+from quadtrack.lanes.engine import _Program
 from quadtrack.scenario.builtin import load_scenario
 from quadtrack.sim.engine import pack
 from quadtrack.sim.loop import B_POSITION
@@ -124,6 +126,16 @@ def test_guards_tell_which_runs_a_program_serves():
     assert tr.evaluate_guards(guards, {"p": p}) == sig
     assert tr.evaluate_guards(guards, {"p": np.array([9.0, 2.0, -1.0])}) == sig  # same branch
     assert tr.evaluate_guards(guards, {"p": np.array([1.3, -1.0, 0.7])}) != sig  # the other
+    # the engine keys the guards' outcome by the values they read (here p[1] alone)
+    assert tr.guard_inputs(guards) == [("p", 1)]
+    prog = _Program(key=(), guards=guards, signature=sig, layout=None, module=None,
+                    inputs=tr.guard_inputs(guards))
+    cases = [([1.3, 1.0, 0.7], True), ([9.0, 2.0, -1.0], True), ([1.3, -1.0, 0.7], False),
+             ([5.0, -1.0, 2.0], False), ([0.0, 2.0, 0.0], True)]
+    for v, want in cases:
+        run = SimpleNamespace(p=np.array(v))
+        assert prog.serves(run, {"p": run.p})[0] is want
+    assert len(prog.memo) == 3  # p[1] = 1, 2, -1: the fourth and fifth runs were looked up
 
 
 def test_untraceable_constructs_are_named():

@@ -20,6 +20,14 @@ def _sincos(x, s, c):
         c[i] = b
 
 
+@kernel(fma=True)
+def _sincos_fma(x, s, c):  # as the lane programs compile it: products and sums fused
+    for i in range(x.size):
+        a, b = vsincos(x[i])
+        s[i] = a
+        c[i] = b
+
+
 @kernel
 def _atan2(y, x, o):
     for i in range(x.size):
@@ -42,13 +50,14 @@ def _ulp(v, ref):
 RNG = np.random.default_rng(20261217)
 
 
-def test_sin_cos_within_2_ulp_up_to_1e5():
+@pytest.mark.parametrize("fn", [_sincos, _sincos_fma], ids=["plain", "fma"])
+def test_sin_cos_within_2_ulp_up_to_1e5(fn):
     x = np.concatenate([
         RNG.uniform(-1e5, 1e5, 200_000), RNG.uniform(-10.0, 10.0, 200_000),
         RNG.uniform(-1e-3, 1e-3, 20_000), np.arange(-4000, 4000) * (np.pi / 4),
         np.array([0.0, -0.0, 5e-324, 1e-300, np.pi, -np.pi, 0.5 * np.pi])])
     s, c = np.empty_like(x), np.empty_like(x)
-    _sincos(x, s, c)
+    fn(x, s, c)
     ref_s = np.array([math.sin(v) for v in x])
     ref_c = np.array([math.cos(v) for v in x])
     assert _ulp(s, ref_s).max() <= 2.0

@@ -70,7 +70,8 @@ SOURCE_DIGEST = _drop_stale_cache()
 _OPTIONS = {"cache": True, "error_model": "numpy"}
 
 
-def kernel(fn=None, *, inline: bool = False, nrt: bool = False, parallel: bool = False):
+def kernel(fn=None, *, inline: bool = False, nrt: bool = False, parallel: bool = False,
+           fma: bool = False):
     """Compile ``fn`` with the project's numba settings (usable with or without arguments).
 
     Parameters
@@ -83,10 +84,17 @@ def kernel(fn=None, *, inline: bool = False, nrt: bool = False, parallel: bool =
         Enable the numba runtime (needed only to allocate arrays inside the kernel).
     parallel : bool
         Enable ``prange`` parallel loops (implies ``nrt``).
+    fma : bool
+        Let LLVM contract a product and a sum into one fused multiply-add where the CPU has
+        one (fast-math flag ``contract`` alone: no reassociation, nan and infinities kept).
+        Results then differ from the uncontracted kernel by rounding (one rounding fewer per
+        fused pair). The lane programs use it; the scalar kernels do not.
     """
     opts = dict(_OPTIONS, inline="always" if inline else "never", _nrt=nrt or parallel)
     if parallel:
         opts["parallel"] = True
+    if fma:
+        opts["fastmath"] = {"contract"}
     if fn is None:
         return lambda f: njit(**opts)(f)
     return njit(**opts)(fn)

@@ -7,8 +7,11 @@ a block of lanes calling them compiles to vector instructions.
 
 - :func:`vsincos`, :func:`vsin`, :func:`vcos`: Cody-Waite reduction by pi/2 with a three-part
   constant (``k = round(2 x / pi)``, ``r = x - k pi/2`` to about 2^-100 relative to ``k``), then
-  the Taylor series of sin to ``r^17`` and of cos to ``r^18`` on ``|r| <= pi/4`` (truncation
-  below 1e-19, far under half an ulp), Horner in ``r^2``; the quadrant by selects.
+  on ``|r| <= pi/4`` the minimax polynomials of fdlibm's ``__kernel_sin`` (degree 13, error
+  below 2^-58) and ``__kernel_cos`` (degree 14, below 2^-58) (Sun Microsystems, fdlibm 5.3,
+  ``k_sin.c`` / ``k_cos.c``; their coefficients, without the tail correction those kernels add
+  for a reduced argument given in two parts, since ``r`` here is one double), Horner in
+  ``r^2``; the quadrant from ``k``'s last two bits, computed with ``floor``, by selects.
 - :func:`vatan2`: ``t = min(|x|, |y|) / max(|x|, |y|)`` in [0, 1], reduced about 0, tan(pi/8) or 1
   (whichever is nearest in angle: ``atan t = c0 + atan((t - c) / (1 + t c))`` with the residual
   ``|u| <= tan(pi/16)``), Taylor series of atan to ``u^27``, then the octant by blends and the
@@ -44,9 +47,20 @@ _P2 = 6.07710050630396597660e-11
 _P3 = 2.02226624871116645580e-21
 _P3T = 8.47842766036889956997e-32
 
-# Taylor coefficients, exact to double precision: (-1)^n / (2n+1)! and (-1)^n / (2n)!
-_S = tuple((-1.0) ** n / math.factorial(2 * n + 1) for n in range(1, 9))  # r^3 .. r^17
-_C = tuple((-1.0) ** n / math.factorial(2 * n) for n in range(2, 10))  # r^4 .. r^18
+# fdlibm's minimax coefficients: sin r = r + r^3 (S1 + S2 r^2 + ... + S6 r^10),
+# cos r = 1 - r^2 / 2 + r^4 (C1 + C2 r^2 + ... + C6 r^10), on |r| <= pi/4
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
 # atan: (-1)^n / (2n+1), n = 1 .. 13 (u^3 .. u^27)
 _A = tuple((-1.0) ** n / (2 * n + 1) for n in range(1, 14))
 
@@ -65,30 +79,21 @@ def vsincos(x):
     r = ((x - k * _P1) - k * _P2) - k * _P3
     r = r - k * _P3T
     z = r * r
-    ps = _S[7]
-    ps = ps * z + _S[6]
-    ps = ps * z + _S[5]
-    ps = ps * z + _S[4]
-    ps = ps * z + _S[3]
-    ps = ps * z + _S[2]
-    ps = ps * z + _S[1]
-    ps = ps * z + _S[0]
+    ps = ((((_S6 * z + _S5) * z + _S4) * z + _S3) * z + _S2) * z + _S1
     s = r + r * z * ps
-    pc = _C[7]
-    pc = pc * z + _C[6]
-    pc = pc * z + _C[5]
-    pc = pc * z + _C[4]
-    pc = pc * z + _C[3]
-    pc = pc * z + _C[2]
-    pc = pc * z + _C[1]
-    pc = pc * z + _C[0]
+    pc = ((((_C6 * z + _C5) * z + _C4) * z + _C3) * z + _C2) * z + _C1
     c = 1.0 - 0.5 * z + z * z * pc
-    q = k - 4.0 * np.floor(0.25 * k)  # k mod 4 in 0..3, exact
-    odd = (q == 1.0) | (q == 3.0)
+    # quadrant q = k mod 4: swap when k is odd, sin negative for q in {2, 3} (floor(k / 2)
+    # odd), cos negative for q in {1, 2} (floor((k + 1) / 2) odd); each parity is exact
+    h = np.floor(0.5 * k)
+    h1 = np.floor(0.5 * k + 0.5)
+    odd = (k - 2.0 * h) != 0.0
+    neg_s = (h - 2.0 * np.floor(0.5 * h)) != 0.0
+    neg_c = (h1 - 2.0 * np.floor(0.5 * h1)) != 0.0
     sw = select(odd, c, s)
     cw = select(odd, s, c)
-    sn = select(q > 1.5, -sw, sw)  # quadrants 2, 3
-    cs = select((q > 0.5) & (q < 2.5), -cw, cw)  # quadrants 1, 2
+    sn = select(neg_s, -sw, sw)
+    cs = select(neg_c, -cw, cw)
     return sn, cs
 
 

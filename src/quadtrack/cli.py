@@ -127,7 +127,7 @@ def _cmd_bench(args) -> int:
                        overrides=_gains(args.gains))
     python = dict(_python_factory(text) for text in args.python_controller or [])
     res = run_bench(suite, args.out, scheduler=args.scheduler, figures=not args.no_figures,
-                    python_controllers=python)
+                    python_controllers=python, engine=args.engine)
     _html(args, res.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -166,7 +166,7 @@ def _cmd_tune(args) -> int:
              train_seeds=args.train_seeds, trials=args.trials, seed=args.seed,
              sampler=args.sampler, objective=args.objective, cvar_alpha=args.cvar_alpha,
              batch=args.batch, out=args.out, scheduler=args.scheduler,
-             validate=not args.no_validate, figures=not args.no_figures)
+             validate=not args.no_validate, figures=not args.no_figures, engine=args.engine)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -342,6 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also fly a controller written in Python: FACTORY(scenario) returns an "
                          "object with step/apply (the FlightController protocol); repeatable")
     bp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _engine_argument(bp)
     _gains_argument(bp)
     _html_argument(bp)
     bp.set_defaults(func=_cmd_bench)
@@ -382,6 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--no-validate", action="store_true",
                     help="skip the held-out validation (hand against tuned on the suite)")
     tp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _engine_argument(tp)
     tp.set_defaults(func=_cmd_tune)
 
     rp = sub.add_parser("replay", help="re-fly one run of a campaign with full traces",

@@ -55,6 +55,7 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
               controllers: Sequence[str] | None = None, seeds: int | None = None,
               python_controllers: Mapping[str, Callable[[Any], Any]] | None = None,
               scheduler=None, figures: bool = True, overrides: Mapping[str, Any] | None = None,
+              engine: str | None = None,
               echo: Callable[[str], None] | None = print) -> BenchResult:
     """Fly (or resume) a bench suite and write its leaderboard.
 
@@ -80,11 +81,16 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
     overrides : mapping, optional
         Dotted-path scenario changes for every rung (e.g. a gains file's
         :meth:`~quadtrack.control.gainsfile.TunedGains.overrides`).
+    engine : {"auto", "lanes", "scalar"}, optional
+        The batch engine of each rung's campaign (default ``$QUADTRACK_ENGINE`` or ``auto``,
+        which keeps a suite's small rungs scalar: see :func:`~quadtrack.campaign.run_campaign`).
     echo : callable or None
     """
     from quadtrack.bench.report import bench_figures, leaderboard, summarize_runs, write_reports
+    from quadtrack.campaign.batch import engine_choice
 
     say = echo or (lambda s: None)
+    engine_choice(engine)  # a bad name is refused before anything is written
     if not isinstance(suite, BenchSuite):
         suite = load_suite(suite, controllers=controllers, seeds=seeds, overrides=overrides)
     out_dir = check_writable(out if out is not None
@@ -102,7 +108,7 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
         for i, rung in enumerate(suite.rungs):
             t1 = time.perf_counter()
             res = run_campaign(rung.spec, out_dir / "rungs" / rung.key, scheduler=client,
-                               figures=False, progress=False, echo=None)
+                               figures=False, progress=False, echo=None, engine=engine)
             flown += res.flown
             df = res.results.assign(family=rung.family, rung=rung.index, x=rung.x,
                                     label=rung.label, dt=rung.spec.base.simulation.dt)

@@ -68,6 +68,28 @@ class _Program:
     layout: codegen.Layout
     module: object | None
     error: str | None = None
+    inputs: list | None = None  #: what the guards read (trace.guard_inputs)
+    memo: dict = field(default_factory=dict)  #: those values' bytes -> whether the guards hold
+
+    def serves(self, run, env: dict | None) -> tuple[bool, dict | None]:
+        """Whether this program's guards hold for ``run`` (memoised by what they read);
+        returns the answer and the run's flat arrays if they had to be built."""
+        if self.inputs is None:
+            env = env if env is not None else _env(run)
+            return tr.evaluate_guards(self.guards, env) == self.signature, env
+        flat: dict[str, np.ndarray] = {}
+        vals = np.empty(len(self.inputs))
+        for i, (name, idx) in enumerate(self.inputs):
+            a = flat.get(name)
+            if a is None:
+                a = flat[name] = np.ravel(getattr(run, name))
+            vals[i] = a[idx]
+        key = vals.tobytes()
+        hit = self.memo.get(key)
+        if hit is None:
+            env = env if env is not None else _env(run)
+            hit = self.memo[key] = tr.evaluate_guards(self.guards, env) == self.signature
+        return hit, env
 
 
 @dataclass
@@ -157,21 +179,22 @@ def _load(src: str):
 def program_for(run, lanes: int = LANES) -> _Program:
     """The lane program that flies ``run`` (traced, generated and loaded on first use)."""
     key = (_key(run), lanes)
-    env = _env(run)
+    env = None
     with _LOCK:
         for p in _PROGRAMS.get(key, []):
-            if tr.evaluate_guards(p.guards, env) == p.signature:
+            hit, env = p.serves(run, env)
+            if hit:
                 return p
         try:
             t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
             src, lay = codegen.generate(t, _OUTPUTS, lanes)
             guards = [g for g, _ in t.guards]
             sig = tuple(v for _, v in t.guards)
-            p = _Program(key, guards, sig, lay, _load(src))
+            p = _Program(key, guards, sig, lay, _load(src), inputs=tr.guard_inputs(guards))
         except tr.TraceError as err:
             p = _Program(key, [], (), None, None, str(err))
             # an untraceable configuration: remembered for every run of this key
-            p.guards, p.signature = [], ()
+            p.guards, p.signature, p.inputs = [], (), []
         _PROGRAMS.setdefault(key, []).append(p)
         return p
 

@@ -1178,6 +1178,28 @@ def evaluate(values, env) -> list:
     return [ev(v) for v in values]
 
 
+def guard_inputs(guards) -> list[tuple[str, int]] | None:
+    """The storage elements (name, flat index) the guard nodes read, sorted; ``None`` when one
+    reads at an index computed at run time (then the guards cannot be keyed by their inputs)."""
+    seen: set[int] = set()
+    out: set[tuple[str, int]] = set()
+    stack = [g for g in guards if isinstance(g, Node)]
+    while stack:
+        n = stack.pop()
+        if n.id in seen:
+            continue
+        seen.add(n.id)
+        if n.op in ("ldp", "ldu", "ldm"):
+            if not isinstance(n.args[1], int):
+                return None
+            out.add((n.args[0].name, n.args[1]))
+        elif n.op in ("ldd", "ldr", "k"):
+            return None
+        else:
+            stack.extend(a for a in n.args if isinstance(a, Node))
+    return sorted(out)
+
+
 def evaluate_guards(guards, env) -> tuple:
     """Evaluate the guard nodes ``guards`` for one run: ``env`` maps each storage (by name) to
     that run's flat values. Returns their truth values, to compare with the traced run's."""

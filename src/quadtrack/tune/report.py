@@ -54,7 +54,7 @@ def trials_frame(study) -> Any:
 
 
 def validate_gains(controller: str, tuned, suite, out: Path, training_keys, *,
-                   scheduler=None) -> Any:
+                   scheduler=None, engine: str | None = None) -> Any:
     """Fly ``suite`` for ``controller`` with its hand gains and with ``tuned``
     (:class:`~quadtrack.control.gainsfile.TunedGains`); one row per rung, scored by the bench's
     own summary (:func:`~quadtrack.bench.report.summarize_runs`: lost track, the cap, the
@@ -66,9 +66,9 @@ def validate_gains(controller: str, tuned, suite, out: Path, training_keys, *,
     from quadtrack.bench.suite import BenchSuite, load_suite
 
     hand = run_bench(suite, out / "hand", controllers=[controller], scheduler=scheduler,
-                     figures=False, echo=None)
+                     figures=False, engine=engine, echo=None)
     tune = run_bench(suite, out / "tuned", controllers=[controller], scheduler=scheduler,
-                     figures=False, overrides=tuned.overrides(), echo=None)
+                     figures=False, overrides=tuned.overrides(), engine=engine, echo=None)
     named = f"{controller} (tuned)"
     runs = pd.concat([hand.runs, tune.runs.assign(controller=named)], ignore_index=True)
     s = suite if isinstance(suite, BenchSuite) else load_suite(suite)
@@ -85,7 +85,8 @@ def validate_gains(controller: str, tuned, suite, out: Path, training_keys, *,
 
 
 def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, validate: bool,
-           figures: bool, say, seconds: float, flown: int, suite, scheduler=None):
+           figures: bool, say, seconds: float, flown: int, suite, scheduler=None,
+           engine: str | None = None):
     """Write the outputs of a finished study and return its :class:`TuneResult`."""
     import quadtrack
     from quadtrack.control.gainsfile import TunedGains, write_gains_file
@@ -141,7 +142,8 @@ def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, val
         if validate:
             say("validation: the suite's held-out rungs and seeds, hand against tuned gains")
             validation = validate_gains(controller, tg, suite, out_dir / "validation",
-                                        set(training.keys), scheduler=scheduler)
+                                        set(training.keys), scheduler=scheduler,
+                                        engine=engine)
             validation.to_csv(out_dir / "validation.csv", index=False)
             lines += validation_text(validation, best["values"][0] / hand["values"][0])
             for ln in validation_text(validation, best["values"][0] / hand["values"][0]):

@@ -191,7 +191,8 @@ def training_set(suite="quick", keys: Sequence[str] = DEFAULT_TRAINING, seeds: i
                        tuple(designs.items()))
 
 
-def _fly(scenarios: Sequence[Any], controller: str) -> list[dict[str, float | str]]:
+def _fly(scenarios: Sequence[Any], controller: str,
+         engine: str | None = None) -> list[dict[str, float | str]]:
     """Fly ``scenarios`` on the batch engine; per run its status and the metrics tuning uses."""
     from quadtrack.analysis.streaming import metrics_from_accumulator
     from quadtrack.campaign.batch import fly_batch
@@ -200,7 +201,7 @@ def _fly(scenarios: Sequence[Any], controller: str) -> list[dict[str, float | st
     from quadtrack.sim.status import STATUS_NAMES
 
     packed = [pack(sc, controller) for sc in scenarios]
-    status, _, accs, _ = fly_batch(packed)
+    status, _, accs, _ = fly_batch(packed, engine=engine)
     out = []
     for k, p in enumerate(packed):
         st = STATUS_NAMES[int(status[k])]
@@ -217,8 +218,10 @@ def _fly(scenarios: Sequence[Any], controller: str) -> list[dict[str, float | st
 class _Flyer:
     """Flies the training runs of several trials, locally or on a Dask client."""
 
-    def __init__(self, training: TrainingSet, controller: str, client=None) -> None:
+    def __init__(self, training: TrainingSet, controller: str, client=None,
+                 engine: str | None = None) -> None:
         self.training, self.controller, self.client = training, controller, client
+        self.engine = engine
 
     def __call__(self, trials: Sequence[tuple[Any, Any]]) -> list[list[dict]]:
         scs = [[with_gains(self.controller, sc, g, e) for _, _, sc in self.training.runs]
@@ -226,10 +229,10 @@ class _Flyer:
         if not scs:
             return []
         if self.client is None:
-            flat = _fly([s for group in scs for s in group], self.controller)
+            flat = _fly([s for group in scs for s in group], self.controller, self.engine)
             n = len(self.training.runs)
             return [flat[i * n:(i + 1) * n] for i in range(len(scs))]
-        futures = [self.client.submit(_fly, group, self.controller, pure=False)
+        futures = [self.client.submit(_fly, group, self.controller, self.engine, pure=False)
                    for group in scs]
         return self.client.gather(futures)
 
@@ -363,7 +366,8 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
              train_seeds: int = 3, trials: int = 200, seed: int = 0, sampler: str = "tpe",
              objective: str = "robust", cvar_alpha: float = 0.2, batch: int = 4,
              out: str | Path | None = None, scheduler=None, validate: bool = True,
-             figures: bool = True, echo: Callable[[str], None] | None = print) -> TuneResult:
+             figures: bool = True, engine: str | None = None,
+             echo: Callable[[str], None] | None = print) -> TuneResult:
     """Tune ``controller`` (or resume its tuning) and write the tuned gains.
 
     Parameters
@@ -393,6 +397,11 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     validate : bool
         Fly the suite's held-out rungs and seeds with the hand and the tuned gains.
     figures : bool
+    engine : {"auto", "lanes", "scalar"}, optional
+        The batch engine of the trial batches and of the validation (default
+        ``$QUADTRACK_ENGINE`` or ``auto``: a batch of a few trials stays scalar; ``lanes``
+        flies each batch in lane blocks, worth it for long studies once the lane programs of
+        the training rungs are compiled, 30-120 s each the first time).
     echo : callable or None
     """
     import optuna
@@ -406,6 +415,9 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     v.choice("--sampler", sampler, SAMPLERS)
     v.choice("--objective", objective, OBJECTIVES)
     trials = v.positive_int("--trials", trials)
+    from quadtrack.campaign.batch import AUTO_LANES_MIN, engine_choice
+
+    eng = engine_choice(engine)  # a bad name is refused before anything is written
     batch = v.positive_int("--batch", batch)
     train_seeds = v.positive_int("--train-seeds", train_seeds)
     cvar_alpha = v.positive("--cvar-alpha", cvar_alpha)
@@ -426,11 +438,15 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     dists = _distributions(space)
     base = training.runs[0][2]
     hand = point_of_scenario(controller, base)
-    flyer = _Flyer(training, controller, client)
+    flyer = _Flyer(training, controller, client, engine)
     study_attrs = {"controller": controller, "training": training.digest(),
                    "objective": objective, "objective_version": OBJECTIVE_VERSION,
                    "cvar_alpha": cvar_alpha, "sampler": sampler, "seed": seed,
                    "space": [(d.name, d.low, d.high, d.log) for d in space]}
+    if eng == "lanes" or (eng == "auto" and batch * len(training.runs) >= AUTO_LANES_MIN):
+        # the lane engine's results differ from the scalar engine's by rounding: a study
+        # resumes on the engine it started on (bit-identical to an uninterrupted one)
+        study_attrs["engine"] = "lanes"
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     t0 = time.perf_counter()
     flown = 0
@@ -443,8 +459,8 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         if stored is None:
             study.set_user_attr("setup", json.loads(json.dumps(study_attrs)))
         elif stored != json.loads(json.dumps(study_attrs)):
-            diff = sorted(k for k in study_attrs
-                          if json.loads(json.dumps(study_attrs[k])) != stored.get(k))
+            diff = sorted(k for k in set(study_attrs) | set(stored)
+                          if json.loads(json.dumps(study_attrs.get(k))) != stored.get(k))
             raise InputError("--out", str(out_dir), "holds a tuning with other settings ("
                              + ", ".join(diff) + "); choose another --out")
         say(f"quadtrack tune {controller}: {trials} trials, {len(space)} gains, "
@@ -498,7 +514,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
 
         return finish(study, controller, training, out_dir, pareto=pareto, validate=validate,
                       figures=figures, say=say, seconds=time.perf_counter() - t0,
-                      flown=flown, suite=suite, scheduler=client)
+                      flown=flown, suite=suite, scheduler=client, engine=engine)
 
 
 def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: TrainingSet,
