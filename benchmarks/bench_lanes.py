@@ -2,6 +2,7 @@
 
     python benchmarks/bench_lanes.py [--sizes 8 64 1024] [--duration 10] [--controllers ...]
                                      [--scenarios paper f450-realistic] [--repeats 3]
+                                     [--lanes 4 8 16]
 
 For each scenario and controller: M run-steps/s (control periods of all runs per second) of
 ``fly_batch(engine="lanes")`` and ``fly_batch(engine="scalar")`` for N runs (the plant's mass
@@ -11,13 +12,15 @@ reference loop (``benchmarks/c_reference``, one core, the paper plant and RAS-BS
 the same process, with its ideal on all cores. Also the agreement of the two engines (largest
 relative difference of the final states and of the stored metrics), beside how much the scalar
 engine's own final states move when the plant's mass is one ulp larger (the closed loop's
-sensitivity: a floor for any agreement).
+sensitivity: a floor for any agreement). ``--lanes`` compares block sizes (``$QUADTRACK_LANES``;
+default: the engine's, one vector register of doubles).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -30,6 +33,7 @@ from _machine import c_reference, machine
 
 from quadtrack.analysis.streaming import metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
+from quadtrack.lanes.engine import default_lanes
 from quadtrack.scenario.builtin import load_scenario
 from quadtrack.sim.engine import pack
 from quadtrack.vehicle.params import V_MASS
@@ -103,7 +107,10 @@ def main() -> int:
     ap.add_argument("--scenarios", nargs="+", default=["paper"])
     ap.add_argument("--controllers", nargs="+", default=["RAS-BSC"])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--lanes", type=int, nargs="+", default=None,
+                    help="lanes per block to compare (default: the engine's default)")
     args = ap.parse_args()
+    lane_counts = args.lanes or [default_lanes()]
     cores = numba.config.NUMBA_NUM_THREADS
     import llvmlite.binding as ll
 
@@ -116,26 +123,34 @@ def main() -> int:
             warm = runs_for(scenario, ctrl, 16, 1.0)
             t0 = time.perf_counter()
             rep: dict = {}
-            fly_batch(warm, engine="lanes", report=rep)
+            for lanes in lane_counts:
+                os.environ["QUADTRACK_LANES"] = str(lanes)
+                fly_batch(warm, engine="lanes", report=rep)
             fly_batch(warm[:2], engine="scalar")
             print(f"{scenario} / {ctrl}: programs ready in {time.perf_counter() - t0:.1f} s"
                   f"{'; lane fallback: ' + str(rep['fallback']) if rep['fallback'] else ''}")
             twenty = runs_for(scenario, ctrl, 20, args.duration)
-            dx, da, worst = agreement(twenty)
-            print(f"  lanes vs scalar, 20 runs of {args.duration:g} s: final state max rel "
-                  f"{dx:.2e}, stored metrics max rel {da:.2e} ({worst}); scalar vs scalar "
-                  f"with the mass one ulp off: {sensitivity(twenty):.2e}")
+            for lanes in lane_counts:
+                os.environ["QUADTRACK_LANES"] = str(lanes)
+                dx, da, worst = agreement(twenty)
+                print(f"  blocks of {lanes} lanes vs scalar, 20 runs of {args.duration:g} s: "
+                      f"final state max rel {dx:.2e}, stored metrics max rel {da:.2e} ({worst})")
+            print(f"  scalar vs scalar with the mass one ulp off: {sensitivity(twenty):.2e}")
             for n in args.sizes:
                 runs = runs_for(scenario, ctrl, n, args.duration)
-                cells = []
-                for threads in sorted({1, cores}):
-                    lr, lrep = rate(runs, "lanes", threads, args.repeats)
-                    sr, _ = rate(runs, "scalar", threads, args.repeats)
-                    cells.append(f"{threads} core{'s' if threads > 1 else ''}: lanes "
-                                 f"{lr:6.2f}, scalar {sr:5.2f} ({lr / sr:4.1f}x)")
-                    if lrep.get("scalar"):
-                        cells[-1] += f" [{lrep['scalar']} runs fell back]"
-                print(f"  N = {n:5d}  " + ";  ".join(cells) + "  M run-steps/s")
+                scalar = {t: rate(runs, "scalar", t, args.repeats)[0]
+                          for t in sorted({1, cores})}
+                for lanes in lane_counts:
+                    os.environ["QUADTRACK_LANES"] = str(lanes)
+                    cells = []
+                    for threads, sr in scalar.items():
+                        lr, lrep = rate(runs, "lanes", threads, args.repeats)
+                        cells.append(f"{threads} core{'s' if threads > 1 else ''}: lanes "
+                                     f"{lr:6.2f}, scalar {sr:5.2f} ({lr / sr:4.1f}x)")
+                        if lrep.get("scalar"):
+                            cells[-1] += f" [{lrep['scalar']} runs fell back]"
+                    print(f"  N = {n:5d}, L = {lanes:2d}  " + ";  ".join(cells)
+                          + "  M run-steps/s")
             numba.set_num_threads(cores)
     ref = c_reference(3)
     if ref is not None:

@@ -435,3 +435,28 @@ def test_a_campaign_of_short_flights_says_why_stage_2_is_missing(tmp_path):
     res = run_campaign(spec, tmp_path / "o", figures=False, echo=None)
     assert (res.results["status"] == "ok").all()  # mixed controllers batch together
     assert "no flight reached the end of the stage-2 window" in format_summary(res.summary)
+
+
+@pytest.mark.parametrize("var, value, cmd", [
+    ("QUADTRACK_ENGINE", "vector", ["bench", "--suite", "quick"]),
+    ("QUADTRACK_ENGINE", "lane", ["tune", "PID", "--trials", "2"]),
+    ("QUADTRACK_ENGINE", "gpu", ["campaign", "robustness"]),
+])
+def test_a_bad_engine_from_the_environment_is_one_line_and_writes_nothing(
+        tmp_path, capsys, monkeypatch, var, value, cmd):
+    monkeypatch.setenv(var, value)
+    out = tmp_path / "o"
+    err = _one_line_exit_2(capsys, [*cmd, "--out", str(out)])
+    assert f"${var} = {value!r}" in err and "auto, lanes, scalar" in err
+    assert not out.exists()
+
+
+def test_a_bad_lane_count_is_one_line(monkeypatch):
+    from quadtrack.lanes.engine import default_lanes, vector_doubles
+
+    assert default_lanes() == max(4, vector_doubles())
+    monkeypatch.setenv("QUADTRACK_LANES", "8")
+    assert default_lanes() == 8
+    monkeypatch.setenv("QUADTRACK_LANES", "12")
+    with pytest.raises(q.InputError, match=r"\$QUADTRACK_LANES = '12': must be one of 2, 4, 8"):
+        default_lanes()

@@ -106,7 +106,8 @@ def engine_choice(engine: str | None) -> str:
     """The engine to use: ``engine``, else ``$QUADTRACK_ENGINE``, else ``"auto"``."""
     e = engine or os.environ.get("QUADTRACK_ENGINE") or "auto"
     if e not in ENGINES:
-        raise InputError(f"engine: must be one of {', '.join(ENGINES)}, got {e!r}")
+        raise InputError("engine" if engine else "$QUADTRACK_ENGINE", e,
+                         f"must be one of {', '.join(ENGINES)}")
     return e
 
 

@@ -29,6 +29,7 @@ import numba
 import numpy as np
 
 from quadtrack.analysis.streaming import ACC_SIZE
+from quadtrack.errors import InputError
 from quadtrack.lanes import codegen
 from quadtrack.lanes import trace as tr
 from quadtrack.sensors.model import TRUTH_SIZE
@@ -42,12 +43,41 @@ from quadtrack.sim.loop import (
     closed_loop,
 )
 
-__all__ = ["LANES", "LaneReport", "fly_lanes"]
+__all__ = ["LaneReport", "default_lanes", "fly_lanes", "vector_doubles"]
 
-#: Lanes per block (numba vectorises a loop of 16 with per-lane locals; see issue 13).
-LANES = 16
-#: Lanes per block for a group of at most this many runs (a program of its own).
-SMALL_LANES = 8
+#: Lane counts a block may have (``$QUADTRACK_LANES``).
+LANE_CHOICES = (2, 4, 8, 16, 32)
+
+
+def vector_doubles() -> int:
+    """Doubles per vector register of the CPU the kernels compile for (numba's target:
+    ``$NUMBA_CPU_FEATURES`` if set, else the host): 8 with AVX-512, 4 with AVX, else 2."""
+    import llvmlite.binding as ll
+
+    text = numba.config.CPU_FEATURES or ""
+    if text:
+        on = {f[1:] for f in text.split(",") if f.startswith("+")}
+    else:
+        on = {k for k, v in ll.get_host_cpu_features().items() if v}
+    return 8 if "avx512f" in on else 4 if "avx" in on else 2
+
+
+def default_lanes() -> int:
+    """Lanes per block: ``$QUADTRACK_LANES`` if set, else one vector register's worth of
+    doubles, at least 4 (4 on this AVX2 machine: measured, the realistic F450's program flies
+    1.3x faster in blocks of 4 than of 16, whose memory no longer fits the L1 cache, and the
+    paper's as fast; ``benchmarks/bench_lanes.py --lanes``)."""
+    text = os.environ.get("QUADTRACK_LANES")
+    if text:
+        try:
+            n = int(text)
+        except ValueError:
+            n = -1
+        if n not in LANE_CHOICES:
+            raise InputError("$QUADTRACK_LANES", text,
+                             f"must be one of {', '.join(map(str, LANE_CHOICES))}")
+        return n
+    return max(4, vector_doubles())
 
 #: Role of each field of RunArrays in a lane block.
 ROLES = {"vehicle": "param", "model": "param", "umax_plant": "param", "umax_model": "param",
@@ -176,7 +206,7 @@ def _load(src: str):
     return mod
 
 
-def program_for(run, lanes: int = LANES) -> _Program:
+def program_for(run, lanes: int) -> _Program:
     """The lane program that flies ``run`` (traced, generated and loaded on first use)."""
     key = (_key(run), lanes)
     env = None
@@ -230,13 +260,16 @@ def _pack_block(prog: _Program, runs: Sequence, M: np.ndarray, S: np.ndarray):
         Mv[lay.alive, ln] = 1.0 if ln < len(runs) else 0.0
 
 
-def fly_lanes(runs: Sequence, lanes: int = LANES, final: list | None = None,
+def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = None,
               min_runs: int = 1):
     """Fly packed runs in lane blocks; returns ``(status, periods, accumulators, report)``.
 
     Runs the lane engine cannot fly have status ``-1`` and are listed in
     ``report.fallback``; so are the runs of a program with fewer than ``min_runs`` runs.
-    ``final`` (if given) receives each run's last plant state (``None`` for those)."""
+    ``final`` (if given) receives each run's last plant state (``None`` for those).
+    ``lanes``: per block (default :func:`default_lanes`)."""
+    if lanes is None:
+        lanes = default_lanes()
     R = len(runs)
     status = np.full(R, -1, dtype=np.int64)
     periods = np.zeros(R, dtype=np.int64)
@@ -260,11 +293,6 @@ def fly_lanes(runs: Sequence, lanes: int = LANES, final: list | None = None,
         if per_prog[id(progs[gk])] < min_runs:
             why = f"fewer than {min_runs} runs of one lane program"
             rep.fallback.setdefault(why, []).extend(groups.pop(gk))
-    for gk, idx in groups.items():  # a group of a few runs: blocks of 8 lanes, half the waste
-        if len(idx) <= SMALL_LANES < lanes:
-            small = program_for(runs[idx[0]], SMALL_LANES)
-            if small.module is not None:
-                progs[gk] = small
     rep.programs = len({id(progs[gk]) for gk in groups})
     for gk, idx in groups.items():
         p = progs[gk]
