@@ -30,7 +30,7 @@ import numpy as np
 
 from quadtrack.analysis.streaming import ACC_SIZE
 from quadtrack.errors import InputError
-from quadtrack.lanes import codegen
+from quadtrack.lanes import codegen, llvmgen
 from quadtrack.lanes import trace as tr
 from quadtrack.sensors.model import TRUTH_SIZE
 from quadtrack.sim.layout import N_COLUMNS
@@ -206,6 +206,33 @@ def _load(src: str):
     return mod
 
 
+#: The backends that print a lane program (``$QUADTRACK_LANE_BACKEND``).
+BACKENDS = ("llvm", "numba")
+
+
+def backend() -> str:
+    """``$QUADTRACK_LANE_BACKEND`` or ``llvm``: the IR printed and compiled directly
+    (:mod:`quadtrack.lanes.llvmgen`, seconds per program) or a Python source compiled by numba
+    (:mod:`quadtrack.lanes.codegen`, 20-80 s per program)."""
+    b = os.environ.get("QUADTRACK_LANE_BACKEND") or "llvm"
+    if b not in BACKENDS:
+        raise InputError("$QUADTRACK_LANE_BACKEND", b, f"must be one of {', '.join(BACKENDS)}")
+    return b
+
+
+def _build(t, run, lanes: int):
+    """The compiled program of trace ``t`` and its layout, on :func:`backend`; a program the
+    LLVM backend does not print is printed for numba (traced again: a fresh trace)."""
+    if backend() == "llvm":
+        try:
+            ir, lay = llvmgen.generate(t, _OUTPUTS, lanes)
+            return llvmgen.compile_ir(ir, cache_dir()), lay
+        except llvmgen.Unsupported:
+            t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
+    src, lay = codegen.generate(t, _OUTPUTS, lanes)
+    return _load(src), lay
+
+
 def program_for(run, lanes: int) -> _Program:
     """The lane program that flies ``run`` (traced, generated and loaded on first use)."""
     key = (_key(run), lanes)
@@ -217,10 +244,10 @@ def program_for(run, lanes: int) -> _Program:
                 return p
         try:
             t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
-            src, lay = codegen.generate(t, _OUTPUTS, lanes)
             guards = [g for g, _ in t.guards]
             sig = tuple(v for _, v in t.guards)
-            p = _Program(key, guards, sig, lay, _load(src), inputs=tr.guard_inputs(guards))
+            module, lay = _build(t, run, lanes)
+            p = _Program(key, guards, sig, lay, module, inputs=tr.guard_inputs(guards))
         except tr.TraceError as err:
             p = _Program(key, [], (), None, None, str(err))
             # an untraceable configuration: remembered for every run of this key
@@ -320,6 +347,8 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
             U[base:base + v.size] = v
         for name, ub in lay.s_ubase.items():
             U[ub] = sbase[name]
+        if p.layout.lanes != L:
+            raise AssertionError("program and block size differ")
         with numba.parallel_chunksize(1):
             p.module.blocks(Ms, Ss, U, Rs)
         rep.blocks += nb

@@ -43,6 +43,8 @@ from typing import Any
 import numpy as np
 from numba.core.registry import CPUDispatcher
 
+from quadtrack import _vmath
+
 __all__ = ["Node", "TArray", "TraceError", "Tracer", "evaluate", "evaluate_guards", "trace"]
 
 
@@ -593,6 +595,10 @@ def _bool(a=False):
     return bool(a)
 
 
+def _select(c, a, b):
+    return _T.select(_py(c), a, b)
+
+
 def _abs(a):
     return _T.op("abs", a) if isinstance(a, Node) else abs(a)
 
@@ -1066,6 +1072,8 @@ class _Converter:
     def wrap(self, v):
         if isinstance(v, CPUDispatcher):
             return self.convert(v)
+        if v is _vmath.select:  # the numba intrinsic: a select node
+            return _select
         if isinstance(v, types.ModuleType):
             if v is math:
                 return _MATH

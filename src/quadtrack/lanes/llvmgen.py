@@ -1,0 +1,632 @@
+"""Print a traced closed loop (:mod:`quadtrack.lanes.trace`) as LLVM IR over one vector of
+lanes, and compile it with llvmlite.
+
+The numba backend (:mod:`quadtrack.lanes.codegen`) prints the trace as Python and lets numba
+type and compile it: numba's type inference of 4,000-7,000 generated statements takes 20-80 s
+per program (measured: three quarters of the compile), LLVM the rest. This backend writes the
+IR itself, with explicit vectors: every lane value is a ``<W x double>`` (``<W x i1>`` for a
+condition, ``<W x i64>`` for an integer), every value shared by the block a scalar, one
+function ``block(M, S, U, R)`` per program, no loop over lanes to vectorise. The memory layout
+is the numba backend's (lane ``l`` of slot ``s`` at ``M[s * W + l]``), so the engine packs and
+reads back blocks the same way.
+
+What each operation computes is what numba compiles for the scalar kernels, written out:
+IEEE ``fadd`` / ``fsub`` / ``fmul`` / ``fdiv`` (the first three with the ``contract`` flag, as
+``kernel(fma=True)``), ordered comparisons (``!=`` unordered, as Python), integer ``//`` and
+``%`` with Python's floor semantics, ``min`` / ``max`` as numba's selects, ``x ** n`` for a
+constant integer ``n`` as numba's square-and-multiply, ``int`` truncating, ``floor`` /
+``sqrt`` / ``fabs`` / ``copysign`` as LLVM intrinsics, libm for the transcendentals of shared
+values (the symbols numba calls). The transcendentals of lane values are
+:mod:`quadtrack._vmath`'s kernels, traced into the program (the same Python source numba
+compiles for the numba backend, so one definition serves both). A construct this backend does
+not print raises :class:`Unsupported` and the engine uses the numba backend for that program.
+
+The object code is cached beside the numba backend's sources, named by the hash of the IR and
+of the CPU it is compiled for (``$NUMBA_CPU_NAME`` / ``$NUMBA_CPU_FEATURES`` if set, as numba).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import struct
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from quadtrack.lanes import codegen
+from quadtrack.lanes import trace as tr
+
+__all__ = ["Unsupported", "compile_ir", "generate"]
+
+
+class Unsupported(tr.TraceError):
+    """The trace holds an operation this backend does not print."""
+
+
+_CMP_F = {"lt": "olt", "le": "ole", "gt": "ogt", "ge": "oge", "eq": "oeq", "ne": "une"}
+_CMP_I = {"lt": "slt", "le": "sle", "gt": "sgt", "ge": "sge", "eq": "eq", "ne": "ne"}
+_BASE = {"f": "double", "i": "i64", "b": "i1"}
+_LIBM1 = {"sin", "cos", "asin", "acos", "atan", "exp", "log", "tanh", "tan"}
+_EXPAND = {"sin", "cos", "atan2", "asin", "acos", "atan"}  # of lane values: _vmath, traced
+
+
+def _fhex(v: float) -> str:
+    return f"0x{struct.unpack('<Q', struct.pack('<d', float(v)))[0]:016X}"
+
+
+def _kind(x) -> str:
+    if isinstance(x, tr.Node):
+        return x.kind
+    x = tr._py(x)
+    if isinstance(x, bool):
+        return "b"
+    return "i" if isinstance(x, int) else "f"
+
+
+class _Emitter:
+    def __init__(self, t: tr.Tracer, lay: codegen.Layout):
+        self.t = t
+        self.lay = lay
+        self.W = lay.lanes
+        self.tmp = 0
+        self.sub: dict[int, object] = {}  # lane transcendental -> its traced expansion
+        self.inv: dict[int, bool] = {}
+        self.decls: set[str] = set()
+        self.conv = tr._Converter()
+        from quadtrack import _vmath
+
+        self.vm = _vmath
+
+    # types and names --------------------------------------------------------------------
+    def ty(self, kind: str, lane: bool) -> str:
+        return f"<{self.W} x {_BASE[kind]}>" if lane else _BASE[kind]
+
+    def new(self) -> str:
+        self.tmp += 1
+        return f"%t{self.tmp}"
+
+    def name(self, n: tr.Node, P: str) -> str:
+        return f"%h{n.id}" if self.invariant(n) else f"%{P}{n.id}"
+
+    def invariant(self, n: tr.Node) -> bool:
+        """Computed from parameters and shared values alone: once per block, in the entry."""
+        v = self.inv.get(n.id)
+        if v is not None:
+            return v
+        stack = [n]
+        while stack:
+            m = stack[-1]
+            if m.id in self.inv:
+                stack.pop()
+                continue
+            if m.op in ("ldp", "ldu"):
+                self.inv[m.id] = True
+            elif m.op in ("ldm", "ldd", "ldr", "k") or m.id in self.sub:
+                self.inv[m.id] = False
+            else:
+                todo = [a for a in m.args if isinstance(a, tr.Node) and a.id not in self.inv]
+                if todo:
+                    stack.extend(todo)
+                    continue
+                self.inv[m.id] = all(self.inv[a.id] for a in m.args if isinstance(a, tr.Node))
+            stack.pop()
+        return self.inv[n.id]
+
+    # lane transcendentals -----------------------------------------------------------------
+    def resolve(self, x):
+        while isinstance(x, tr.Node) and x.lane and x.op in _EXPAND:
+            r = self.sub.get(x.id)
+            if r is None:
+                r = self.expand(x)
+                self.sub[x.id] = r
+            x = r
+        return x
+
+    def expand(self, n: tr.Node):
+        vm, conv = self.vm, self.conv
+        a = n.args
+        if n.op in ("sin", "cos"):
+            s, c = conv.convert(vm.vsincos)(a[0])
+            return s if n.op == "sin" else c
+        if n.op == "atan2":
+            return conv.convert(vm.vatan2)(a[0], a[1])
+        if n.op == "atan":
+            return conv.convert(vm.vatan2)(a[0], 1.0)
+        return conv.convert(vm.vasin if n.op == "asin" else vm.vacos)(a[0])
+
+    def order(self, roots) -> list[tr.Node]:
+        """The nodes ``roots`` need, each after its arguments: depth first from the roots in
+        their order (measured on the paper's and the F450's programs: fewer spills, and 1.2x
+        the speed, of the trace's own order)."""
+        out: list[tr.Node] = []
+        done: set[int] = set()
+        stack = [(r, False) for r in reversed(roots)]
+        while stack:
+            n, ready = stack.pop()
+            n = self.resolve(n)
+            if not isinstance(n, tr.Node) or n.id in done:
+                continue
+            if ready:
+                done.add(n.id)
+                out.append(n)
+                continue
+            stack.append((n, True))
+            for x in reversed(n.args):
+                x = self.resolve(x)
+                if isinstance(x, tr.Node) and x.id not in done:
+                    stack.append((x, False))
+        return out
+
+    # operands ---------------------------------------------------------------------------
+    def const(self, x, kind: str, lane: bool) -> str:
+        x = tr._py(x)
+        if kind == "f":
+            v = _fhex(float(x))
+        elif kind == "i":
+            v = str(int(x))
+        else:
+            v = "true" if bool(x) else "false"
+        if not lane:
+            return v
+        return "<" + ", ".join(f"{_BASE[kind]} {v}" for _ in range(self.W)) + ">"
+
+    def operand(self, out: list, x, kind: str, lane: bool, P: str) -> str:
+        x = self.resolve(x)
+        if not isinstance(x, tr.Node):
+            return self.const(x, kind, lane)
+        v, k, ln = self.name(x, P), x.kind, x.lane
+        if k != kind:
+            w = self.new()
+            src, dst = self.ty(k, ln), self.ty(kind, ln)
+            if kind == "f":
+                ins = "uitofp" if k == "b" else "sitofp"
+                out.append(f"{w} = {ins} {src} {v} to {dst}")
+            elif kind == "i":
+                ins = "zext" if k == "b" else "fptosi"
+                out.append(f"{w} = {ins} {src} {v} to {dst}")
+            else:  # truth value
+                if k == "i":
+                    out.append(f"{w} = icmp ne {src} {v}, {self.const(0, 'i', ln)}")
+                else:
+                    out.append(f"{w} = fcmp une {src} {v}, {self.const(0.0, 'f', ln)}")
+            v = w
+        if lane and not ln:
+            t1, t2 = self.new(), self.new()
+            vt = self.ty(kind, True)
+            out.append(f"{t1} = insertelement {vt} poison, {_BASE[kind]} {v}, i64 0")
+            out.append(f"{t2} = shufflevector {vt} {t1}, {vt} poison, <{self.W} x i32> "
+                       "zeroinitializer")
+            v = t2
+        return v
+
+    def intrinsic(self, name: str, kind: str, lane: bool, nargs: int) -> str:
+        t = self.ty(kind, lane)
+        suffix = f"v{self.W}f64" if lane else "f64"
+        fn = f"@llvm.{name}.{suffix}"
+        self.decls.add(f"declare {t} {fn}({', '.join([t] * nargs)})")
+        return fn
+
+    def libm(self, name: str, nargs: int) -> str:
+        self.decls.add(f"declare double @{name}({', '.join(['double'] * nargs)})")
+        return f"@{name}"
+
+    # addresses --------------------------------------------------------------------------
+    def gep(self, out: list, array: str, index: str) -> str:
+        a = self.new()
+        out.append(f"{a} = getelementptr inbounds double, ptr %{array}, i64 {index}")
+        return a
+
+    def dyn_index(self, out: list, base, idx, P: str, scale: int) -> str:
+        """``(base + idx) * scale`` as an i64 operand (``idx`` a node or a number)."""
+        i = self.operand(out, idx, "i", False, P)
+        s = self.new()
+        out.append(f"{s} = add i64 {base}, {i}")
+        if scale == 1:
+            return s
+        m = self.new()
+        out.append(f"{m} = mul i64 {s}, {scale}")
+        return m
+
+    # one node ---------------------------------------------------------------------------
+    def emit(self, out: list, n: tr.Node, P: str) -> None:
+        W, lay = self.W, self.lay
+        rk, rl = n.kind, n.lane
+        T = self.ty(rk, rl)
+        d = self.name(n, P)
+        op, a = n.op, n.args
+
+        def arg(i, kind=rk, lane=rl):
+            return self.operand(out, a[i], kind, lane, P)
+
+        if op in ("ldm", "ldp"):
+            st, flat = a[0], a[1]
+            p = self.gep(out, "M", str((lay.m_base[st.name] + flat) * W))
+            out.append(f"{d} = load {self.ty('f', True)}, ptr {p}, align 8")
+            if rk != "f":
+                raise Unsupported(f"a {rk} load of {st.name}")
+            return
+        if op == "ldu":
+            st, flat = a
+            p = self.gep(out, "U", str(lay.u_base[st.name] + flat))
+            if st.integer:
+                v = self.new()
+                out.append(f"{v} = load double, ptr {p}, align 8")
+                out.append(f"{d} = fptosi double {v} to i64")
+            else:
+                out.append(f"{d} = load double, ptr {p}, align 8")
+            return
+        if op == "ldd":
+            st, idx = a
+            if st.role == "uniform":
+                p = self.gep(out, "U", self.dyn_index(out, lay.u_base[st.name], idx, P, 1))
+                out.append(f"{d} = load double, ptr {p}, align 8")
+            else:
+                p = self.gep(out, "S", self.dyn_index(out, f"%sb_{_ident(st.name)}", idx, P, W))
+                out.append(f"{d} = load {self.ty('f', True)}, ptr {p}, align 8")
+            return
+        if op == "ldr":
+            st, flat = a[0], a[1]
+            p = self.gep(out, "R", self.dyn_index(out, lay.r_base[st.name], flat, P, W))
+            out.append(f"{d} = load {self.ty('f', True)}, ptr {p}, align 8")
+            return
+        if op == "k":
+            out.append(f"{d} = add i64 {self.kname[P]}, 0")
+            return
+        if op in ("add", "sub", "mul"):
+            if rk == "f":
+                out.append(f"{d} = f{op} contract {T} {arg(0)}, {arg(1)}")
+            else:
+                out.append(f"{d} = {op} {T} {arg(0, 'i')}, {arg(1, 'i')}")
+            return
+        if op == "div":
+            out.append(f"{d} = fdiv {T} {arg(0, 'f')}, {arg(1, 'f')}")
+            return
+        if op in ("floordiv", "mod"):
+            if rk != "i":
+                raise Unsupported(f"float {op}")
+            x, y = arg(0, "i"), arg(1, "i")
+            q, r, xr, neg, nz, adj = (self.new() for _ in range(6))
+            B = self.ty("b", rl)
+            out += [f"{q} = sdiv {T} {x}, {y}", f"{r} = srem {T} {x}, {y}",
+                    f"{xr} = xor {T} {r}, {y}",
+                    f"{neg} = icmp slt {T} {xr}, {self.const(0, 'i', rl)}",
+                    f"{nz} = icmp ne {T} {r}, {self.const(0, 'i', rl)}",
+                    f"{adj} = and {B} {neg}, {nz}"]
+            fixed = self.new()
+            if op == "mod":
+                out.append(f"{fixed} = add {T} {r}, {y}")
+                out.append(f"{d} = select {B} {adj}, {T} {fixed}, {T} {r}")
+            else:
+                out.append(f"{fixed} = sub {T} {q}, {self.const(1, 'i', rl)}")
+                out.append(f"{d} = select {B} {adj}, {T} {fixed}, {T} {q}")
+            return
+        if op == "pow":
+            e = a[1]
+            if isinstance(e, int) and not isinstance(e, bool) and 0 < abs(e) <= 64:
+                self.powi(out, d, arg(0), e, T, rk)
+                return
+            if rk != "f":
+                raise Unsupported("an integer power")
+            fn = self.intrinsic("pow", "f", rl, 2)
+            out.append(f"{d} = call {T} {fn}({T} {arg(0)}, {T} {arg(1)})")
+            return
+        if op in _CMP_F:
+            ck = "f" if "f" in (_kind(a[0]), _kind(a[1])) else "i"
+            ct = self.ty(ck, rl)
+            x, y = arg(0, ck), arg(1, ck)
+            if ck == "f":
+                out.append(f"{d} = fcmp {_CMP_F[op]} {ct} {x}, {y}")
+            else:
+                out.append(f"{d} = icmp {_CMP_I[op]} {ct} {x}, {y}")
+            return
+        if op in ("and", "or"):
+            out.append(f"{d} = {op} {T} {arg(0, 'b')}, {arg(1, 'b')}")
+            return
+        if op == "not":
+            out.append(f"{d} = xor {T} {arg(0, 'b')}, {self.const(True, 'b', rl)}")
+            return
+        if op in ("bitor", "bitand", "lshift"):
+            if rk != "i":
+                raise Unsupported(f"{op} of kind {rk}")
+            ins = {"bitor": "or", "bitand": "and", "lshift": "shl"}[op]
+            out.append(f"{d} = {ins} {T} {arg(0, 'i')}, {arg(1, 'i')}")
+            return
+        if op == "neg":
+            if rk == "f":
+                out.append(f"{d} = fneg {T} {arg(0)}")
+            else:
+                out.append(f"{d} = sub {T} {self.const(0, 'i', rl)}, {arg(0, 'i')}")
+            return
+        if op == "pos":
+            self.copy(out, d, arg(0), T, rk, rl)
+            return
+        if op == "sel":
+            c = self.operand(out, a[0], "b", _lane(a[0]), P)
+            ct = self.ty("b", _lane(a[0]))
+            out.append(f"{d} = select {ct} {c}, {T} {arg(1)}, {T} {arg(2)}")
+            return
+        if op in ("min", "max"):
+            # numba: min(a, b) = b if b < a else a; max(a, b) = b if b > a else a
+            x, y = arg(0), arg(1)
+            c = self.new()
+            if rk == "f":
+                out.append(f"{c} = fcmp {'olt' if op == 'min' else 'ogt'} {T} {y}, {x}")
+            else:
+                out.append(f"{c} = icmp {'slt' if op == 'min' else 'sgt'} {T} {y}, {x}")
+            out.append(f"{d} = select {self.ty('b', rl)} {c}, {T} {y}, {T} {x}")
+            return
+        if op in ("sqrt", "floor") or (op == "abs" and rk == "f"):
+            fn = self.intrinsic({"abs": "fabs"}.get(op, op), "f", rl, 1)
+            out.append(f"{d} = call {T} {fn}({T} {arg(0, 'f')})")
+            return
+        if op == "abs":
+            x = arg(0, "i")
+            c, ng = self.new(), self.new()
+            out.append(f"{c} = icmp slt {T} {x}, {self.const(0, 'i', rl)}")
+            out.append(f"{ng} = sub {T} {self.const(0, 'i', rl)}, {x}")
+            out.append(f"{d} = select {self.ty('b', rl)} {c}, {T} {ng}, {T} {x}")
+            return
+        if op == "copysign":
+            fn = self.intrinsic("copysign", "f", rl, 2)
+            out.append(f"{d} = call {T} {fn}({T} {arg(0, 'f')}, {T} {arg(1, 'f')})")
+            return
+        if op in ("isfinite", "isnan"):
+            if _kind(a[0]) != "f":
+                self.copy(out, d, self.const(op == "isfinite", "b", rl), T, "b", rl)
+                return
+            FT = self.ty("f", rl)
+            x = arg(0, "f")
+            if op == "isnan":
+                out.append(f"{d} = fcmp uno {FT} {x}, {x}")
+                return
+            fn = self.intrinsic("fabs", "f", rl, 1)
+            ab = self.new()
+            out.append(f"{ab} = call {FT} {fn}({FT} {x})")
+            out.append(f"{d} = fcmp one {FT} {ab}, {self.const(math.inf, 'f', rl)}")
+            return
+        if op in ("int", "float"):
+            self.copy(out, d, arg(0), T, rk, rl)
+            return
+        if op in _LIBM1 or op == "atan2":
+            nargs = 2 if op == "atan2" else 1
+            fn = self.libm(op, nargs)
+            xs = [arg(i, "f") for i in range(nargs)]
+            if not rl:
+                out.append(f"{d} = call double {fn}({', '.join('double ' + x for x in xs)})")
+                return
+            # a lane value without a vector form here (exp, log, tanh, tan): lane by lane
+            acc = "poison"
+            for j in range(W):
+                es = []
+                for x in xs:
+                    e = self.new()
+                    out.append(f"{e} = extractelement {T} {x}, i64 {j}")
+                    es.append(e)
+                r = self.new()
+                out.append(f"{r} = call double {fn}({', '.join('double ' + e for e in es)})")
+                nxt = d if j == W - 1 else self.new()
+                out.append(f"{nxt} = insertelement {T} {acc}, double {r}, i64 {j}")
+                acc = nxt
+            return
+        raise Unsupported(f"operation {op}")
+
+    def copy(self, out, d, v, T, kind, lane):
+        zero = self.const(0, kind, lane) if kind != "b" else self.const(False, "b", lane)
+        if kind == "f":
+            out.append(f"{d} = fadd {T} {v}, {self.const(-0.0, 'f', lane)}")
+        elif kind == "i":
+            out.append(f"{d} = add {T} {v}, {zero}")
+        else:
+            out.append(f"{d} = or {T} {v}, {zero}")
+
+    def powi(self, out, d, x, n, T, kind):
+        """numba's static power: square and multiply (its leading ``1 *`` is exact, left
+        out), ``1 / x ** |n|`` for a negative ``n``."""
+        mul = "fmul contract" if kind == "f" else "mul"
+        res, val, e = None, x, abs(n)
+        while e:
+            if e & 1:
+                if res is None:
+                    res = val
+                else:
+                    r = self.new()
+                    out.append(f"{r} = {mul} {T} {res}, {val}")
+                    res = r
+            e >>= 1
+            if e:
+                v2 = self.new()
+                out.append(f"{v2} = {mul} {T} {val}, {val}")
+                val = v2
+        if n < 0:
+            if kind != "f":
+                raise Unsupported("a negative integer power of an integer")
+            out.append(f"{d} = fdiv {T} {self.const(1.0, 'f', T.startswith('<'))}, {res}")
+        else:
+            self.copy(out, d, res, T, kind, T.startswith("<"))
+
+
+def _lane(x) -> bool:
+    return isinstance(x, tr.Node) and x.lane
+
+
+def _ident(name: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in name)
+
+
+def generate(t: tr.Tracer, outputs: set[str], lanes: int) -> tuple[str, codegen.Layout]:
+    """LLVM IR of ``void block(double *M, double *S, double *U, double *R)`` for the trace
+    ``t`` over ``lanes`` lanes (one vector); raises :class:`Unsupported`."""
+    tr._T = t
+    try:
+        return _generate(t, outputs, lanes)
+    finally:
+        tr._T = None
+
+
+def _generate(t, outputs, W):
+    plan = codegen.prepare(t, outputs, W)
+    lay, lp = plan.layout, plan.loop
+    em = _Emitter(t, lay)
+    em.kname = {"p": "0", "b": "%k", "e": "%kx"}
+    VF = em.ty("f", True)
+    sections: dict[str, list[str]] = {}
+    hoist_roots: list[tr.Node] = []
+
+    def phase(ph: str, P: str, roots: list) -> list[str]:
+        out: list[str] = []
+        writes = plan.ring_writes[ph]
+        extra = [x for w in writes for x in w[1:] if isinstance(x, tr.Node)]
+        for n in em.order(list(roots) + extra):
+            if n.op in ("ldm", "ldr") and n.args[2] != ph:
+                raise tr.TraceError(f"a value read in phase {n.args[2]} is used in {ph}")
+            if em.invariant(n):
+                hoist_roots.append(n)
+                continue
+            em.emit(out, n, P)
+        for (st, flat), v in plan.stores[ph].items():
+            x = em.operand(out, v, "f", True, P)
+            p = em.gep(out, "M", str((lay.m_base[st.name] + flat) * W))
+            out.append(f"store {VF} {x}, ptr {p}, align 8")
+        for st, flat, v in writes:  # history rows, in program order (a later write wins)
+            x = em.operand(out, v, "f", True, P)
+            p = em.gep(out, "R", em.dyn_index(out, lay.r_base[st.name], flat, P, W))
+            out.append(f"store {VF} {x}, ptr {p}, align 8")
+        return out
+
+    stop = lp["stop"]
+    pro = phase("pro", "p", [*plan.stores["pro"].values(), stop])
+    hi = em.operand(pro, stop, "i", False, "p")
+    body = phase("body", "b", [*plan.stores["body"].values(), lp["alive_out"]])
+    alive = em.operand(body, lp["alive_out"], "b", True, "b")
+    av = em.new()
+    body.append(f"{av} = select {em.ty('b', True)} {alive}, {VF} {em.const(1.0, 'f', True)}, "
+                f"{VF} {em.const(0.0, 'f', True)}")
+    p = em.gep(body, "M", str(lay.alive * W))
+    body.append(f"store {VF} {av}, ptr {p}, align 8")
+    bits = em.new()
+    body.append(f"{bits} = bitcast {em.ty('b', True)} {alive} to i{W}")
+    body.append(f"%any = icmp ne i{W} {bits}, 0")
+    res = list(plan.results)
+    epi = phase("epi", "e", [*plan.stores["epi"].values(), *res])
+    for slot, r in zip(lay.results, res, strict=True):
+        x = em.operand(epi, r, "f", True, "e")
+        p = em.gep(epi, "M", str(slot * W))
+        epi.append(f"store {VF} {x}, ptr {p}, align 8")
+    hoist: list[str] = []
+    for name, ub in lay.s_ubase.items():
+        a = em.gep(hoist, "U", str(ub))
+        v = em.new()
+        hoist.append(f"{v} = load double, ptr {a}, align 8")
+        hoist.append(f"%sb_{_ident(name)} = fptosi double {v} to i64")
+    for n in em.order(hoist_roots):
+        em.emit(hoist, n, "h")
+    sections = {"entry": hoist + pro, "body": body, "epi": epi}
+    from quadtrack._jit import SOURCE_DIGEST
+
+    ind = "  "
+    lines = [f"; generated by quadtrack.lanes.llvmgen from the kernels of {SOURCE_DIGEST[:16]}",
+             f"; {W} lanes per block", ""]
+    lines += sorted(em.decls)
+    lines += ["", "define void @block(ptr noalias nocapture %M, ptr noalias nocapture readonly %S,"
+              " ptr noalias nocapture readonly %U, ptr noalias nocapture %R) nounwind {",
+              "entry:"]
+    lines += [ind + s for s in sections["entry"]]
+    lines += [ind + "br label %head", "head:",
+              ind + "%k = phi i64 [0, %entry], [%knext, %body]",
+              ind + f"%go = icmp slt i64 %k, {hi}",
+              ind + "%klast = sub i64 %k, 1",
+              ind + "br i1 %go, label %body, label %exit", "body:"]
+    lines += [ind + s for s in sections["body"]]
+    lines += [ind + "%knext = add i64 %k, 1", ind + "br i1 %any, label %head, label %exit",
+              # Python's loop variable after the loop: the last period run
+              "exit:",
+              ind + "%kx = phi i64 [%klast, %head], [%k, %body]"]
+    lines += [ind + s for s in sections["epi"]]
+    lines += [ind + "ret void", "}", ""]
+    return "\n".join(lines), lay
+
+
+# ---------------------------------------------------------------------------------------------
+# compiling and calling
+
+_LOCK = threading.Lock()
+_KEEP: list = []  # execution engines of loaded programs (their code lives as long as they do)
+_POOL: dict[int, ThreadPoolExecutor] = {}
+
+
+def _target():
+    import llvmlite.binding as ll
+    import numba
+
+    cpu = numba.config.CPU_NAME or ll.get_host_cpu_name()
+    feats = numba.config.CPU_FEATURES or ll.get_host_cpu_features().flatten()
+    tm = ll.Target.from_default_triple().create_target_machine(cpu=cpu, features=feats, opt=3,
+                                                               codemodel="jitdefault")
+    return tm, cpu, feats
+
+
+class IRProgram:
+    """A compiled lane program: :meth:`blocks` flies a stack of blocks on the numba thread
+    count's worth of threads (the calls release the GIL)."""
+
+    def __init__(self, fn, name: str):
+        self.fn = fn
+        self.name = name
+
+    def block(self, M, S, U, R) -> None:
+        self.fn(M.ctypes.data, S.ctypes.data, U.ctypes.data, R.ctypes.data)
+
+    def blocks(self, Ms, Ss, U, Rs) -> None:
+        import numba
+
+        for a in (Ms, Ss, U, Rs):
+            if a.dtype != np.float64 or not a.flags.c_contiguous:
+                raise ValueError("lane blocks must be C-contiguous float64 arrays")
+        nb = Ms.shape[0]
+        threads = min(numba.get_num_threads(), nb)
+        if threads <= 1:
+            for b in range(nb):
+                self.block(Ms[b], Ss[b], U, Rs[b])
+            return
+        pool = _POOL.get(threads)
+        if pool is None:
+            pool = _POOL[threads] = ThreadPoolExecutor(threads,
+                                                       thread_name_prefix="quadtrack-lanes")
+        list(pool.map(lambda b: self.block(Ms[b], Ss[b], U, Rs[b]), range(nb)))
+
+
+def compile_ir(ir: str, cache) -> IRProgram:
+    """Compile (or load from ``cache``, a folder) the IR; the cache file is named by the hash
+    of the IR and of the target CPU."""
+    import llvmlite.binding as ll
+
+    with _LOCK:
+        tm, cpu, feats = _target()
+        h = hashlib.sha256(f"{ir}\0{cpu}\0{feats}".encode()).hexdigest()[:20]
+        name = f"quadtrack_lanes_{h}"
+        path = cache / f"{name}.o"
+        obj = path.read_bytes() if path.exists() else None
+        if obj is None:
+            mod = ll.parse_assembly(ir)
+            mod.verify()
+            pto = ll.create_pipeline_tuning_options(speed_level=3)
+            pb = ll.create_pass_builder(tm, pto)
+            pb.getModulePassManager().run(mod, pb)
+            obj = tm.emit_object(mod)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_bytes(obj)
+            os.replace(tmp, path)
+        engine = ll.create_mcjit_compiler(ll.parse_assembly(""), tm)
+        engine.add_object_file(ll.ObjectFileRef.from_data(obj))
+        engine.finalize_object()
+        addr = engine.get_function_address("block")
+        if not addr:
+            raise Unsupported(f"the compiled program {path} has no block function")
+        _KEEP.append(engine)
+        proto = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                 ctypes.c_void_p)
+        return IRProgram(proto(addr), name)
