@@ -14,6 +14,7 @@ import pytest
 from quadtrack._jit import kernel
 from quadtrack.analysis.streaming import G_SAT, metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
+from quadtrack.errors import InputError
 from quadtrack.lanes import trace as tr
 from quadtrack.lanes.engine import _Program
 from quadtrack.scenario.builtin import load_scenario
@@ -307,3 +308,89 @@ def test_an_untraceable_configuration_flies_scalar_and_says_so(tmp_path, monkeyp
     import pandas as pd
 
     pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+@kernel
+def _toy_loop(x, p, out, n):
+    s = 0.0
+    for k in range(n):
+        a = x[0] * p[0] + x[1] * k
+        b = x[2] - p[1]
+        out[0] += min(a, b) - max(a, b)  # numba's min / max with nan
+        out[1] += (k % 3) - (k - 5) // 3 + (k - 7) % 4  # Python's floor division and modulo
+        out[2] += 1.0 if a < b else (2.0 if a != a or b != b else 0.0)
+        out[3] += abs(b) + math.copysign(1.0, b) + math.floor(a) + int(min(1e6, max(-1e6, b)))
+        out[4] += (math.sin(a) + math.cos(b) + math.atan2(a, b)
+                   + math.asin(min(1.0, max(-1.0, 0.1 * a))) + math.acos(min(1.0, 0.2 * abs(b))))
+        out[5] += math.exp(-abs(a)) + math.log(1.0 + abs(b)) + math.tanh(a) + math.sqrt(abs(a))
+        out[6] += a ** 3 + (b ** -2 if b != 0.0 else 0.0)
+        out[7] += 1.0 if math.isfinite(a / b) else -1.0
+        s += 0.5 * out[0]
+        x[0] = x[0] + 0.01 * math.sin(s)
+        if out[3] > 1e3:
+            break
+    return s
+
+
+def test_the_llvm_backend_computes_what_numba_computes(tmp_path):
+    """Every operation the IR backend prints, on a toy period loop over four lanes (one with
+    a nan, one that stops early): the integer, comparison and branch results equal numba's
+    compile of the kernel exactly, the float results within rounding (fused multiply-adds,
+    transcendentals within 2 ulp)."""
+    from quadtrack.lanes import llvmgen
+
+    W, n = 4, 25
+    xs = np.array([[0.3, 0.02, 1.7], [-1.2, 0.05, np.nan], [2.5, -0.3, -4.0],
+                   [40.0, 3.0, 0.0]])
+    ps = np.array([[1.1, 0.4], [0.9, -0.2], [1.3, 0.1], [1.0, 0.0]])
+
+    def make():
+        return (tr.TArray.of("x", "state", xs[0]), tr.TArray.of("p", "param", ps[0]),
+                tr.TArray.of("out", "state", np.zeros(8)),
+                tr.TArray.of("n", "uniform", np.array([float(n)]), opaque=True)[0])
+
+    t = tr.trace(_toy_loop, make, keep=frozenset({"x", "out"}))
+    ir, lay = llvmgen.generate(t, {"x", "out"}, W)
+    prog = llvmgen.compile_ir(ir, tmp_path)
+    M = np.zeros(lay.m_slots * W)
+    Mv = M.reshape(lay.m_slots, W)
+    Mv[lay.m_base["x"]:lay.m_base["x"] + 3] = xs.T
+    Mv[lay.m_base["p"]:lay.m_base["p"] + 2] = ps.T
+    Mv[lay.alive] = 1.0
+    U = np.zeros(max(lay.u_size, 1))
+    U[lay.u_base["n"]] = n
+    prog.block(M, np.zeros(8), U, np.zeros(8))
+    o = lay.m_base["out"]
+    for ln in range(W):
+        x, out = xs[ln].copy(), np.zeros(8)
+        s = _toy_loop(x, ps[ln], out, n)
+        got = Mv[o:o + 8, ln]
+        np.testing.assert_array_equal(got[[1, 2, 7]], out[[1, 2, 7]])  # exact
+        np.testing.assert_allclose(got, out, rtol=1e-12, atol=0.0, equal_nan=True)
+        np.testing.assert_allclose(Mv[lay.results[0], ln], s, rtol=1e-12, equal_nan=True)
+        np.testing.assert_allclose(Mv[lay.m_base["x"], ln], x[0], rtol=1e-12)
+    assert Mv[o + 2, 1] == 2.0 * n  # the nan lane took the nan branch in every period
+    # the fourth lane leaves the loop early (out[3] grows past 1e3), the others run n periods
+    assert Mv[o + 3, 3] > 1e3 and Mv[o + 3, 0] < 1e3
+
+
+def test_the_numba_backend_flies_the_same_runs(monkeypatch):
+    """The numba backend (for what the LLVM backend does not print, and by choice) flies the
+    paper's runs to the same statuses and periods, within 1e-9 of the LLVM backend."""
+    runs = _paper_runs(duration=2.0)[:6]
+    fa: list = []
+    sa, pa, aa, _ = fly_batch(runs, fa, engine="lanes")
+    monkeypatch.setenv("QUADTRACK_LANE_BACKEND", "numba")
+    fb: list = []
+    rep: dict = {}
+    sb, pb, ab, _ = fly_batch(runs, fb, engine="lanes", report=rep)
+    assert rep["lanes"] == 6
+    np.testing.assert_array_equal(sa, sb)
+    np.testing.assert_array_equal(pa, pb)
+    # as for the scalar engine: the last-input entries are moments near 0 (an absolute floor)
+    np.testing.assert_allclose(aa, ab, rtol=1e-9, atol=1e-10, equal_nan=True)
+    for a, b in zip(fa, fb, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    monkeypatch.setenv("QUADTRACK_LANE_BACKEND", "cuda")
+    with pytest.raises(InputError, match=r"\$QUADTRACK_LANE_BACKEND = 'cuda'"):
+        fly_batch(runs, engine="lanes")

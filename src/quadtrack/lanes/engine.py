@@ -235,7 +235,7 @@ def _build(t, run, lanes: int):
 
 def program_for(run, lanes: int) -> _Program:
     """The lane program that flies ``run`` (traced, generated and loaded on first use)."""
-    key = (_key(run), lanes)
+    key = (_key(run), lanes, backend())
     env = None
     with _LOCK:
         for p in _PROGRAMS.get(key, []):
