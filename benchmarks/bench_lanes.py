@@ -2,7 +2,7 @@
 
     python benchmarks/bench_lanes.py [--sizes 8 64 1024] [--duration 10] [--controllers ...]
                                      [--scenarios paper f450-realistic] [--repeats 3]
-                                     [--lanes 4 8 16]
+                                     [--lanes 4 8 16] [--backends llvm numba]
 
 For each scenario and controller: M run-steps/s (control periods of all runs per second) of
 ``fly_batch(engine="lanes")`` and ``fly_batch(engine="scalar")`` for N runs (the plant's mass
@@ -13,7 +13,8 @@ the same process, with its ideal on all cores. Also the agreement of the two eng
 relative difference of the final states and of the stored metrics), beside how much the scalar
 engine's own final states move when the plant's mass is one ulp larger (the closed loop's
 sensitivity: a floor for any agreement). ``--lanes`` compares block sizes (``$QUADTRACK_LANES``;
-default: the engine's, one vector register of doubles).
+default: the engine's, one vector register of doubles); ``--backends`` the lane program's
+printers (``$QUADTRACK_LANE_BACKEND``: LLVM IR, or a numba source), with their compile times.
 """
 
 from __future__ import annotations
@@ -100,6 +101,11 @@ def agreement(runs) -> tuple[float, float, str]:
     return dx, worst, name
 
 
+def _set(backend: str, lanes: int) -> None:
+    os.environ["QUADTRACK_LANE_BACKEND"] = backend
+    os.environ["QUADTRACK_LANES"] = str(lanes)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[8, 64, 1024])
@@ -109,8 +115,11 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--lanes", type=int, nargs="+", default=None,
                     help="lanes per block to compare (default: the engine's default)")
+    ap.add_argument("--backends", nargs="+", default=["llvm"], choices=["llvm", "numba"],
+                    help="lane program backends to compare (default llvm)")
     args = ap.parse_args()
     lane_counts = args.lanes or [default_lanes()]
+    configs = [(b, n) for b in args.backends for n in lane_counts]
     cores = numba.config.NUMBA_NUM_THREADS
     import llvmlite.binding as ll
 
@@ -121,27 +130,30 @@ def main() -> int:
     for scenario in args.scenarios:
         for ctrl in args.controllers:
             warm = runs_for(scenario, ctrl, 16, 1.0)
-            t0 = time.perf_counter()
             rep: dict = {}
-            for lanes in lane_counts:
-                os.environ["QUADTRACK_LANES"] = str(lanes)
+            ready = []
+            for be, lanes in configs:
+                _set(be, lanes)
+                t0 = time.perf_counter()
                 fly_batch(warm, engine="lanes", report=rep)
+                ready.append(f"{be} {lanes} lanes {time.perf_counter() - t0:.1f} s")
             fly_batch(warm[:2], engine="scalar")
-            print(f"{scenario} / {ctrl}: programs ready in {time.perf_counter() - t0:.1f} s"
-                  f"{'; lane fallback: ' + str(rep['fallback']) if rep['fallback'] else ''}")
+            print(f"{scenario} / {ctrl}: programs ready (traced and compiled, or loaded): "
+                  + ", ".join(ready)
+                  + (f"; lane fallback: {rep['fallback']}" if rep["fallback"] else ""))
             twenty = runs_for(scenario, ctrl, 20, args.duration)
-            for lanes in lane_counts:
-                os.environ["QUADTRACK_LANES"] = str(lanes)
+            for be, lanes in configs:
+                _set(be, lanes)
                 dx, da, worst = agreement(twenty)
-                print(f"  blocks of {lanes} lanes vs scalar, 20 runs of {args.duration:g} s: "
-                      f"final state max rel {dx:.2e}, stored metrics max rel {da:.2e} ({worst})")
+                print(f"  {be}, blocks of {lanes} lanes vs scalar, 20 runs of {args.duration:g} s:"
+                      f" final state max rel {dx:.2e}, stored metrics max rel {da:.2e} ({worst})")
             print(f"  scalar vs scalar with the mass one ulp off: {sensitivity(twenty):.2e}")
             for n in args.sizes:
                 runs = runs_for(scenario, ctrl, n, args.duration)
                 scalar = {t: rate(runs, "scalar", t, args.repeats)[0]
                           for t in sorted({1, cores})}
-                for lanes in lane_counts:
-                    os.environ["QUADTRACK_LANES"] = str(lanes)
+                for be, lanes in configs:
+                    _set(be, lanes)
                     cells = []
                     for threads, sr in scalar.items():
                         lr, lrep = rate(runs, "lanes", threads, args.repeats)
@@ -149,8 +161,8 @@ def main() -> int:
                                      f"{lr:6.2f}, scalar {sr:5.2f} ({lr / sr:4.1f}x)")
                         if lrep.get("scalar"):
                             cells[-1] += f" [{lrep['scalar']} runs fell back]"
-                    print(f"  N = {n:5d}, L = {lanes:2d}  " + ";  ".join(cells)
-                          + "  M run-steps/s")
+                    tag = f"{be}, L = {lanes:2d}" if len(configs) > 1 else f"L = {lanes}"
+                    print(f"  N = {n:5d}, {tag}  " + ";  ".join(cells) + "  M run-steps/s")
             numba.set_num_threads(cores)
     ref = c_reference(3)
     if ref is not None:

@@ -223,3 +223,15 @@ def test_a_bench_on_a_dask_cluster_gives_the_same_numbers(tmp_path):
         remote = run_bench(suite, tmp_path / "dask", scheduler=client, figures=False, echo=None)
     assert remote.flown == local.flown == 12
     pd.testing.assert_frame_equal(local.summary, remote.summary)
+
+
+def test_a_bench_on_the_lane_engine_gives_the_same_numbers_to_rounding(tmp_path):
+    suite = load_suite(_suite_file(tmp_path), controllers=["RAS-BSC", "PID"])
+    a = run_bench(suite, tmp_path / "scalar", figures=False, engine="scalar", echo=None)
+    b = run_bench(suite, tmp_path / "lanes", figures=False, engine="lanes", echo=None)
+    assert a.flown == b.flown == 12
+    ra, rb = _deterministic(a.runs), _deterministic(b.runs)
+    assert ra["status"].tolist() == rb["status"].tolist()
+    num = [c for c in ra.columns if pd.api.types.is_float_dtype(ra[c])]
+    pd.testing.assert_frame_equal(ra[num], rb[num], rtol=1e-9, atol=1e-12)
+    assert a.leaderboard["controller"].tolist() == b.leaderboard["controller"].tolist()

@@ -12,6 +12,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from quadtrack.analysis.margins import hover_margins
@@ -206,6 +207,21 @@ def test_a_folder_holding_another_tuning_is_refused(suite, tmp_path):
     with pytest.raises(InputError, match="other settings"):
         _tune(suite, tmp_path / "t", trials=4, validate=False, figures=False,
               cvar_alpha=0.5)
+
+
+def test_a_tuning_on_the_lane_engine_matches_the_scalar_one_and_keeps_its_engine(suite,
+                                                                                 tmp_path):
+    """The same trials on the lane engine: the same gains asked, objectives equal to rounding;
+    the study records its engine, so it is not resumed on the other."""
+    kw = dict(controller="RAS-BSC", trials=8, validate=False, figures=False)
+    a = _tune(suite, tmp_path / "s", engine="scalar", **kw)
+    b = _tune(suite, tmp_path / "l", engine="lanes", **kw)
+    pcols = [c for c in a.trials.columns if c.startswith("param:")]
+    assert pcols and a.trials[pcols].equals(b.trials[pcols])
+    assert a.trials["flown"].sum() >= 3
+    np.testing.assert_allclose(b.trials["objective"], a.trials["objective"], rtol=1e-9)
+    with pytest.raises(InputError, match=r"other settings \(engine\)"):
+        _tune(suite, tmp_path / "l", engine="scalar", **dict(kw, trials=12))
 
 
 def test_hover_margins_of_a_pd_loop_match_the_closed_form():

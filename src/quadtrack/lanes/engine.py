@@ -4,11 +4,13 @@
 what the traced program depends on (controller, period, substeps, array shapes, the values shared
 by a block: options, reference, disturbance, sensor and metric settings; and the guards of the
 trace: the plant kind, the options and gains it branches on), and flies each group in blocks of
-``L`` lanes on all cores (one block per work item). The program of a group is traced from
-:func:`quadtrack.sim.loop.closed_loop` itself (:mod:`quadtrack.lanes.trace`), printed as a
-numba kernel (:mod:`quadtrack.lanes.codegen`) into the user's cache directory and compiled once
-per program and CPU (numba's cache keys on the CPU and its features: the widest vectors the host
-has are used, and a different CPU gets its own compile).
+:func:`default_lanes` lanes (one vector register of doubles) on all cores, one block per work
+item. The program of a group is traced from :func:`quadtrack.sim.loop.closed_loop` itself
+(:mod:`quadtrack.lanes.trace`), printed as LLVM IR (:mod:`quadtrack.lanes.llvmgen`; or as a
+numba kernel, :mod:`quadtrack.lanes.codegen`, with ``$QUADTRACK_LANE_BACKEND=numba`` or for
+what the IR backend does not print) into the user's cache directory and compiled once per
+program and CPU (for the host CPU and its features: the widest vectors it has; a different CPU
+gets its own compile).
 
 A group whose configuration cannot be traced is returned to the caller to fly on the scalar
 batch engine, with the reason (:attr:`LaneReport.fallback`).
