@@ -1,4 +1,6 @@
-"""Print a traced closed loop (:mod:`quadtrack.lanes.trace`) as a numba kernel over a lane block.
+"""Print a traced closed loop (:mod:`quadtrack.lanes.trace`) as a numba kernel over a lane block
+(the numba backend; :func:`prepare`, the layout and what is live, serves both backends, see
+:mod:`quadtrack.lanes.llvmgen`).
 
 Memory of a block of ``L`` lanes (one float64 array ``M``, structure of arrays): every element
 of every per-run array (state, buffers, accumulator, parameters, the locals the period loop

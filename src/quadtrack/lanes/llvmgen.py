@@ -555,7 +555,7 @@ def _generate(t, outputs, W):
 
 _LOCK = threading.Lock()
 _KEEP: list = []  # execution engines of loaded programs (their code lives as long as they do)
-_POOL: dict[int, ThreadPoolExecutor] = {}
+_POOL: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
 def _target():
@@ -592,10 +592,10 @@ class IRProgram:
             for b in range(nb):
                 self.block(Ms[b], Ss[b], U, Rs[b])
             return
-        pool = _POOL.get(threads)
+        key = (os.getpid(), threads)  # a forked child has none of its parent's threads
+        pool = _POOL.get(key)
         if pool is None:
-            pool = _POOL[threads] = ThreadPoolExecutor(threads,
-                                                       thread_name_prefix="quadtrack-lanes")
+            pool = _POOL[key] = ThreadPoolExecutor(threads, thread_name_prefix="quadtrack-lanes")
         list(pool.map(lambda b: self.block(Ms[b], Ss[b], U, Rs[b]), range(nb)))
 
 
