@@ -165,7 +165,7 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
         Send chunks of runs to this Dask scheduler instead of the local engine.
     runs_per_chunk : int, optional
         Runs per chunk (default 8 locally, 16 on Dask; 64 with the lane engine, whose blocks of
-        16 lanes then keep every core busy).
+        4 lanes (AVX2; 8 with AVX-512) then keep every core busy).
     figures : bool
     progress : bool, optional
         Force the progress bar on or off (default: on when stderr is a terminal).
