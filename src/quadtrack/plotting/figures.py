@@ -264,6 +264,16 @@ def _render(job: tuple[str, str]) -> str:
     return str(path)
 
 
+
+def _default_sigterm() -> None:
+    """In a forked figure worker: the default SIGTERM action. The pool ends its workers with
+    SIGTERM, and the handler the CLI installs (raise KeyboardInterrupt, to unwind staging
+    folders) would print a traceback from a worker that was exiting anyway."""
+    import signal
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def paper_figures(results: Mapping[str, SimResult], outdir: str | Path,
                   workers: int | None = None) -> list[Path]:
     """Write the 16 figures (content of the paper's Figs. 2-17).
@@ -292,7 +302,7 @@ def paper_figures(results: Mapping[str, SimResult], outdir: str | Path,
     _SHARED["results"] = results
     try:
         if workers > 1 and "fork" in mp.get_all_start_methods():
-            with mp.get_context("fork").Pool(workers) as pool:
+            with mp.get_context("fork").Pool(workers, initializer=_default_sigterm) as pool:
                 paths = pool.map(_render, jobs, chunksize=1)
         else:
             paths = [_render(j) for j in jobs]
