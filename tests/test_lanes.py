@@ -5,6 +5,7 @@ with the scalar engine."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from types import SimpleNamespace
 
@@ -137,6 +138,11 @@ def test_guards_tell_which_runs_a_program_serves():
         run = SimpleNamespace(p=np.array(v))
         assert prog.serves(run, {"p": run.p})[0] is want
     assert len(prog.memo) == 3  # p[1] = 1, 2, -1: the fourth and fifth runs were looked up
+    # and as plain data (the disk cache of programs), through JSON
+    compact = json.loads(json.dumps(tr.compact_guards(guards)))
+    for v, _ in cases:
+        env = {"p": np.array(v)}
+        assert tr.evaluate_compact(compact, env) == tr.evaluate_guards(guards, env)
 
 
 def test_untraceable_constructs_are_named():
@@ -293,6 +299,7 @@ def test_an_untraceable_configuration_flies_scalar_and_says_so(tmp_path, monkeyp
 
     monkeypatch.setattr(le.tr, "trace", refuse)
     monkeypatch.setattr(le, "_PROGRAMS", {})
+    monkeypatch.setenv("QUADTRACK_CACHE_DIR", str(tmp_path / "cache"))  # no recorded program
     spec = load_campaign_spec({"name": "fallback", "scenario": "paper",
                                "controllers": ["RAS-BSC"], "runs": 3, "seed": 1,
                                "overrides": {"simulation.duration": 2.0}})
@@ -394,3 +401,40 @@ def test_the_numba_backend_flies_the_same_runs(monkeypatch):
     monkeypatch.setenv("QUADTRACK_LANE_BACKEND", "cuda")
     with pytest.raises(InputError, match=r"\$QUADTRACK_LANE_BACKEND = 'cuda'"):
         fly_batch(runs, engine="lanes")
+
+
+def test_a_later_process_loads_the_program_without_tracing(tmp_path, monkeypatch):
+    """The LLVM backend records each program (guards, layout, object code) in the cache: a new
+    process flies the same configuration without tracing, bit for bit; an entry whose object
+    file is gone is traced again."""
+    from quadtrack.lanes import engine as le
+
+    monkeypatch.setenv("QUADTRACK_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(le, "_PROGRAMS", {})
+    runs = _paper_runs(duration=1.0)[:5]
+    fa: list = []
+    sa, pa, aa, _ = fly_batch(runs, fa, engine="lanes")
+    assert len(list((tmp_path / "lanes").glob("quadtrack_programs_*.json"))) == 1
+    trace = le.tr.trace
+
+    def no_trace(*a, **k):
+        raise AssertionError("traced")
+
+    monkeypatch.setattr(le, "_PROGRAMS", {})  # as a new process
+    monkeypatch.setattr(le.tr, "trace", no_trace)
+    fb: list = []
+    sb, pb, ab, _ = fly_batch(runs, fb, engine="lanes")
+    np.testing.assert_array_equal(sa, sb)
+    np.testing.assert_array_equal(pa, pb)
+    np.testing.assert_array_equal(aa, ab)
+    for a, b in zip(fa, fb, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for o in (tmp_path / "lanes").glob("*.o"):
+        o.unlink()
+    monkeypatch.setattr(le, "_PROGRAMS", {})
+    monkeypatch.setattr(le.tr, "trace", trace)
+    fc: list = []
+    sc, _, ac, _ = fly_batch(runs, fc, engine="lanes")
+    np.testing.assert_array_equal(sc, sa)
+    np.testing.assert_array_equal(ac, aa)
+    assert list((tmp_path / "lanes").glob("*.o"))

@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import json
 import os
 import sys
 import threading
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numba
@@ -103,12 +104,17 @@ class _Program:
     inputs: list | None = None  #: what the guards read (trace.guard_inputs)
     memo: dict = field(default_factory=dict)  #: those values' bytes -> whether the guards hold
 
+    def outcome(self, env) -> tuple:
+        if isinstance(self.guards, dict):  # loaded from the disk cache
+            return tr.evaluate_compact(self.guards, env)
+        return tr.evaluate_guards(self.guards, env)
+
     def serves(self, run, env: dict | None) -> tuple[bool, dict | None]:
         """Whether this program's guards hold for ``run`` (memoised by what they read);
         returns the answer and the run's flat arrays if they had to be built."""
         if self.inputs is None:
             env = env if env is not None else _env(run)
-            return tr.evaluate_guards(self.guards, env) == self.signature, env
+            return self.outcome(env) == self.signature, env
         flat: dict[str, np.ndarray] = {}
         vals = np.empty(len(self.inputs))
         for i, (name, idx) in enumerate(self.inputs):
@@ -120,7 +126,7 @@ class _Program:
         hit = self.memo.get(key)
         if hit is None:
             env = env if env is not None else _env(run)
-            hit = self.memo[key] = tr.evaluate_guards(self.guards, env) == self.signature
+            hit = self.memo[key] = self.outcome(env) == self.signature
         return hit, env
 
 
@@ -235,6 +241,83 @@ def _build(t, run, lanes: int):
     return _load(src), lay
 
 
+# the disk cache of programs: what a trace gives (guards, layout, object code) by configuration,
+# so that a later process skips tracing (about 2 s per program)
+
+
+def _lanes_digest() -> str:
+    """Hash of the lane engine's own sources (the tracer and the printers: not in the compiled
+    kernels' digest) and of the kernels'."""
+    global _DIGEST
+    if _DIGEST is None:
+        from quadtrack._jit import SOURCE_DIGEST
+
+        h = hashlib.sha256(SOURCE_DIGEST.encode())
+        for f in sorted(Path(__file__).parent.glob("*.py")):
+            h.update(f.read_bytes())
+        _DIGEST = h.hexdigest()
+    return _DIGEST
+
+
+_DIGEST: str | None = None
+
+
+def _disk_file(key) -> Path:
+    h = hashlib.sha256(f"{_lanes_digest()}\0{llvmgen.target_id()}\0{key!r}".encode())
+    h = h.hexdigest()[:20]
+    return cache_dir() / f"quadtrack_programs_{h}.json"
+
+
+def _from_disk(run, key) -> _Program | None:
+    """A program for ``run`` recorded by an earlier process (LLVM backend), or None."""
+    if key[2] != "llvm":
+        return None
+    path = _disk_file(key)
+    try:
+        entries = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    env = _env(run)
+    for e in entries:
+        try:
+            if tr.evaluate_compact(e["guards"], env) != tuple(e["signature"]):
+                continue
+            obj = cache_dir() / e["object"]
+            module = llvmgen.load_object(obj.read_bytes(), obj.stem)
+        except (OSError, KeyError, IndexError, TypeError, ValueError):
+            continue  # a stale or partial entry: trace instead
+        lay = codegen.Layout(**e["layout"])
+        return _Program(key, e["guards"], tuple(e["signature"]), lay, module,
+                        inputs=[tuple(i) for i in e["inputs"]])
+    return None
+
+
+def _to_disk(run, key, p: _Program) -> None:
+    """Record an LLVM program for later processes (best effort: a read-only or shared cache
+    folder that loses a concurrent entry only costs a trace)."""
+    if key[2] != "llvm" or not isinstance(p.module, llvmgen.IRProgram) or p.inputs is None:
+        return
+    compact = tr.compact_guards(p.guards)
+    if compact is None:
+        return
+    path = _disk_file(key)
+    try:
+        entries = json.loads(path.read_text()) if path.exists() else []
+    except (OSError, ValueError):
+        entries = []
+    obj = f"{p.module.name}.o"
+    entries = [e for e in entries if e.get("object") != obj]  # one entry per program
+    entries.append({"guards": compact, "signature": list(p.signature),
+                    "inputs": [list(i) for i in p.inputs], "layout": asdict(p.layout),
+                    "object": obj})
+    try:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(entries))
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
 def program_for(run, lanes: int) -> _Program:
     """The lane program that flies ``run`` (traced, generated and loaded on first use)."""
     key = (_key(run), lanes, backend())
@@ -244,12 +327,17 @@ def program_for(run, lanes: int) -> _Program:
             hit, env = p.serves(run, env)
             if hit:
                 return p
+        p = _from_disk(run, key)
+        if p is not None:
+            _PROGRAMS.setdefault(key, []).append(p)
+            return p
         try:
             t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
             guards = [g for g, _ in t.guards]
             sig = tuple(v for _, v in t.guards)
             module, lay = _build(t, run, lanes)
             p = _Program(key, guards, sig, lay, module, inputs=tr.guard_inputs(guards))
+            _to_disk(run, key, p)
         except tr.TraceError as err:
             p = _Program(key, [], (), None, None, str(err))
             # an untraceable configuration: remembered for every run of this key

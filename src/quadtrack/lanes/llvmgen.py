@@ -40,7 +40,7 @@ import numpy as np
 from quadtrack.lanes import codegen
 from quadtrack.lanes import trace as tr
 
-__all__ = ["Unsupported", "compile_ir", "generate"]
+__all__ = ["IRProgram", "Unsupported", "compile_ir", "generate", "load_object"]
 
 
 class Unsupported(tr.TraceError):
@@ -569,6 +569,12 @@ def _target():
     return tm, cpu, feats
 
 
+def target_id() -> str:
+    """The CPU and features object code is compiled for (part of every cache key)."""
+    _, cpu, feats = _target()
+    return f"{cpu}:{feats}"
+
+
 class IRProgram:
     """A compiled lane program: :meth:`blocks` flies a stack of blocks on the numba thread
     count's worth of threads (the calls release the GIL)."""
@@ -620,12 +626,21 @@ def compile_ir(ir: str, cache) -> IRProgram:
             tmp = path.with_suffix(f".{os.getpid()}.tmp")
             tmp.write_bytes(obj)
             os.replace(tmp, path)
+    return load_object(obj, name)
+
+
+def load_object(obj: bytes, name: str) -> IRProgram:
+    """The program in object code ``obj`` (as :func:`compile_ir` wrote it), loaded."""
+    import llvmlite.binding as ll
+
+    with _LOCK:
+        tm, _, _ = _target()
         engine = ll.create_mcjit_compiler(ll.parse_assembly(""), tm)
         engine.add_object_file(ll.ObjectFileRef.from_data(obj))
         engine.finalize_object()
         addr = engine.get_function_address("block")
         if not addr:
-            raise Unsupported(f"the compiled program {path} has no block function")
+            raise Unsupported(f"the compiled program {name} has no block function")
         _KEEP.append(engine)
         proto = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                                  ctypes.c_void_p)

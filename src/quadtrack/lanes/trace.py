@@ -1208,6 +1208,48 @@ def guard_inputs(guards) -> list[tuple[str, int]] | None:
     return sorted(out)
 
 
+def compact_guards(guards) -> dict | None:
+    """The guard nodes as plain data (JSON-serialisable: the engine caches them on disk with
+    the program they select): ``{"nodes": [[op, args], ...], "roots": [...]}`` in topological
+    order, an argument ``{"n": i}`` (node ``i``) or a number, a load ``["ld", name, flat]``.
+    ``None`` when a guard reads at a time-dependent index (not cacheable)."""
+    if guard_inputs(guards) is None:
+        return None
+    index: dict[int, int] = {}
+    nodes: list = []
+    stack = [(g, False) for g in reversed(guards) if isinstance(g, Node)]
+    while stack:
+        n, ready = stack.pop()
+        if n.id in index:
+            continue
+        if n.op in ("ldp", "ldu", "ldm"):
+            index[n.id] = len(nodes)
+            nodes.append(["ld", n.args[0].name, int(n.args[1])])
+            continue
+        if not ready:
+            stack.append((n, True))
+            stack.extend((a, False) for a in reversed(n.args)
+                         if isinstance(a, Node) and a.id not in index)
+            continue
+        args = [{"n": index[a.id]} if isinstance(a, Node) else _py(a) for a in n.args]
+        index[n.id] = len(nodes)
+        nodes.append([n.op, args])
+    roots = [index[g.id] if isinstance(g, Node) else {"c": _py(g)} for g in guards]
+    return {"nodes": nodes, "roots": roots}
+
+
+def evaluate_compact(prog: dict, env) -> tuple:
+    """:func:`evaluate_guards` of guards in the form :func:`compact_guards` gives."""
+    vals: list = []
+    for node in prog["nodes"]:
+        if node[0] == "ld":
+            vals.append(_py(env[node[1]][node[2]]))
+        else:
+            vals.append(_FOLD[node[0]](*(vals[a["n"]] if isinstance(a, dict) else a
+                                         for a in node[1])))
+    return tuple(bool(vals[r] if isinstance(r, int) else r["c"]) for r in prog["roots"])
+
+
 def evaluate_guards(guards, env) -> tuple:
     """Evaluate the guard nodes ``guards`` for one run: ``env`` maps each storage (by name) to
     that run's flat values. Returns their truth values, to compare with the traced run's."""
