@@ -480,7 +480,11 @@ def _generate(t, outputs, W):
         out: list[str] = []
         writes = plan.ring_writes[ph]
         extra = [x for w in writes for x in w[1:] if isinstance(x, tr.Node)]
-        for n in em.order(list(roots) + extra):
+        nodes = em.order(list(roots) + extra)
+        # what the block shares first: a libm call among the vector code would make LLVM spill
+        # every live vector register around it (a call clobbers them all)
+        nodes = [n for n in nodes if not n.lane] + [n for n in nodes if n.lane]
+        for n in nodes:
             if n.op in ("ldm", "ldr") and n.args[2] != ph:
                 raise tr.TraceError(f"a value read in phase {n.args[2]} is used in {ph}")
             if em.invariant(n):
