@@ -438,3 +438,32 @@ def test_a_later_process_loads_the_program_without_tracing(tmp_path, monkeypatch
     np.testing.assert_array_equal(sc, sa)
     np.testing.assert_array_equal(ac, aa)
     assert list((tmp_path / "lanes").glob("*.o"))
+
+
+def test_a_minimum_snap_reference_flies_in_lanes():
+    """The bench's gates rung (a piecewise minimum-snap reference, segments chosen by time):
+    traced, no fallback, within 1e-9 of the scalar engine (RAS-BSC, measured 1.1e-12; SE3 on
+    this rung: 5.6e-9, its rotor commands at their limits switch on the fused multiply-adds'
+    rounding; without them 2.3e-13, docs/lanes.md)."""
+    sc = load_scenario("f450-bench").with_overrides({
+        "simulation.duration": 6.0,
+        "trajectory": {"kind": "min_snap", "speed": 2.0,
+                       "waypoints": [[0.0, 0.0, 2.0], [4.0, 3.0, 2.5], [8.0, -3.0, 3.0]]}})
+    base = pack(sc, "RAS-BSC")
+    runs = []
+    for k in range(4):
+        v = base.vehicle.copy()
+        v[V_MASS] *= 0.9 + 0.05 * k
+        runs.append(dataclasses.replace(base, vehicle=v))
+    fl: list = []
+    fs: list = []
+    rep: dict = {}
+    st, per, acc, _ = fly_batch(runs, fl, engine="lanes", report=rep)
+    st2, per2, acc2, _ = fly_batch(runs, fs, engine="scalar")
+    assert rep["lanes"] == 4 and not rep["fallback"]
+    np.testing.assert_array_equal(st, st2)
+    np.testing.assert_array_equal(per, per2)
+    for a, b in zip(fl, fs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    # accumulators: as for the paper (moments near 0: an absolute floor)
+    np.testing.assert_allclose(acc, acc2, rtol=1e-9, atol=1e-10)

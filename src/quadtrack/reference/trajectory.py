@@ -133,8 +133,11 @@ def _piecewise_into(t, rp, out):
         hold = True
     else:
         seg = 0
-        while seg < n - 1 and t >= times[seg + 1]:
-            seg += 1
+        # the last segment that has started (the times never decrease); a loop of fixed
+        # length, not a while: the lane engine traces it into straight-line code
+        for s in range(1, n):
+            if t >= times[s]:
+                seg = s
         tau = (t - times[seg]) / (times[seg + 1] - times[seg])
     T = times[seg + 1] - times[seg]
     for i in range(3):
