@@ -222,22 +222,33 @@ def test_lane_engine_is_deterministic_and_lanes_are_independent(paper_lanes):
     np.testing.assert_array_equal(acc3, acc[:3])
 
 
-def test_lane_engine_agrees_on_the_realistic_f450():
-    """The F450 with rotor dynamics, rotor-level allocation, sensor noise and latency (the
-    history ring), Dryden wind: lanes agree with the scalar engine (measured: final states
-    2.7e-12, metrics 7e-15 relative)."""
-    sc = load_scenario("f450-realistic").with_overrides({"simulation.duration": 3.0})
-    base = pack(sc, "RAS-BSC")
+def _mass_sweep(sc, controller: str, n: int):
+    """``n`` packed runs of ``sc`` with the plant's mass at 0.9, 0.95, ... of its value."""
+    base = pack(sc, controller)
     runs = []
-    for k in range(5):
+    for k in range(n):
         v = base.vehicle.copy()
         v[V_MASS] *= 0.9 + 0.05 * k
         runs.append(dataclasses.replace(base, vehicle=v))
+    return runs
+
+
+def _both_engines(runs):
+    """``(lanes, scalar, report)``: each ``(status, periods, accumulators, final states)``."""
     fl: list = []
     fs: list = []
     rep: dict = {}
     st, per, acc, _ = fly_batch(runs, fl, engine="lanes", report=rep)
     st2, per2, acc2, _ = fly_batch(runs, fs, engine="scalar")
+    return (st, per, acc, fl), (st2, per2, acc2, fs), rep
+
+
+def test_lane_engine_agrees_on_the_realistic_f450():
+    """The F450 with rotor dynamics, rotor-level allocation, sensor noise and latency (the
+    history ring), Dryden wind: lanes agree with the scalar engine (measured: final states
+    2.7e-12, metrics 7e-15 relative)."""
+    sc = load_scenario("f450-realistic").with_overrides({"simulation.duration": 3.0})
+    (st, per, acc, fl), (st2, per2, acc2, fs), rep = _both_engines(_mass_sweep(sc, "RAS-BSC", 5))
     assert rep["lanes"] == 5
     np.testing.assert_array_equal(st, st2)
     np.testing.assert_array_equal(per, per2)
@@ -449,17 +460,7 @@ def test_a_minimum_snap_reference_flies_in_lanes():
         "simulation.duration": 6.0,
         "trajectory": {"kind": "min_snap", "speed": 2.0,
                        "waypoints": [[0.0, 0.0, 2.0], [4.0, 3.0, 2.5], [8.0, -3.0, 3.0]]}})
-    base = pack(sc, "RAS-BSC")
-    runs = []
-    for k in range(4):
-        v = base.vehicle.copy()
-        v[V_MASS] *= 0.9 + 0.05 * k
-        runs.append(dataclasses.replace(base, vehicle=v))
-    fl: list = []
-    fs: list = []
-    rep: dict = {}
-    st, per, acc, _ = fly_batch(runs, fl, engine="lanes", report=rep)
-    st2, per2, acc2, _ = fly_batch(runs, fs, engine="scalar")
+    (st, per, acc, fl), (st2, per2, acc2, fs), rep = _both_engines(_mass_sweep(sc, "RAS-BSC", 4))
     assert rep["lanes"] == 4 and not rep["fallback"]
     np.testing.assert_array_equal(st, st2)
     np.testing.assert_array_equal(per, per2)

@@ -111,6 +111,15 @@ def engine_choice(engine: str | None) -> str:
     return e
 
 
+def engine_for(engine: str | None, n_runs: int) -> str:
+    """``"lanes"`` or ``"scalar"``: what :func:`engine_choice` gives for a batch of ``n_runs``
+    runs (``auto`` is lanes from :data:`AUTO_LANES_MIN` runs)."""
+    e = engine_choice(engine)
+    if e == "auto":
+        return "lanes" if n_runs >= AUTO_LANES_MIN else "scalar"
+    return e
+
+
 def fly_batch(runs: Sequence[PackedRun], final: list | None = None, engine: str | None = None,
               report: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Fly packed runs in parallel; returns ``(status, periods, accumulators, seconds)``.
@@ -133,7 +142,7 @@ def fly_batch(runs: Sequence[PackedRun], final: list | None = None, engine: str 
     scalar = list(range(R))
     rep = {"lanes": 0, "scalar": 0, "fallback": {}}
     t0 = time.perf_counter()
-    if e == "lanes" or (e == "auto" and R >= AUTO_LANES_MIN):
+    if engine_for(e, R) == "lanes":
         from quadtrack.lanes.engine import fly_lanes  # a higher layer, imported when used
 
         lane_final: list = []

@@ -74,12 +74,9 @@ def campaign_engine(spec: CampaignSpec, engine: str | None) -> str:
     """The batch engine a campaign uses: ``engine`` (or ``$QUADTRACK_ENGINE``); ``auto`` is
     ``lanes`` for campaigns of at least :data:`~quadtrack.campaign.batch.AUTO_LANES_MIN` runs
     (the batch engine's own threshold), else ``scalar``."""
-    from quadtrack.campaign.batch import AUTO_LANES_MIN, engine_choice
+    from quadtrack.campaign.batch import engine_for
 
-    e = engine_choice(engine)
-    if e == "auto":
-        e = "lanes" if spec.runs >= AUTO_LANES_MIN else "scalar"
-    return e
+    return engine_for(engine, spec.runs)
 
 
 def _chunks(spec: CampaignSpec, done: set, runs_per_chunk: int):

@@ -339,9 +339,8 @@ def program_for(run, lanes: int) -> _Program:
             p = _Program(key, guards, sig, lay, module, inputs=tr.guard_inputs(guards))
             _to_disk(run, key, p)
         except tr.TraceError as err:
-            p = _Program(key, [], (), None, None, str(err))
             # an untraceable configuration: remembered for every run of this key
-            p.guards, p.signature, p.inputs = [], (), []
+            p = _Program(key, [], (), None, None, str(err), inputs=[])
         _PROGRAMS.setdefault(key, []).append(p)
         return p
 
@@ -437,8 +436,6 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
             U[base:base + v.size] = v
         for name, ub in lay.s_ubase.items():
             U[ub] = sbase[name]
-        if p.layout.lanes != L:
-            raise AssertionError("program and block size differ")
         with numba.parallel_chunksize(1):
             p.module.blocks(Ms, Ss, U, Rs)
         rep.blocks += nb

@@ -77,6 +77,7 @@ class _Emitter:
         self.inv: dict[int, bool] = {}
         self.decls: set[str] = set()
         self.conv = tr._Converter()
+        self.kname = {"p": "0", "b": "%k", "e": "%kx"}  # the period index in each phase
         from quadtrack import _vmath
 
         self.vm = _vmath
@@ -220,6 +221,11 @@ class _Emitter:
         out.append(f"{a} = getelementptr inbounds double, ptr %{array}, i64 {index}")
         return a
 
+    def vload(self, out: list, d: str, array: str, index: str) -> None:
+        """``d`` = the vector of lanes at ``array[index]``."""
+        p = self.gep(out, array, index)
+        out.append(f"{d} = load {self.ty('f', True)}, ptr {p}, align 8")
+
     def dyn_index(self, out: list, base, idx, P: str, scale: int) -> str:
         """``(base + idx) * scale`` as an i64 operand (``idx`` a node or a number)."""
         i = self.operand(out, idx, "i", False, P)
@@ -244,10 +250,9 @@ class _Emitter:
 
         if op in ("ldm", "ldp"):
             st, flat = a[0], a[1]
-            p = self.gep(out, "M", str((lay.m_base[st.name] + flat) * W))
-            out.append(f"{d} = load {self.ty('f', True)}, ptr {p}, align 8")
             if rk != "f":
                 raise Unsupported(f"a {rk} load of {st.name}")
+            self.vload(out, d, "M", str((lay.m_base[st.name] + flat) * W))
             return
         if op == "ldu":
             st, flat = a
@@ -265,13 +270,11 @@ class _Emitter:
                 p = self.gep(out, "U", self.dyn_index(out, lay.u_base[st.name], idx, P, 1))
                 out.append(f"{d} = load double, ptr {p}, align 8")
             else:
-                p = self.gep(out, "S", self.dyn_index(out, f"%sb_{_ident(st.name)}", idx, P, W))
-                out.append(f"{d} = load {self.ty('f', True)}, ptr {p}, align 8")
+                self.vload(out, d, "S", self.dyn_index(out, f"%sb_{_ident(st.name)}", idx, P, W))
             return
         if op == "ldr":
             st, flat = a[0], a[1]
-            p = self.gep(out, "R", self.dyn_index(out, lay.r_base[st.name], flat, P, W))
-            out.append(f"{d} = load {self.ty('f', True)}, ptr {p}, align 8")
+            self.vload(out, d, "R", self.dyn_index(out, lay.r_base[st.name], flat, P, W))
             return
         if op == "k":
             out.append(f"{d} = add i64 {self.kname[P]}, 0")
@@ -471,9 +474,7 @@ def _generate(t, outputs, W):
     plan = codegen.prepare(t, outputs, W)
     lay, lp = plan.layout, plan.loop
     em = _Emitter(t, lay)
-    em.kname = {"p": "0", "b": "%k", "e": "%kx"}
     VF = em.ty("f", True)
-    sections: dict[str, list[str]] = {}
     hoist_roots: list[tr.Node] = []
 
     def phase(ph: str, P: str, roots: list) -> list[str]:
@@ -528,7 +529,6 @@ def _generate(t, outputs, W):
         hoist.append(f"%sb_{_ident(name)} = fptosi double {v} to i64")
     for n in em.order(hoist_roots):
         em.emit(hoist, n, "h")
-    sections = {"entry": hoist + pro, "body": body, "epi": epi}
     from quadtrack._jit import SOURCE_DIGEST
 
     ind = "  "
@@ -538,18 +538,18 @@ def _generate(t, outputs, W):
     lines += ["", "define void @block(ptr noalias nocapture %M, ptr noalias nocapture readonly %S,"
               " ptr noalias nocapture readonly %U, ptr noalias nocapture %R) nounwind {",
               "entry:"]
-    lines += [ind + s for s in sections["entry"]]
+    lines += [ind + s for s in hoist + pro]
     lines += [ind + "br label %head", "head:",
               ind + "%k = phi i64 [0, %entry], [%knext, %body]",
               ind + f"%go = icmp slt i64 %k, {hi}",
               ind + "%klast = sub i64 %k, 1",
               ind + "br i1 %go, label %body, label %exit", "body:"]
-    lines += [ind + s for s in sections["body"]]
+    lines += [ind + s for s in body]
     lines += [ind + "%knext = add i64 %k, 1", ind + "br i1 %any, label %head, label %exit",
               # Python's loop variable after the loop: the last period run
               "exit:",
               ind + "%kx = phi i64 [%klast, %head], [%k, %body]"]
-    lines += [ind + s for s in sections["epi"]]
+    lines += [ind + s for s in epi]
     lines += [ind + "ret void", "}", ""]
     return "\n".join(lines), lay
 

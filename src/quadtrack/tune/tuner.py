@@ -415,9 +415,9 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     v.choice("--sampler", sampler, SAMPLERS)
     v.choice("--objective", objective, OBJECTIVES)
     trials = v.positive_int("--trials", trials)
-    from quadtrack.campaign.batch import AUTO_LANES_MIN, engine_choice
+    from quadtrack.campaign.batch import engine_choice, engine_for
 
-    eng = engine_choice(engine)  # a bad name is refused before anything is written
+    engine_choice(engine)  # a bad name is refused before anything is written
     batch = v.positive_int("--batch", batch)
     train_seeds = v.positive_int("--train-seeds", train_seeds)
     cvar_alpha = v.positive("--cvar-alpha", cvar_alpha)
@@ -443,7 +443,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
                    "objective": objective, "objective_version": OBJECTIVE_VERSION,
                    "cvar_alpha": cvar_alpha, "sampler": sampler, "seed": seed,
                    "space": [(d.name, d.low, d.high, d.log) for d in space]}
-    if eng == "lanes" or (eng == "auto" and batch * len(training.runs) >= AUTO_LANES_MIN):
+    if engine_for(engine, batch * len(training.runs)) == "lanes":
         # the lane engine's results differ from the scalar engine's by rounding: a study
         # resumes on the engine it started on (bit-identical to an uninterrupted one)
         study_attrs["engine"] = "lanes"
