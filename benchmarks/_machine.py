@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 C_SOURCE = Path(__file__).parent / "c_reference" / "rasbsc_loop.c"
+C_LANES_SOURCE = Path(__file__).parent / "c_reference" / "rasbsc_lanes.c"
 
 
 def machine() -> str:
@@ -59,3 +60,39 @@ def c_reference(repeats: int) -> tuple[float, np.ndarray] | None:
         out = subprocess.run([str(exe), str(repeats)], check=True, capture_output=True,
                              text=True).stdout.split("\n")
     return float(out[0].split()[1]), np.array([float(v) for v in out[2].split()[1:]])
+
+
+class CLanes:
+    """The hand-written lane version of the C reference (``c_reference/rasbsc_lanes.c``), built
+    once with ``cc -O3 -march=native -fopenmp`` for blocks of ``lanes``: what a program of the
+    same closed loop written for this CPU's vector units reaches (the ceiling the lane engine is
+    measured against). ``None`` from :meth:`build` without a C compiler with OpenMP."""
+
+    def __init__(self, exe: Path, tmp: tempfile.TemporaryDirectory, lanes: int):
+        self.exe, self._tmp, self.lanes = exe, tmp, lanes
+
+    @classmethod
+    def build(cls, lanes: int) -> CLanes | None:
+        cc = shutil.which("cc") or shutil.which("gcc")
+        if cc is None:
+            return None
+        tmp = tempfile.TemporaryDirectory()
+        exe = Path(tmp.name) / "rasbsc_lanes"
+        r = subprocess.run([cc, "-O3", "-march=native", "-fno-math-errno", "-fopenmp",
+                            f"-DLANES={lanes}", "-o", str(exe), str(C_LANES_SOURCE), "-lm"],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            tmp.cleanup()
+            return None
+        return cls(exe, tmp, lanes)
+
+    def run(self, runs: int, steps: int, threads: int, repeats: int) -> tuple[float, np.ndarray]:
+        """Best M run-steps/s over ``repeats`` flights of ``runs`` runs of ``steps`` periods on
+        ``threads`` threads, and lane 0's final plant state (the nominal mass)."""
+        env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+        out = subprocess.run([str(self.exe), str(runs), str(steps), str(repeats)], check=True,
+                             capture_output=True, text=True, env=env).stdout.split("\n")
+        best = float(out[1].split()[1])
+        blocks = -(-runs // self.lanes)
+        rate = blocks * self.lanes * steps / best / 1e6
+        return rate, np.array([float(v) for v in out[3].split()[1:]])

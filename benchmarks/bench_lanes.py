@@ -8,13 +8,17 @@ For each scenario and controller: M run-steps/s (control periods of all runs per
 ``fly_batch(engine="lanes")`` and ``fly_batch(engine="scalar")`` for N runs (the plant's mass
 drawn from -20 % to +20 %) on one core and on all cores, best of the repeats, after a warm-up
 call that compiles or loads the programs; the lane engine's fallbacks, if any; and the plain C
-reference loop (``benchmarks/c_reference``, one core, the paper plant and RAS-BSC) measured in
-the same process, with its ideal on all cores. Also the agreement of the two engines (largest
-relative difference of the final states and of the stored metrics), beside how much the scalar
-engine's own final states move when the plant's mass is one ulp larger (the closed loop's
-sensitivity: a floor for any agreement). ``--lanes`` compares block sizes (``$QUADTRACK_LANES``;
-default: the engine's, one vector register of doubles); ``--backends`` the lane program's
-printers (``$QUADTRACK_LANE_BACKEND``: LLVM IR, or a numba source), with their compile times.
+reference loop (``benchmarks/c_reference/rasbsc_loop.c``, one core, the paper plant and RAS-BSC)
+measured in the same process, with its ideal on all cores; and, on the paper plant, the same C
+loop written by hand in lanes (``rasbsc_lanes.c``: blocks of one vector register, the closed
+loop without quadtrack's metrics, crash checks or masking) at the same N and cores, with its
+lane 0 checked against the scalar C loop: what a hand-written program reaches here. Also the
+agreement of the two engines (largest relative difference of the final states and of the stored
+metrics), beside how much the scalar engine's own final states move when the plant's mass is one
+ulp larger (the closed loop's sensitivity: a floor for any agreement). ``--lanes`` compares
+block sizes (``$QUADTRACK_LANES``; default: the engine's, one vector register of doubles);
+``--backends`` the lane program's printers (``$QUADTRACK_LANE_BACKEND``: LLVM IR, or a numba
+source), with their compile times.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import numba
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import c_reference, machine
+from _machine import CLanes, c_reference, machine
 
 from quadtrack.analysis.streaming import metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
@@ -125,6 +129,7 @@ def main() -> int:
 
     feats = ll.get_host_cpu_features()
     vec = [f for f in ("avx512f", "avx2", "sse2") if feats.get(f)]
+    clanes = CLanes.build(default_lanes())
     print(f"machine: {machine()}; numba threads {cores}; LLVM target "
           f"{ll.get_host_cpu_name()} ({', '.join(vec)}: the lane kernels compile for it)\n")
     for scenario in args.scenarios:
@@ -163,12 +168,24 @@ def main() -> int:
                             cells[-1] += f" [{lrep['scalar']} runs fell back]"
                     tag = f"{be}, L = {lanes:2d}" if len(configs) > 1 else f"L = {lanes}"
                     print(f"  N = {n:5d}, {tag}  " + ";  ".join(cells) + "  M run-steps/s")
+                if clanes is not None and scenario == "paper" and ctrl == "RAS-BSC":
+                    steps = round(args.duration * 400)
+                    hand = [f"{t} core{'s' if t > 1 else ''} "
+                            f"{clanes.run(n, steps, t, args.repeats)[0]:6.2f}"
+                            for t in sorted({1, cores})]
+                    print(f"  N = {n:5d}, C by hand in lanes of {clanes.lanes}:  "
+                          + ";  ".join(hand) + "  M run-steps/s")
             numba.set_num_threads(cores)
     ref = c_reference(3)
     if ref is not None:
         c = 60000 / ref[0] / 1e6
         print(f"\nplain C reference (paper plant, RAS-BSC, cc -O2, one core): {c:.2f} M "
               f"run-steps/s; x {cores} cores = {cores * c:.2f}")
+        if clanes is not None:
+            _, x0 = clanes.run(clanes.lanes, 60000, 1, 1)
+            d = float(np.max(np.abs(x0 - ref[1]) / np.maximum(np.abs(ref[1]), 1e-300)))
+            print(f"C by hand in lanes (cc -O3 -march=native, blocks of {clanes.lanes}): lane 0"
+                  f" vs the scalar C loop after 150 s, final state max rel {d:.2e}")
     return 0
 
 
