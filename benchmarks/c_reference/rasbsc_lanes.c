@@ -19,6 +19,7 @@
  * Prints: the median and minimum wall time [s] to fly RUNS runs of STEPS periods, the lane
  * count, and lane 0's final plant state.
  */
+#include <immintrin.h>
 #include <math.h>
 #include <omp.h>
 #include <stdio.h>
@@ -48,8 +49,17 @@ static const double DPHASE[6] = {0.0, 0.3, -0.1, 0.2, -0.25, 0.0};
 /* ---- element-wise helpers (each compiles to one or two vector instructions) ---- */
 static inline vd splat(double a) { vd r; for (int l = 0; l < W; l++) r[l] = a; return r; }
 static inline vd sel(vl m, vd a, vd b) { return (vd)((m & (vl)a) | (~m & (vl)b)); }
+#if W == 4 && defined(__AVX__)
+/* GCC turns an element loop of floor into four scalar roundings: the intrinsics instead */
+static inline vd vfloor(vd a) { return (vd)_mm256_floor_pd((__m256d)a); }
+static inline vd vsqrt(vd a) { return (vd)_mm256_sqrt_pd((__m256d)a); }
+#elif W == 8 && defined(__AVX512F__)
+static inline vd vfloor(vd a) { return (vd)_mm512_roundscale_pd((__m512d)a, 0x09); }
+static inline vd vsqrt(vd a) { return (vd)_mm512_sqrt_pd((__m512d)a); }
+#else
 static inline vd vfloor(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = floor(a[l]); return r; }
 static inline vd vsqrt(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = sqrt(a[l]); return r; }
+#endif
 static inline vd vabs(vd a) { return (vd)((vl)a & ~(vl)splat(-0.0)); }
 static inline vd vcopysign(vd a, vd s) {
     vl sign = (vl)splat(-0.0);

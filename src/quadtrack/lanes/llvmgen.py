@@ -139,6 +139,11 @@ class _Emitter:
             return conv.convert(vm.vatan2)(a[0], 1.0)
         return conv.convert(vm.vasin if n.op == "asin" else vm.vacos)(a[0])
 
+    def node_id(self, x) -> int:
+        """The id of the node ``x`` stands for (-1 for a number)."""
+        x = self.resolve(x)
+        return x.id if isinstance(x, tr.Node) else -1
+
     def order(self, roots) -> list[tr.Node]:
         """The nodes ``roots`` need, each after its arguments: depth first from the roots in
         their order (measured on the paper's and the F450's programs: fewer spills, and 1.2x
@@ -348,8 +353,11 @@ class _Emitter:
             self.copy(out, d, arg(0), T, rk, rl)
             return
         if op == "sel":
-            c = self.operand(out, a[0], "b", _lane(a[0]), P)
-            ct = self.ty("b", _lane(a[0]))
+            # a shared condition of lane values broadcast: x86 lowers `select i1` of vectors
+            # to a branch around each (180 basic blocks in the paper's period), a vector
+            # condition to one blend
+            c = self.operand(out, a[0], "b", rl, P)
+            ct = self.ty("b", rl)
             out.append(f"{d} = select {ct} {c}, {T} {arg(1)}, {T} {arg(2)}")
             return
         if op in ("min", "max"):
@@ -481,21 +489,41 @@ def _generate(t, outputs, W):
         out: list[str] = []
         writes = plan.ring_writes[ph]
         extra = [x for w in writes for x in w[1:] if isinstance(x, tr.Node)]
-        nodes = em.order(list(roots) + extra)
+        # depth first from the stored values in the order the trace computed them (the loop's
+        # own order: controller, observer, plant), each store right after its value and after
+        # the period's loads of its slot: a value stored at the end of the period would stay
+        # live (spilled) across the rest of it (paper program: a third fewer spill stores)
+        stores = sorted(plan.stores[ph].items(), key=lambda kv: em.node_id(kv[1]))
+        nodes = em.order([v for _, v in stores] + list(roots) + extra)
         # what the block shares first: a libm call among the vector code would make LLVM spill
         # every live vector register around it (a call clobbers them all)
         nodes = [n for n in nodes if not n.lane] + [n for n in nodes if n.lane]
+        pos = {n.id: i for i, n in enumerate(nodes)}
+        last_load: dict[tuple, int] = {}
+        for n in nodes:
+            if n.op == "ldm":
+                last_load[(id(n.args[0]), n.args[1])] = pos[n.id]
+        after: dict[int, list] = {}
+        for (st, flat), v in stores:
+            at = max(pos.get(em.node_id(v), -1), last_load.get((id(st), flat), -1))
+            after.setdefault(at, []).append((st, flat, v))
+
+        def store(st, flat, v):
+            x = em.operand(out, v, "f", True, P)
+            p = em.gep(out, "M", str((lay.m_base[st.name] + flat) * W))
+            out.append(f"store {VF} {x}, ptr {p}, align 8")
+
+        for st, flat, v in after.get(-1, ()):
+            store(st, flat, v)
         for n in nodes:
             if n.op in ("ldm", "ldr") and n.args[2] != ph:
                 raise tr.TraceError(f"a value read in phase {n.args[2]} is used in {ph}")
             if em.invariant(n):
                 hoist_roots.append(n)
-                continue
-            em.emit(out, n, P)
-        for (st, flat), v in plan.stores[ph].items():
-            x = em.operand(out, v, "f", True, P)
-            p = em.gep(out, "M", str((lay.m_base[st.name] + flat) * W))
-            out.append(f"store {VF} {x}, ptr {p}, align 8")
+            else:
+                em.emit(out, n, P)
+            for st, flat, v in after.get(pos[n.id], ()):
+                store(st, flat, v)
         for st, flat, v in writes:  # history rows, in program order (a later write wins)
             x = em.operand(out, v, "f", True, P)
             p = em.gep(out, "R", em.dyn_index(out, lay.r_base[st.name], flat, P, W))
@@ -503,9 +531,9 @@ def _generate(t, outputs, W):
         return out
 
     stop = lp["stop"]
-    pro = phase("pro", "p", [*plan.stores["pro"].values(), stop])
+    pro = phase("pro", "p", [stop])
     hi = em.operand(pro, stop, "i", False, "p")
-    body = phase("body", "b", [*plan.stores["body"].values(), lp["alive_out"]])
+    body = phase("body", "b", [lp["alive_out"]])
     alive = em.operand(body, lp["alive_out"], "b", True, "b")
     av = em.new()
     body.append(f"{av} = select {em.ty('b', True)} {alive}, {VF} {em.const(1.0, 'f', True)}, "
@@ -516,7 +544,7 @@ def _generate(t, outputs, W):
     body.append(f"{bits} = bitcast {em.ty('b', True)} {alive} to i{W}")
     body.append(f"%any = icmp ne i{W} {bits}, 0")
     res = list(plan.results)
-    epi = phase("epi", "e", [*plan.stores["epi"].values(), *res])
+    epi = phase("epi", "e", res)
     for slot, r in zip(lay.results, res, strict=True):
         x = em.operand(epi, r, "f", True, "e")
         p = em.gep(epi, "M", str(slot * W))
@@ -536,7 +564,10 @@ def _generate(t, outputs, W):
              f"; {W} lanes per block", ""]
     lines += sorted(em.decls)
     lines += ["", "define void @block(ptr noalias nocapture %M, ptr noalias nocapture readonly %S,"
-              " ptr noalias nocapture readonly %U, ptr noalias nocapture %R) nounwind {",
+              " ptr noalias nocapture readonly %U, ptr noalias nocapture %R)"
+              # a frame aligned for whole-vector spills (else LLVM aligns them to 16 bytes only
+              # and a third of them straddle a vector boundary)
+              f" nounwind alignstack({max(32, 8 * W)}) {{",
               "entry:"]
     lines += [ind + s for s in hoist + pro]
     lines += [ind + "br label %head", "head:",
