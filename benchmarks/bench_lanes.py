@@ -16,7 +16,7 @@ lane 0 checked against the scalar C loop: what a hand-written program reaches he
 agreement of the two engines (largest relative difference of the final states and of the stored
 metrics), beside how much the scalar engine's own final states move when the plant's mass is one
 ulp larger (the closed loop's sensitivity: a floor for any agreement). ``--lanes`` compares
-block sizes (``$QUADTRACK_LANES``; default: the engine's, one vector register of doubles);
+block sizes (``$QUADTRACK_LANES``; default: the engine's choice, printed as L = one core / all);
 ``--backends`` the lane program's printers (``$QUADTRACK_LANE_BACKEND``: LLVM IR, or a numba
 source), with their compile times.
 """
@@ -105,9 +105,12 @@ def agreement(runs) -> tuple[float, float, str]:
     return dx, worst, name
 
 
-def _set(backend: str, lanes: int) -> None:
+def _set(backend: str, lanes: int | None) -> None:
     os.environ["QUADTRACK_LANE_BACKEND"] = backend
-    os.environ["QUADTRACK_LANES"] = str(lanes)
+    if lanes is None:  # the engine's choice (by group size and thread count)
+        os.environ.pop("QUADTRACK_LANES", None)
+    else:
+        os.environ["QUADTRACK_LANES"] = str(lanes)
 
 
 def main() -> int:
@@ -122,7 +125,7 @@ def main() -> int:
     ap.add_argument("--backends", nargs="+", default=["llvm"], choices=["llvm", "numba"],
                     help="lane program backends to compare (default llvm)")
     args = ap.parse_args()
-    lane_counts = args.lanes or [default_lanes()]
+    lane_counts = args.lanes or [None]
     configs = [(b, n) for b in args.backends for n in lane_counts]
     cores = numba.config.NUMBA_NUM_THREADS
     import llvmlite.binding as ll
@@ -141,7 +144,8 @@ def main() -> int:
                 _set(be, lanes)
                 t0 = time.perf_counter()
                 fly_batch(warm, engine="lanes", report=rep)
-                ready.append(f"{be} {lanes} lanes {time.perf_counter() - t0:.1f} s")
+                fly_batch(warm[:4], engine="lanes")  # the default's narrow blocks too
+                ready.append(f"{be} {lanes or 'default'} lanes {time.perf_counter() - t0:.1f} s")
             fly_batch(warm[:2], engine="scalar")
             print(f"{scenario} / {ctrl}: programs ready (traced and compiled, or loaded): "
                   + ", ".join(ready)
@@ -150,7 +154,8 @@ def main() -> int:
             for be, lanes in configs:
                 _set(be, lanes)
                 dx, da, worst = agreement(twenty)
-                print(f"  {be}, blocks of {lanes} lanes vs scalar, 20 runs of {args.duration:g} s:"
+                print(f"  {be}, blocks of {lanes or 'default'} lanes vs scalar, 20 runs of "
+                      f"{args.duration:g} s:"
                       f" final state max rel {dx:.2e}, stored metrics max rel {da:.2e} ({worst})")
             print(f"  scalar vs scalar with the mass one ulp off: {sensitivity(twenty):.2e}")
             for n in args.sizes:
@@ -166,7 +171,10 @@ def main() -> int:
                                      f"{lr:6.2f}, scalar {sr:5.2f} ({lr / sr:4.1f}x)")
                         if lrep.get("scalar"):
                             cells[-1] += f" [{lrep['scalar']} runs fell back]"
-                    tag = f"{be}, L = {lanes:2d}" if len(configs) > 1 else f"L = {lanes}"
+                    width = default_lanes(n, threads=1), default_lanes(n, threads=cores)
+                    tag = (f"L = {width[0]}/{width[1]}" if lanes is None else f"L = {lanes:2d}")
+                    if len(configs) > 1:
+                        tag = f"{be}, {tag}"
                     print(f"  N = {n:5d}, {tag}  " + ";  ".join(cells) + "  M run-steps/s")
                 if clanes is not None and scenario == "paper" and ctrl == "RAS-BSC":
                     steps = round(args.duration * 400)

@@ -454,7 +454,11 @@ def test_a_bad_engine_from_the_environment_is_one_line_and_writes_nothing(
 def test_a_bad_lane_count_is_one_line(monkeypatch):
     from quadtrack.lanes.engine import default_lanes, vector_doubles
 
-    assert default_lanes() == max(4, vector_doubles())
+    narrow = max(4, vector_doubles())
+    assert default_lanes() == narrow
+    # a cache line of doubles once every thread gets a block of 8, one register below that
+    assert default_lanes(16, threads=2) == 8 and default_lanes(15, threads=2) == narrow
+    assert default_lanes(8, threads=1) == 8 and default_lanes(4, threads=1) == narrow
     monkeypatch.setenv("QUADTRACK_LANES", "8")
     assert default_lanes() == 8
     monkeypatch.setenv("QUADTRACK_LANES", "12")

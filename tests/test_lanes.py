@@ -206,13 +206,16 @@ def test_lane_engine_agrees_with_the_scalar_engine(paper_lanes):
     assert worst <= 1e-9
 
 
-def test_lane_engine_is_deterministic_and_lanes_are_independent(paper_lanes):
+def test_lane_engine_is_deterministic_and_lanes_are_independent(paper_lanes, monkeypatch):
     """The same runs give bit-identical results run after run, and a run's result does not
-    depend on its lane or on its block's other runs."""
+    depend on its lane, on its block's other runs or on the block's width (8 lanes, two AVX2
+    registers per value, and 4; whichever the fixture flew)."""
     runs, (st, _per, acc, _), final, _ = paper_lanes
     order = list(range(len(runs)))[::-1]
     f2: list = []
+    monkeypatch.setenv("QUADTRACK_LANES", "8")
     st2, _per2, acc2, _ = fly_batch([runs[i] for i in order], f2, engine="lanes")
+    monkeypatch.setenv("QUADTRACK_LANES", "4")
     np.testing.assert_array_equal(st2, st[order])
     np.testing.assert_array_equal(acc2, acc[order])
     for j, i in enumerate(order):

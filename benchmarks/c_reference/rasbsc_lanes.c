@@ -53,6 +53,22 @@ static inline vd sel(vl m, vd a, vd b) { return (vd)((m & (vl)a) | (~m & (vl)b))
 /* GCC turns an element loop of floor into four scalar roundings: the intrinsics instead */
 static inline vd vfloor(vd a) { return (vd)_mm256_floor_pd((__m256d)a); }
 static inline vd vsqrt(vd a) { return (vd)_mm256_sqrt_pd((__m256d)a); }
+#elif W == 8 && defined(__AVX__) && !defined(__AVX512F__)
+/* two AVX registers per lane value */
+typedef double vh __attribute__((vector_size(32)));
+typedef union { vd v; vh h[2]; } split;
+static inline vd vfloor(vd a) {
+    split s = {a};
+    s.h[0] = (vh)_mm256_floor_pd((__m256d)s.h[0]);
+    s.h[1] = (vh)_mm256_floor_pd((__m256d)s.h[1]);
+    return s.v;
+}
+static inline vd vsqrt(vd a) {
+    split s = {a};
+    s.h[0] = (vh)_mm256_sqrt_pd((__m256d)s.h[0]);
+    s.h[1] = (vh)_mm256_sqrt_pd((__m256d)s.h[1]);
+    return s.v;
+}
 #elif W == 8 && defined(__AVX512F__)
 static inline vd vfloor(vd a) { return (vd)_mm512_roundscale_pd((__m512d)a, 0x09); }
 static inline vd vsqrt(vd a) { return (vd)_mm512_sqrt_pd((__m512d)a); }

@@ -1,16 +1,16 @@
 """The lane-batched engine: runs of one configuration advance together in blocks of lanes.
 
 :func:`fly_lanes` takes packed runs (:class:`quadtrack.sim.engine.PackedRun`), groups them by
-what the traced program depends on (controller, period, substeps, array shapes, the values shared
-by a block: options, reference, disturbance, sensor and metric settings; and the guards of the
-trace: the plant kind, the options and gains it branches on), and flies each group in blocks of
-:func:`default_lanes` lanes (one vector register of doubles) on all cores, one block per work
-item. The program of a group is traced from :func:`quadtrack.sim.loop.closed_loop` itself
-(:mod:`quadtrack.lanes.trace`), printed as LLVM IR (:mod:`quadtrack.lanes.llvmgen`; or as a
-numba kernel, :mod:`quadtrack.lanes.codegen`, with ``$QUADTRACK_LANE_BACKEND=numba`` or for
-what the IR backend does not print) into the user's cache directory and compiled once per
-program and CPU (for the host CPU and its features: the widest vectors it has; a different CPU
-gets its own compile).
+what the traced program depends on (controller, period, substeps, array shapes, the values
+shared by a block: options, reference, disturbance, sensor and metric settings; and the guards
+of the trace: the plant kind, the options and gains it branches on), and flies each group in
+blocks of :func:`default_lanes` lanes (one cache line of doubles, or one vector register for a
+small group) on all cores, one block per work item. The program of a group is traced from
+:func:`quadtrack.sim.loop.closed_loop` itself (:mod:`quadtrack.lanes.trace`), printed as LLVM IR
+(:mod:`quadtrack.lanes.llvmgen`; or as a numba kernel, :mod:`quadtrack.lanes.codegen`, with
+``$QUADTRACK_LANE_BACKEND=numba`` or for what the IR backend does not print) into the user's
+cache directory and compiled once per program and CPU (for the host CPU and its features: the
+widest vectors it has; a different CPU gets its own compile).
 
 A group whose configuration cannot be traced is returned to the caller to fly on the scalar
 batch engine, with the reason (:attr:`LaneReport.fallback`).
@@ -24,6 +24,7 @@ import json
 import os
 import sys
 import threading
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -65,11 +66,18 @@ def vector_doubles() -> int:
     return 8 if "avx512f" in on else 4 if "avx" in on else 2
 
 
-def default_lanes() -> int:
-    """Lanes per block: ``$QUADTRACK_LANES`` if set, else one vector register's worth of
-    doubles, at least 4 (4 on this AVX2 machine: measured, the realistic F450's program flies
-    1.3x faster in blocks of 4 than of 16, whose memory no longer fits the L1 cache, and the
-    paper's as fast; ``benchmarks/bench_lanes.py --lanes``)."""
+def default_lanes(runs: int | None = None, threads: int | None = None) -> int:
+    """Lanes per block for a group of ``runs`` runs on ``threads`` threads (default: numba's
+    thread count): ``$QUADTRACK_LANES`` if set; else 8 doubles (one cache line: one AVX-512
+    register, two AVX2 ones) when the group fills a block of 8 per thread, and one vector
+    register (at least 4) otherwise, or when ``runs`` is not given.
+
+    Measured on this project's AVX2 machine (``benchmarks/bench_lanes.py --lanes 4 8``): the
+    loop is bound by the latency of its dependency chains (the plant's 16 RK4 stages in a row),
+    and blocks of 8 give every instruction two independent registers of work: 1.08-1.16x the
+    speed of blocks of 4 on one core, every controller, both plants; blocks of 16 (numba
+    backend) no faster, the F450's no longer fitting the L1 cache. A group too small to give
+    every thread a block of 8 keeps blocks of 4, so that both cores work."""
     text = os.environ.get("QUADTRACK_LANES")
     if text:
         try:
@@ -80,7 +88,11 @@ def default_lanes() -> int:
             raise InputError("$QUADTRACK_LANES", text,
                              f"must be one of {', '.join(map(str, LANE_CHOICES))}")
         return n
-    return max(4, vector_doubles())
+    narrow = max(4, vector_doubles())
+    if runs is None:
+        return narrow
+    threads = numba.get_num_threads() if threads is None else threads
+    return 8 if narrow < 8 and runs >= 8 * max(1, threads) else narrow
 
 #: Role of each field of RunArrays in a lane block.
 ROLES = {"vehicle": "param", "model": "param", "umax_plant": "param", "umax_model": "param",
@@ -383,10 +395,13 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     Runs the lane engine cannot fly have status ``-1`` and are listed in
     ``report.fallback``; so are the runs of a program with fewer than ``min_runs`` runs.
     ``final`` (if given) receives each run's last plant state (``None`` for those).
-    ``lanes``: per block (default :func:`default_lanes`)."""
-    if lanes is None:
-        lanes = default_lanes()
+    ``lanes``: per block (default: :func:`default_lanes` of the run's group)."""
     R = len(runs)
+    if lanes is None:  # by the size of the group a run falls in (its shape and shared values)
+        size = Counter((_key(r), _uniform_bytes(r)) for r in runs)
+        lanes_of = [default_lanes(size[(_key(r), _uniform_bytes(r))]) for r in runs]
+    else:
+        lanes_of = [lanes] * R
     status = np.full(R, -1, dtype=np.int64)
     periods = np.zeros(R, dtype=np.int64)
     accs = np.zeros((R, ACC_SIZE))
@@ -395,7 +410,7 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     groups: dict[tuple, list[int]] = {}
     progs: dict[tuple, _Program] = {}
     for i, r in enumerate(runs):
-        p = program_for(r, lanes)
+        p = program_for(r, lanes_of[i])
         if p.module is None:
             rep.fallback.setdefault(p.error, []).append(i)
             continue
