@@ -397,9 +397,11 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     ``final`` (if given) receives each run's last plant state (``None`` for those).
     ``lanes``: per block (default: :func:`default_lanes` of the run's group)."""
     R = len(runs)
+    shared = [_uniform_bytes(r) for r in runs]
     if lanes is None:  # by the size of the group a run falls in (its shape and shared values)
-        size = Counter((_key(r), _uniform_bytes(r)) for r in runs)
-        lanes_of = [default_lanes(size[(_key(r), _uniform_bytes(r))]) for r in runs]
+        kinds = [(_key(r), u) for r, u in zip(runs, shared, strict=True)]
+        size = Counter(kinds)
+        lanes_of = [default_lanes(size[k]) for k in kinds]
     else:
         lanes_of = [lanes] * R
     status = np.full(R, -1, dtype=np.int64)
@@ -414,7 +416,7 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         if p.module is None:
             rep.fallback.setdefault(p.error, []).append(i)
             continue
-        gk = (id(p), _uniform_bytes(r))
+        gk = (id(p), shared[i])
         groups.setdefault(gk, []).append(i)
         progs[gk] = p
     per_prog: dict[int, int] = {}
