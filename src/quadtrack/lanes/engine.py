@@ -74,10 +74,11 @@ def default_lanes(runs: int | None = None, threads: int | None = None) -> int:
 
     Measured on this project's AVX2 machine (``benchmarks/bench_lanes.py --lanes 4 8``): the
     loop is bound by the latency of its dependency chains (the plant's 16 RK4 stages in a row),
-    and blocks of 8 give every instruction two independent registers of work: 1.08-1.16x the
-    speed of blocks of 4 on one core, every controller, both plants; blocks of 16 (numba
-    backend) no faster, the F450's no longer fitting the L1 cache. A group too small to give
-    every thread a block of 8 keeps blocks of 4, so that both cores work."""
+    and blocks of 8 give every instruction two independent registers of work: 1.04-1.24x
+    (median 1.12) the speed of blocks of 4 on one core (RAS-BSC, PID, ADRC, INDI on both
+    plants, N = 8 to 1024); blocks of 16 (numba backend) no faster, the F450's no longer
+    fitting the L1 cache. A group too small to give every thread a block of 8 keeps blocks of
+    4, so that both cores work."""
     text = os.environ.get("QUADTRACK_LANES")
     if text:
         try:
