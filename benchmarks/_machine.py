@@ -93,6 +93,5 @@ class CLanes:
         out = subprocess.run([str(self.exe), str(runs), str(steps), str(repeats)], check=True,
                              capture_output=True, text=True, env=env).stdout.split("\n")
         best = float(out[1].split()[1])
-        blocks = -(-runs // self.lanes)
-        rate = blocks * self.lanes * steps / best / 1e6
+        rate = max(runs, self.lanes) * steps / best / 1e6  # the runs asked for (not padding)
         return rate, np.array([float(v) for v in out[3].split()[1:]])

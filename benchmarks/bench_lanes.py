@@ -171,8 +171,8 @@ def main() -> int:
                                      f"{lr:6.2f}, scalar {sr:5.2f} ({lr / sr:4.1f}x)")
                         if lrep.get("scalar"):
                             cells[-1] += f" [{lrep['scalar']} runs fell back]"
-                    width = default_lanes(n, threads=1), default_lanes(n, threads=cores)
-                    tag = (f"L = {width[0]}/{width[1]}" if lanes is None else f"L = {lanes:2d}")
+                    tag = (f"L = {default_lanes(n, threads=1)}/{default_lanes(n, threads=cores)}"
+                           if lanes is None else f"L = {lanes:2d}")
                     if len(configs) > 1:
                         tag = f"{be}, {tag}"
                     print(f"  N = {n:5d}, {tag}  " + ";  ".join(cells) + "  M run-steps/s")

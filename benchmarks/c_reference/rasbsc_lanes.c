@@ -34,17 +34,7 @@
 typedef double vd __attribute__((vector_size(8 * W)));
 typedef long long vl __attribute__((vector_size(8 * W)));
 
-static const double G = 9.81, J[3] = {0.0121, 0.0119, 0.0223}, ARM = 0.225, CD = 0.05;
-static const double L1[3] = {0.01, 0.01, 0.01}, L2[3] = {0.012, 0.012, 0.012};
-static const double UMAX[4] = {30.0, 1.8, 1.8, 3.0};
-static const double K1[3] = {0.8, 0.8, 0.27}, K2[3] = {0.38, 0.38, 0.38};
-static const double K3[3] = {1.05, 1.05, 1.75}, K4[3] = {2.0, 2.0, 0.8};
-static const double K5[3] = {1.0, 1.0, 0.8}, K6[3] = {4.0, 4.0, 5.0};
-static const double TAU2 = 0.01, TAU5 = 0.01, W1 = 5.0, W2 = 35.0;
-static const double ONSET = 50.0;
-static const double DAMP[6] = {0.1, 0.1, 0.1, 0.15, 0.15, 0.15};
-static const double DFREQ[6] = {0.1, 0.1, 0.1, 0.3, 0.3, 0.3};
-static const double DPHASE[6] = {0.0, 0.3, -0.1, 0.2, -0.25, 0.0};
+#include "rasbsc_params.h"
 
 /* ---- element-wise helpers (each compiles to one or two vector instructions) ---- */
 static inline vd splat(double a) { vd r; for (int l = 0; l < W; l++) r[l] = a; return r; }
@@ -318,7 +308,7 @@ int main(int argc, char **argv) {
     int blocks = (runs + W - 1) / W;
     double *mass = malloc(sizeof(double) * blocks * W);
     double *xout = malloc(sizeof(double) * blocks * W * 12);
-    for (int r = 0; r < blocks * W; r++) mass[r] = 2.0 * (1.0 + 0.2 * ((r * 7919 + 20) % 41 - 20) / 20.0);
+    for (int r = 0; r < blocks * W; r++) mass[r] = M * (1.0 + 0.2 * ((r * 7919 + 20) % 41 - 20) / 20.0);
     double times[64];
     for (int rep = -1; rep < reps; rep++) { /* rep -1: warm-up */
         double a = omp_get_wtime();

@@ -17,20 +17,7 @@
 #include <string.h>
 #include <time.h>
 
-/* Table 1 */
-static const double M = 2.0, G = 9.81, J[3] = {0.0121, 0.0119, 0.0223}, ARM = 0.225, CD = 0.05;
-static const double L1[3] = {0.01, 0.01, 0.01}, L2[3] = {0.012, 0.012, 0.012};
-static const double UMAX[4] = {30.0, 1.8, 1.8, 3.0};
-/* Table 2 */
-static const double K1[3] = {0.8, 0.8, 0.27}, K2[3] = {0.38, 0.38, 0.38};
-static const double K3[3] = {1.05, 1.05, 1.75}, K4[3] = {2.0, 2.0, 0.8};
-static const double K5[3] = {1.0, 1.0, 0.8}, K6[3] = {4.0, 4.0, 5.0};
-static const double TAU2 = 0.01, TAU5 = 0.01, W1 = 5.0, W2 = 35.0;
-/* Eq. (60) */
-static const double ONSET = 50.0;
-static const double DAMP[6] = {0.1, 0.1, 0.1, 0.15, 0.15, 0.15};
-static const double DFREQ[6] = {0.1, 0.1, 0.1, 0.3, 0.3, 0.3};
-static const double DPHASE[6] = {0.0, 0.3, -0.1, 0.2, -0.25, 0.0};
+#include "rasbsc_params.h"
 
 static double wrap(double a) { return a - 2.0 * M_PI * floor((a + M_PI) / (2.0 * M_PI)); }
 
