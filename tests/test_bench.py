@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import textwrap
@@ -117,12 +118,20 @@ def test_a_killed_bench_resumes_to_identical_numbers(tmp_path):
     out = tmp_path / "killed"
     code = ("import sys; from quadtrack.bench import load_suite, run_bench; "
             "run_bench(load_suite(sys.argv[1], controllers=['RAS-BSC', 'PID']), sys.argv[2], "
-            "figures=False, echo=None)")
+            "figures=False, echo=None, runs_per_batch=2)")
     proc = subprocess.Popen([sys.executable, "-c", code, str(suite_file), str(out)],
                             env={**os.environ, "PYTHONHASHSEED": "0"})
-    first = out / "rungs" / "steps-1" / "campaign.sqlite"  # the first rung is stored
+    first = out / "rungs" / "steps-1" / "campaign.sqlite"  # a first batch is stored
+
+    def stored() -> int:
+        try:
+            with sqlite3.connect(f"{first.resolve().as_uri()}?mode=ro", uri=True) as db:
+                return db.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        except sqlite3.Error:
+            return 0
+
     t0 = time.time()
-    while not first.exists() and proc.poll() is None and time.time() - t0 < 120:
+    while not stored() and proc.poll() is None and time.time() - t0 < 120:
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()

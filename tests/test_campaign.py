@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -16,10 +17,17 @@ import pytest
 
 import quadtrack as q
 from quadtrack.analysis.streaming import ACC_SIZE, metrics_from_accumulator
-from quadtrack.campaign import load_campaign_spec, load_results, replay, run_campaign
+from quadtrack.campaign import (
+    fly_campaigns,
+    load_campaign_spec,
+    load_results,
+    replay,
+    run_campaign,
+)
 from quadtrack.cli import main
+from quadtrack.control.registry import CONTROLLER_NAMES
 from quadtrack.scenario import load_scenario
-from quadtrack.sim.engine import pack
+from quadtrack.sim.engine import pack, with_controller
 from quadtrack.sim.layout import N_COLUMNS
 
 
@@ -177,6 +185,40 @@ def test_a_different_spec_is_not_resumed_into_the_same_folder(tmp_path):
     with pytest.raises(q.InputError, match="holds a different campaign"):
         run_campaign(load_campaign_spec(_spec(runs=2, seed=12)), tmp_path / "c", figures=False,
                      progress=False, echo=None)
+
+
+def test_campaigns_flown_together_store_what_each_stores_alone(tmp_path):
+    """:func:`fly_campaigns` (a bench's rungs): a first batch holds all of the first campaign
+    and half of the second, a second batch the rest; every stored result equals the
+    campaign's own, and the folders resume."""
+    a = load_campaign_spec(_spec(runs=3, duration=8.0))
+    b = load_campaign_spec(_spec(runs=4, duration=5.0, seed=12,
+                                 controllers=["RAS-BSC", "PID", "BSC"]))
+    kw = {"figures": False, "progress": False, "echo": None}
+    calls: list = []
+    flown = fly_campaigns([(a, tmp_path / "a"), (b, tmp_path / "b")], runs_per_batch=8,
+                          progress=lambda done, total: calls.append((done, total)))
+    assert flown == [6, 12] and calls == [(12, 18), (18, 18)]
+    for spec, name in ((a, "a"), (b, "b")):
+        together = run_campaign(spec, tmp_path / name, **kw)
+        assert together.flown == 0  # stored by fly_campaigns
+        alone = run_campaign(spec, tmp_path / f"{name}-alone", **kw)
+        pd.testing.assert_frame_equal(_frame(together.out), _frame(alone.out), check_exact=True)
+    assert fly_campaigns([(a, tmp_path / "a")]) == [0]
+    with pytest.raises(q.InputError, match="runs_per_batch"):
+        fly_campaigns([(a, tmp_path / "a")], runs_per_batch=0)
+
+
+def test_a_scenario_packed_once_serves_every_controller():
+    """with_controller: the arrays a campaign shares between a scenario's controllers are what
+    pack gives for each pair."""
+    sc = load_scenario("f450-realistic").with_overrides({"simulation.duration": 1.0})
+    first = pack(sc, "RAS-BSC")
+    for c in CONTROLLER_NAMES:
+        mine, theirs = with_controller(first, sc, c), pack(sc, c)
+        for f in dataclasses.fields(theirs):
+            np.testing.assert_array_equal(getattr(mine, f.name), getattr(theirs, f.name),
+                                          err_msg=f"{c}: {f.name}")
 
 
 def test_sigkill_then_resume_gives_exactly_the_uninterrupted_results(tmp_path):

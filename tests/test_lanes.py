@@ -224,6 +224,14 @@ def test_lane_engine_is_deterministic_and_lanes_are_independent(paper_lanes, mon
     f3: list = []
     _, _, acc3, _ = fly_batch(runs[:3], f3, engine="lanes")
     np.testing.assert_array_equal(acc3, acc[:3])
+    # with a run of another group (another duration) in the same call: the blocks of both
+    # groups are flown together, and neither changes the other
+    short = dataclasses.replace(runs[1], n_steps=runs[1].n_steps // 2)
+    _, per4, acc4, _ = fly_batch([*runs[:3], short], engine="lanes")
+    np.testing.assert_array_equal(acc4[:3], acc[:3])
+    _, per5, acc5, _ = fly_batch([short], engine="lanes")
+    np.testing.assert_array_equal(acc4[3], acc5[0])
+    assert per4[3] == per5[0] < per4[1]
 
 
 def _mass_sweep(sc, controller: str, n: int):

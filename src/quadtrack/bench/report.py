@@ -186,9 +186,13 @@ def format_rank_table(summary, suite) -> str:
     return "\n".join(lines)
 
 
-def step_costs(suite, repeats: int = 3) -> dict[str, float]:
-    """µs per control step of each controller: the fastest of ``repeats`` flights of each
-    family's first rung (seed 0), median over the families."""
+def step_costs(suite, repeats: int = 3, periods: int = 3000) -> dict[str, float]:
+    """µs per control step of each controller: the fastest of ``repeats`` flights of the
+    first ``periods`` control periods of each family's first rung (seed 0), median over the
+    families. (The whole flights cost as much as a quick suite's lane blocks; on the quick
+    suite the first 3000 periods give each controller's figure within 2 % of the whole
+    flights'.)"""
+    import dataclasses
     import time
 
     from quadtrack.sim.engine import pack
@@ -200,6 +204,7 @@ def step_costs(suite, repeats: int = 3) -> dict[str, float]:
         sc = rung.spec.scenario_for(0)
         for c in rung.spec.controllers:
             run = pack(sc, c)
+            run = dataclasses.replace(run, n_steps=min(run.n_steps, periods))
             rec = np.empty((1, N_COLUMNS))
             ws = run.workspace()
             x = run.x0.copy()

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from quadtrack.bench.suite import BenchSuite, load_suite
-from quadtrack.campaign.runner import DEFAULT_OUT, connect_scheduler, run_campaign
+from quadtrack.campaign.runner import DEFAULT_OUT, connect_scheduler, fly_campaigns, run_campaign
 from quadtrack.study.outputs import check_writable, folder_lock, safe_name
 
 __all__ = ["BenchResult", "run_bench"]
@@ -55,7 +55,7 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
               controllers: Sequence[str] | None = None, seeds: int | None = None,
               python_controllers: Mapping[str, Callable[[Any], Any]] | None = None,
               scheduler=None, figures: bool = True, overrides: Mapping[str, Any] | None = None,
-              engine: str | None = None,
+              engine: str | None = None, runs_per_batch: int | None = None,
               echo: Callable[[str], None] | None = print) -> BenchResult:
     """Fly (or resume) a bench suite and write its leaderboard.
 
@@ -84,6 +84,10 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
     engine : {"auto", "lanes", "scalar"}, optional
         The batch engine of each rung's campaign (default ``$QUADTRACK_ENGINE`` or ``auto``,
         which keeps a suite's small rungs scalar: see :func:`~quadtrack.campaign.run_campaign`).
+    runs_per_batch : int, optional
+        Locally, the rungs' runs are flown together, this many (run, controller) pairs at a
+        time (default 256 on the lane engine, 64 on the scalar:
+        :func:`~quadtrack.campaign.fly_campaigns`); a killed bench keeps every batch flown.
     echo : callable or None
     """
     from quadtrack.bench.report import bench_figures, leaderboard, summarize_runs, write_reports
@@ -91,6 +95,10 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
 
     say = echo or (lambda s: None)
     engine_choice(engine)  # a bad name is refused before anything is written
+    if runs_per_batch is not None:
+        from quadtrack._validate import positive_int
+
+        positive_int("runs_per_batch", runs_per_batch)
     if not isinstance(suite, BenchSuite):
         suite = load_suite(suite, controllers=controllers, seeds=seeds, overrides=overrides)
     out_dir = check_writable(out if out is not None
@@ -105,6 +113,25 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
     frames, flown = [], 0
     tty = sys.stderr.isatty()
     with folder_lock(out_dir, "bench"):
+        if client is None:
+            # the rungs' pending runs flown together, a few hundred at a time: every core
+            # busy, lane blocks filled across rungs (each rung keeps its own engine)
+            def progress(done: int, total: int) -> None:
+                line = (f"  {done}/{total} runs in {time.perf_counter() - t0:.1f} s")
+                if tty:
+                    sys.stderr.write("\r" + line.ljust(70))
+                    sys.stderr.flush()
+                else:
+                    say(line)
+
+            together = fly_campaigns([(r.spec, out_dir / "rungs" / r.key)
+                                      for r in suite.rungs], engine=engine,
+                                     runs_per_batch=runs_per_batch, progress=progress)
+            flown = sum(together)
+            if tty and flown:
+                sys.stderr.write("\n")
+        else:
+            together = [0] * len(suite.rungs)
         for i, rung in enumerate(suite.rungs):
             t1 = time.perf_counter()
             res = run_campaign(rung.spec, out_dir / "rungs" / rung.key, scheduler=client,
@@ -120,7 +147,7 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
                     dt=rung.spec.base.simulation.dt))
             line = (f"  [{i + 1}/{len(suite.rungs)}] {rung.family} {rung.label}: "
                     + (f"{res.flown} runs in {time.perf_counter() - t1:.1f} s" if res.flown
-                       else "stored"))
+                       else f"{together[i]} runs" if together[i] else "stored"))
             if tty:
                 sys.stderr.write("\r" + line.ljust(70))
                 sys.stderr.flush()

@@ -21,12 +21,12 @@ from numba import prange
 from quadtrack._jit import kernel
 from quadtrack.analysis.streaming import ACC_SIZE, MS_SIZE, metrics_from_accumulator
 from quadtrack.errors import InputError
-from quadtrack.sim.engine import PackedRun, pack
+from quadtrack.sim.engine import PackedRun, pack, with_controller
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import Buffers, RunArrays, buffers, closed_loop, crash_reason
 from quadtrack.sim.status import STATUS_NAMES
 
-__all__ = ["RunResult", "fly_batch", "run_chunk"]
+__all__ = ["RunResult", "fly_batch", "run_chunk", "run_chunks"]
 
 
 @dataclass(frozen=True)
@@ -186,41 +186,81 @@ def run_chunk(spec, pairs: Sequence[tuple[int, str]], engine: str | None = None,
     A run whose draws make an invalid scenario (a mass u1max cannot hold, say) is a result too:
     status ``invalid`` with the reason, nothing flown.
     """
-    scenarios: dict[int, Any] = {}
-    draws: dict[int, dict] = {}
-    invalid: dict[int, str] = {}
-    packed, flown = [], []
-    for i, c in pairs:
-        if i not in scenarios and i not in invalid:
-            draws[i] = spec.draws(i)
-            try:
-                scenarios[i] = spec.scenario_for(i, draws[i])
-            except InputError as err:
-                invalid[i] = str(err)
-                continue
-        if i in invalid:
-            continue
-        try:
-            packed.append(pack(scenarios[i], c))
-        except InputError as err:  # e.g. a run too large for memory
-            invalid[i] = str(err)
-            continue
-        flown.append((i, c))
+    return run_chunks([(spec, pairs)], engine=engine, report=report)[0]
+
+
+def run_chunks(jobs: Sequence[tuple[Any, Sequence[tuple[int, str]]]],
+               engine: str | None = None, report: dict | None = None) -> list[list[RunResult]]:
+    """:func:`run_chunk` for several ``(spec, pairs)`` at once, of one or several campaigns,
+    flown as one batch (every core busy, lane blocks filled across the jobs); a list of results
+    per job. A run's results do not depend on what it is flown with."""
+    chunks = [_Chunk.prepare(spec, pairs) for spec, pairs in jobs]
+    packed = [p for c in chunks for p in c.packed]
     final: list = []
     status, periods, accs, wall = fly_batch(packed, final, engine=engine, report=report)
-    per_run = wall / max(1, len(flown))
-    by_pair = {}
-    for k, (i, c) in enumerate(flown):
-        st = STATUS_NAMES[int(status[k])]
-        m = metrics_from_accumulator(accs[k], packed[k].metrics, st)
-        m["periods"] = int(periods[k])
-        if st == "crashed":
-            m["reason"] = crash_reason(final[k], packed[k].plant)
-        by_pair[i, c] = (st, m, per_run)
-    out = []
-    for i, c in pairs:
-        st, m, w = by_pair.get((i, c)) or (INVALID, invalid_metrics(invalid.get(i, "")), 0.0)
-        out.append(RunResult(run=i, controller=c,
-                             seed=f"SeedSequence({spec.seed}, spawn_key=({i},))",
-                             params=draws[i], status=st, metrics=m, wall_time_s=w))
+    per_run = wall / max(1, len(packed))
+    out, k = [], 0
+    for c in chunks:
+        n = len(c.packed)
+        out.append(c.results(status[k:k + n], periods[k:k + n], accs[k:k + n],
+                             final[k:k + n], per_run))
+        k += n
     return out
+
+
+@dataclass
+class _Chunk:
+    """The scenarios and packed runs of (run, controller) pairs of a campaign."""
+
+    spec: Any
+    pairs: Sequence[tuple[int, str]]
+    draws: dict[int, dict]
+    invalid: dict[int, str]
+    packed: list[PackedRun]
+    flown: list[tuple[int, str]]
+
+    @classmethod
+    def prepare(cls, spec, pairs: Sequence[tuple[int, str]]) -> _Chunk:
+        scenarios: dict[int, Any] = {}
+        draws: dict[int, dict] = {}
+        invalid: dict[int, str] = {}
+        packed, flown = [], []
+        first: dict[int, PackedRun] = {}  # a scenario's arrays, shared by its controllers
+        for i, c in pairs:
+            if i not in scenarios and i not in invalid:
+                draws[i] = spec.draws(i)
+                try:
+                    scenarios[i] = spec.scenario_for(i, draws[i])
+                except InputError as err:
+                    invalid[i] = str(err)
+                    continue
+            if i in invalid:
+                continue
+            try:
+                if i in first:
+                    packed.append(with_controller(first[i], scenarios[i], c))
+                else:
+                    packed.append(first.setdefault(i, pack(scenarios[i], c)))
+            except InputError as err:  # e.g. a run too large for memory
+                invalid[i] = str(err)
+                continue
+            flown.append((i, c))
+        return cls(spec, pairs, draws, invalid, packed, flown)
+
+    def results(self, status, periods, accs, final, per_run: float) -> list[RunResult]:
+        by_pair = {}
+        for k, (i, c) in enumerate(self.flown):
+            st = STATUS_NAMES[int(status[k])]
+            m = metrics_from_accumulator(accs[k], self.packed[k].metrics, st)
+            m["periods"] = int(periods[k])
+            if st == "crashed":
+                m["reason"] = crash_reason(final[k], self.packed[k].plant)
+            by_pair[i, c] = (st, m, per_run)
+        out = []
+        for i, c in self.pairs:
+            st, m, w = by_pair.get((i, c)) or (INVALID,
+                                               invalid_metrics(self.invalid.get(i, "")), 0.0)
+            out.append(RunResult(run=i, controller=c,
+                                 seed=f"SeedSequence({self.spec.seed}, spawn_key=({i},))",
+                                 params=self.draws[i], status=st, metrics=m, wall_time_s=w))
+        return out

@@ -11,13 +11,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadtrack.campaign.batch import run_chunk
+from quadtrack.campaign.batch import run_chunk, run_chunks
 from quadtrack.campaign.spec import CampaignSpec, load_campaign_spec
 from quadtrack.campaign.store import ResultStore, load_results
 from quadtrack.errors import InputError
 from quadtrack.study.outputs import check_writable, folder_lock, safe_name
 
-__all__ = ["CampaignResult", "connect_scheduler", "replay", "run_campaign"]
+__all__ = ["CampaignResult", "connect_scheduler", "fly_campaigns", "replay", "run_campaign"]
 
 DEFAULT_OUT = Path("quadtrack-results")
 
@@ -221,6 +221,87 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
         say(f"flew {n_pending} closed loops in {fly_s:.1f} s "
             f"({n_pending / fly_s:.1f} runs/s)")
     return _finish(spec, out_dir, n_pending, figures, say, {"fly_s": fly_s})
+
+
+def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: str | None = None,
+                  runs_per_batch: int | None = None,
+                  progress: Callable[[int, int], None] | None = None) -> list[int]:
+    """Fly the pending runs of several campaigns together on the local cores, storing each
+    campaign's results in its folder (as :func:`run_campaign` would: a later
+    :func:`run_campaign` on the folder finds them stored).
+
+    Runs of several small campaigns (a bench suite's rungs) share batches, so that every core
+    and every lane of a block works; each campaign keeps the engine it would have on its own
+    (:func:`campaign_engine`), and a run's results do not depend on what it is flown with.
+
+    Parameters
+    ----------
+    jobs : sequence of (CampaignSpec, path)
+        Each campaign and its folder.
+    engine : {"auto", "lanes", "scalar"}, optional
+    runs_per_batch : int, optional
+        (Run, controller) pairs per batch (default 256 on the lane engine, 64 on the scalar);
+        a batch holds whole runs.
+    progress : callable, optional
+        ``progress(done, total)`` after each batch, in pairs.
+
+    Returns
+    -------
+    list of int
+        Closed loops flown per job.
+    """
+    import contextlib
+
+    from quadtrack import _validate as v
+    from quadtrack.campaign.batch import engine_choice
+
+    engine_choice(engine)
+    if runs_per_batch is not None:
+        runs_per_batch = v.positive_int("runs_per_batch", runs_per_batch)
+    flown = [0] * len(jobs)
+    with contextlib.ExitStack() as stack:
+        stores, pending, engines = [], [], []
+        for spec, out in jobs:
+            out = Path(out)
+            out.mkdir(parents=True, exist_ok=True)
+            stack.enter_context(folder_lock(out, "campaign"))
+            store = ResultStore(out / "campaign.sqlite", spec)
+            stack.callback(store.close)
+            stores.append(store)
+            pending.append(store.done())
+            engines.append(campaign_engine(spec, engine))
+        total = sum(s.runs * len(s.controllers) - len(d)
+                    for (s, _), d in zip(jobs, pending, strict=True))
+        done = 0
+        for eng in dict.fromkeys(engines):
+            size = runs_per_batch or (256 if eng == "lanes" else 64)
+            batch: list[tuple[int, list]] = []
+            n = 0
+
+            def fly(batch, eng=eng) -> int:
+                res = run_chunks([(jobs[j][0], pairs) for j, pairs in batch], engine=eng)
+                for (j, _), r in zip(batch, res, strict=True):
+                    stores[j].add(r)
+                    flown[j] += len(r)
+                return sum(len(r) for r in res)
+
+            for j, (spec, _) in enumerate(jobs):
+                if engines[j] != eng:
+                    continue
+                per = max(1, size // max(1, len(spec.controllers)))
+                for pairs in _chunks(spec, pending[j], per):
+                    batch.append((j, pairs))
+                    n += len(pairs)
+                    if n >= size:
+                        done += fly(batch)
+                        batch, n = [], 0
+                        if progress is not None:
+                            progress(done, total)
+            if batch:
+                done += fly(batch)
+                if progress is not None:
+                    progress(done, total)
+    return flown
 
 
 def _run_on_dask(client, spec: CampaignSpec, chunks, store: ResultStore, bar,

@@ -428,6 +428,8 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
             why = f"fewer than {min_runs} runs of one lane program"
             rep.fallback.setdefault(why, []).extend(groups.pop(gk))
     rep.programs = len({id(progs[gk]) for gk in groups})
+    packed = []  # per group: its program, blocks and arrays
+    items = []  # the blocks of every IR program, flown together (longest first)
     for gk, idx in groups.items():
         p = progs[gk]
         lay = p.layout
@@ -454,9 +456,19 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
             U[base:base + v.size] = v
         for name, ub in lay.s_ubase.items():
             U[ub] = sbase[name]
-        with numba.parallel_chunksize(1):
-            p.module.blocks(Ms, Ss, U, Rs)
+        packed.append((p, blocks, Ms))
+        if isinstance(p.module, llvmgen.IRProgram):
+            cost = float(rep0.n_steps) * int(rep0.substeps)
+            items += [(cost, p.module, Ms[b], Ss[b], U, Rs[b]) for b in range(nb)]
+        else:  # the numba backend: its own parallel loop over the group's blocks
+            with numba.parallel_chunksize(1):
+                p.module.blocks(Ms, Ss, U, Rs)
         rep.blocks += nb
+    items.sort(key=lambda it: -it[0])  # stable: a group's blocks stay in order
+    llvmgen.fly_blocks([it[1:] for it in items])
+    for p, blocks, Ms in packed:
+        lay = p.layout
+        L = lay.lanes
         for b, members in enumerate(blocks):
             Mv = Ms[b, :lay.m_slots * L].reshape(lay.m_slots, L)
             for ln, i in enumerate(members):
@@ -466,7 +478,7 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
                 accs[i] = Mv[a0:a0 + ACC_SIZE, ln]
                 x0 = lay.m_base["x"]
                 finals[i] = Mv[x0:x0 + np.size(runs[i].x0), ln].copy()
-        rep.lanes += len(idx)
+        rep.lanes += sum(len(m) for m in blocks)
     if final is not None:
         final.extend(finals)
     return status, periods, accs, rep

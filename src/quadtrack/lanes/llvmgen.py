@@ -622,22 +622,30 @@ class IRProgram:
         self.fn(M.ctypes.data, S.ctypes.data, U.ctypes.data, R.ctypes.data)
 
     def blocks(self, Ms, Ss, U, Rs) -> None:
-        import numba
+        fly_blocks([(self, Ms[b], Ss[b], U, Rs[b]) for b in range(Ms.shape[0])])
 
-        for a in (Ms, Ss, U, Rs):
+
+def fly_blocks(items) -> None:
+    """Fly lane blocks of one or several programs together: ``items`` are ``(program, M, S,
+    U, R)``, each a block of an :class:`IRProgram` with its arrays (C-contiguous float64). The
+    blocks are taken in the order given, one at a time by each of the numba thread count's
+    worth of threads (the calls release the GIL): give the longest first."""
+    import numba
+
+    for item in items:
+        for a in item[1:]:
             if a.dtype != np.float64 or not a.flags.c_contiguous:
                 raise ValueError("lane blocks must be C-contiguous float64 arrays")
-        nb = Ms.shape[0]
-        threads = min(numba.get_num_threads(), nb)
-        if threads <= 1:
-            for b in range(nb):
-                self.block(Ms[b], Ss[b], U, Rs[b])
-            return
-        key = (os.getpid(), threads)  # a forked child has none of its parent's threads
-        pool = _POOL.get(key)
-        if pool is None:
-            pool = _POOL[key] = ThreadPoolExecutor(threads, thread_name_prefix="quadtrack-lanes")
-        list(pool.map(lambda b: self.block(Ms[b], Ss[b], U, Rs[b]), range(nb)))
+    threads = min(numba.get_num_threads(), len(items))
+    if threads <= 1:
+        for prog, M, S, U, R in items:
+            prog.block(M, S, U, R)
+        return
+    key = (os.getpid(), threads)  # a forked child has none of its parent's threads
+    pool = _POOL.get(key)
+    if pool is None:
+        pool = _POOL[key] = ThreadPoolExecutor(threads, thread_name_prefix="quadtrack-lanes")
+    list(pool.map(lambda it: it[0].block(*it[1:]), items))
 
 
 def compile_ir(ir: str, cache) -> IRProgram:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,7 @@ from quadtrack.sim.loop import B_SIZE, Buffers, RunArrays, buffers, closed_loop,
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import STATUS_NAMES
 
-__all__ = ["PackedRun", "controller_input_limits", "pack", "simulate"]
+__all__ = ["PackedRun", "controller_input_limits", "pack", "simulate", "with_controller"]
 
 
 @dataclass(frozen=True)
@@ -185,6 +185,15 @@ def pack(scenario: Scenario, controller: str, *, recorded_rows: int = 0) -> Pack
         metrics=metric_settings_array(scenario.metrics),
         ring_len=scenario.sensors.max_latency_steps(sim.dt) + 1,
     )
+
+
+def with_controller(run: PackedRun, scenario: Scenario, controller: str) -> PackedRun:
+    """``run`` (what :func:`pack` gave for ``scenario``) for ``controller``: the same arrays,
+    shared, but the controller's index and gains. What :func:`pack` gives for the pair,
+    without drawing the sensor noise and the wind again (most of a pack's time)."""
+    v.choice("controller", controller, CONTROLLER_NAMES)
+    return replace(run, kind=CONTROLLER_NAMES.index(controller),
+                   gains=pack_gains(controller, scenario))
 
 
 def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> SimResult:
