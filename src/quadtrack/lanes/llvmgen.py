@@ -358,7 +358,16 @@ class _Emitter:
             # condition to one blend
             c = self.operand(out, a[0], "b", rl, P)
             ct = self.ty("b", rl)
-            out.append(f"{d} = select {ct} {c}, {T} {arg(1)}, {T} {arg(2)}")
+            other = arg(2)
+            if rl and isinstance(a[2], tr.Node) and a[2].op == "ldm":
+                # a stopped lane keeping its slot: x86 turns `store (select m, v, load p), p`
+                # into a masked store (vmaskmovpd: 6 cycles each on znver3, against 1 for a
+                # blend and a store; 117 per period in the paper's program); a frozen load
+                # is not a load to it
+                f = self.new()
+                out.append(f"{f} = freeze {T} {other}")
+                other = f
+            out.append(f"{d} = select {ct} {c}, {T} {arg(1)}, {T} {other}")
             return
         if op in ("min", "max"):
             # numba: min(a, b) = b if b < a else a; max(a, b) = b if b > a else a
