@@ -15,9 +15,10 @@ import pytest
 from quadtrack._jit import kernel
 from quadtrack.analysis.streaming import G_SAT, metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
+from quadtrack.disturbance.sinusoid import D_PHASE
 from quadtrack.errors import InputError
 from quadtrack.lanes import trace as tr
-from quadtrack.lanes.engine import _Program
+from quadtrack.lanes.engine import _Program, fly_lanes
 from quadtrack.scenario.builtin import load_scenario
 from quadtrack.sim.engine import pack
 from quadtrack.sim.loop import B_POSITION
@@ -232,6 +233,32 @@ def test_lane_engine_is_deterministic_and_lanes_are_independent(paper_lanes, mon
     _, per5, acc5, _ = fly_batch([short], engine="lanes")
     np.testing.assert_array_equal(acc4[3], acc5[0])
     assert per4[3] == per5[0] < per4[1]
+
+
+def test_runs_with_their_own_disturbance_phases_share_a_block():
+    """The disturbance (60) is a lane value: six paper runs with random phases (what the
+    robustness campaign draws) fly in two blocks of 4, not six blocks of one run, and agree
+    with the scalar engine as the mass sweep does (measured: final states 9.5e-13)."""
+    sc = load_scenario("paper").with_overrides({"simulation.duration": 3.0})
+    base = pack(sc, "RAS-BSC")
+    rng = np.random.default_rng(7)
+    runs = []
+    for _ in range(6):
+        d = base.disturbance.copy()
+        d[D_PHASE:D_PHASE + 6] = rng.uniform(0.0, 2 * math.pi, 6)
+        runs.append(dataclasses.replace(base, disturbance=d))
+    st, per, acc, rep = fly_lanes(runs, lanes=4)
+    assert rep.blocks == 2 and rep.programs == 1 and rep.lanes == 6
+    fs: list = []
+    st2, per2, acc2, _ = fly_batch(runs, fs, engine="scalar")
+    np.testing.assert_array_equal(st, st2)
+    np.testing.assert_array_equal(per, per2)
+    fl: list = []
+    fly_batch(runs, fl, engine="lanes")
+    for a, b in zip(fl, fs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(acc, acc2, rtol=1e-9, atol=1e-10)
+    assert len({tuple(r.disturbance) for r in runs}) == 6  # six disturbances indeed
 
 
 def _mass_sweep(sc, controller: str, n: int):

@@ -489,7 +489,12 @@ class _QuietOnBrokenPipe:
         return getattr(self._s, name)
 
 
+_TERMINATED = False
+
+
 def _terminate(signum, frame):  # SIGTERM: unwind like Ctrl-C, so staging folders are removed
+    global _TERMINATED
+    _TERMINATED = True  # a KeyboardInterrupt raised in a finaliser is printed and dropped
     raise KeyboardInterrupt
 
 
@@ -511,7 +516,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError:  # not the main thread
         old = None
     try:
-        return args.func(args)
+        code = args.func(args)
+        if _TERMINATED:  # the signal's exception was swallowed (a finaliser): still say so
+            raise KeyboardInterrupt
+        return code
     except InputError as err:
         print(f"quadtrack: error: {err}", file=sys.stderr)
         return EXIT_USAGE

@@ -7,7 +7,7 @@ of every per-run array (state, buffers, accumulator, parameters, the locals the 
 carries, the alive flag) has a slot, and lane ``l`` of slot ``s`` is ``M[s * L + l]``, so the
 loop over lanes reads and writes unit-stride rows at constant offsets (LLVM proves the lanes
 independent and vectorises). Read-only per-run streams indexed by time (sensor noise, wind) are
-``S[(base + index) * L + l]``; values shared by the block (options, reference, disturbance) are
+``S[(base + index) * L + l]``; values shared by the block (options, reference, sensor settings) are
 ``U[base + index]`` and everything computed from them and from time alone is computed once per
 period, outside the loop over lanes.
 
@@ -15,7 +15,7 @@ The kernel::
 
     prologue (every lane)
     for k in range(n_steps + 1):
-        uniform part of the period (reference, disturbance phasors, ...)
+        uniform part of the period (reference, time, ...)
         for l in range(L):
             load what the period reads, compute, store what later periods read
             (a lane that has stopped keeps its memory: every store is masked by its alive flag)

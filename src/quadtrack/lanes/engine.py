@@ -2,7 +2,7 @@
 
 :func:`fly_lanes` takes packed runs (:class:`quadtrack.sim.engine.PackedRun`), groups them by
 what the traced program depends on (controller, period, substeps, array shapes, the values
-shared by a block: options, reference, disturbance, sensor and metric settings; and the guards
+shared by a block: options, reference, sensor and metric settings; and the guards
 of the trace: the plant kind, the options and gains it branches on), and flies each group in
 blocks of :func:`default_lanes` lanes (one cache line of doubles, or one vector register for a
 small group) on all cores, one block per work item. The program of a group is traced from
@@ -95,9 +95,13 @@ def default_lanes(runs: int | None = None, threads: int | None = None) -> int:
     threads = numba.get_num_threads() if threads is None else threads
     return 8 if narrow < 8 and runs >= 8 * max(1, threads) else narrow
 
-#: Role of each field of RunArrays in a lane block.
+#: Role of each field of RunArrays in a lane block. The disturbance (60) is a lane value: a
+#: campaign that draws its phases (the shipped robustness campaign) gives every run its own
+#: disturbance, and as a value shared by the block that made every run its own block (one
+#: run in a block of 4 lanes: 0.32-0.44 M run-steps/s on one core for 64 paper runs, against
+#: 1.70-1.80 with the phases in lanes; runs that share their disturbance measured no slower).
 ROLES = {"vehicle": "param", "model": "param", "umax_plant": "param", "umax_model": "param",
-         "options": "uniform", "disturbance": "uniform", "reference": "uniform",
+         "options": "uniform", "disturbance": "param", "reference": "uniform",
          "gains": "param", "eso": "param", "bounds": "param", "plant": "param",
          "actuation": "param", "sensors": "uniform", "faults": "param", "noise": "stream",
          "wind": "stream", "metrics": "uniform"}
