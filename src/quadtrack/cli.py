@@ -502,6 +502,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadtrack`` command."""
     import signal
 
+    global _TERMINATED
+    _TERMINATED = False
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -262,7 +262,7 @@ def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: st
     with contextlib.ExitStack() as stack:
         stores, pending, engines = [], [], []
         for spec, out in jobs:
-            out = Path(out)
+            out = check_writable(out)
             out.mkdir(parents=True, exist_ok=True)
             stack.enter_context(folder_lock(out, "campaign"))
             store = ResultStore(out / "campaign.sqlite", spec)
