@@ -272,19 +272,10 @@ def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: st
             engines.append(campaign_engine(spec, engine))
         total = sum(s.runs * len(s.controllers) - len(d)
                     for (s, _), d in zip(jobs, pending, strict=True))
-        done = 0
-        for eng in dict.fromkeys(engines):
-            size = runs_per_batch or (256 if eng == "lanes" else 64)
-            batch: list[tuple[int, list]] = []
-            n = 0
 
-            def fly(batch, eng=eng) -> int:
-                res = run_chunks([(jobs[j][0], pairs) for j, pairs in batch], engine=eng)
-                for (j, _), r in zip(batch, res, strict=True):
-                    stores[j].add(r)
-                    flown[j] += len(r)
-                return sum(len(r) for r in res)
-
+        def batches(eng: str, size: int):
+            """Whole runs of the campaigns on engine ``eng``, about ``size`` pairs a batch."""
+            batch, n = [], 0
             for j, (spec, _) in enumerate(jobs):
                 if engines[j] != eng:
                     continue
@@ -293,12 +284,19 @@ def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: st
                     batch.append((j, pairs))
                     n += len(pairs)
                     if n >= size:
-                        done += fly(batch)
+                        yield batch
                         batch, n = [], 0
-                        if progress is not None:
-                            progress(done, total)
             if batch:
-                done += fly(batch)
+                yield batch
+
+        done = 0
+        for eng in dict.fromkeys(engines):
+            for batch in batches(eng, runs_per_batch or (256 if eng == "lanes" else 64)):
+                res = run_chunks([(jobs[j][0], pairs) for j, pairs in batch], engine=eng)
+                for (j, _), r in zip(batch, res, strict=True):
+                    stores[j].add(r)
+                    flown[j] += len(r)
+                    done += len(r)
                 if progress is not None:
                     progress(done, total)
     return flown

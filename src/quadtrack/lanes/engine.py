@@ -468,6 +468,7 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
             with numba.parallel_chunksize(1):
                 p.module.blocks(Ms, Ss, U, Rs)
         rep.blocks += nb
+        rep.lanes += len(idx)
     items.sort(key=lambda it: -it[0])  # stable: a group's blocks stay in order
     llvmgen.fly_blocks([it[1:] for it in items])
     for p, blocks, Ms in packed:
@@ -482,7 +483,6 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
                 accs[i] = Mv[a0:a0 + ACC_SIZE, ln]
                 x0 = lay.m_base["x"]
                 finals[i] = Mv[x0:x0 + np.size(runs[i].x0), ln].copy()
-        rep.lanes += sum(len(m) for m in blocks)
     if final is not None:
         final.extend(finals)
     return status, periods, accs, rep

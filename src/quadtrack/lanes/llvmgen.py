@@ -620,8 +620,8 @@ def target_id() -> str:
 
 
 class IRProgram:
-    """A compiled lane program: :meth:`blocks` flies a stack of blocks on the numba thread
-    count's worth of threads (the calls release the GIL)."""
+    """A compiled lane program: :meth:`block` flies one block (the call releases the GIL);
+    :func:`fly_blocks` flies many, of one or several programs, on all threads."""
 
     def __init__(self, fn, name: str):
         self.fn = fn
@@ -629,9 +629,6 @@ class IRProgram:
 
     def block(self, M, S, U, R) -> None:
         self.fn(M.ctypes.data, S.ctypes.data, U.ctypes.data, R.ctypes.data)
-
-    def blocks(self, Ms, Ss, U, Rs) -> None:
-        fly_blocks([(self, Ms[b], Ss[b], U, Rs[b]) for b in range(Ms.shape[0])])
 
 
 def fly_blocks(items) -> None:
