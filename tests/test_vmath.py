@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from quadtrack._jit import kernel
-from quadtrack._vmath import select, vacos, vasin, vatan2, vsincos
+from quadtrack._vmath import kbit, select, vacos, vasin, vatan2, vsincos
+from quadtrack.lanes import trace as tr
 
 
 @kernel
@@ -26,6 +27,15 @@ def _sincos_fma(x, s, c):  # as the lane programs compile it: products and sums 
         a, b = vsincos(x[i])
         s[i] = a
         c[i] = b
+
+
+@kernel
+def _kbits(k, o):
+    for i in range(k.size):
+        for j in range(3):
+            o[i, j] = kbit(k[i], j)
+    for i in range(k.size):
+        o[i, 3] = kbit(k[i], 50)
 
 
 @kernel
@@ -126,3 +136,16 @@ def test_select_is_a_conditional_expression():
     want = np.array([x if k else y for k, x, y in zip(c, a, b, strict=True)])
     np.testing.assert_array_equal(o, want)
     assert math.copysign(1.0, o[1]) == -1.0  # the signed zero kept
+
+
+def test_kbit_is_a_twos_complement_bit_of_the_integer():
+    ints = np.concatenate([np.arange(-70, 70), RNG.integers(-(2**51) + 1, 2**51, 20_000),
+                           np.array([-(2**51) + 1, 2**51 - 1, 2**50, -(2**50)])])
+    o = np.empty((ints.size, 4), dtype=np.bool_)
+    _kbits(ints.astype(np.float64), o)
+    want = np.stack([(ints >> j) & 1 for j in (0, 1, 2, 50)], axis=1).astype(bool)
+    np.testing.assert_array_equal(o, want)
+    # the tracer's constant fold (the lane programs' guards evaluate it) says the same
+    fold = tr._FOLD["kbit"]
+    assert [fold(float(k), j) for k in ints[:140] for j in (0, 1, 2)] == [
+        bool(v) for v in want[:140, :3].ravel()]

@@ -11,13 +11,15 @@ a block of lanes calling them compiles to vector instructions.
   below 2^-58) and ``__kernel_cos`` (degree 14, below 2^-58) (Sun Microsystems, fdlibm 5.3,
   ``k_sin.c`` / ``k_cos.c``; their coefficients, without the tail correction those kernels add
   for a reduced argument given in two parts, since ``r`` here is one double), Horner in
-  ``r^2``; the quadrant from ``k``'s last two bits, computed with ``floor``, by selects.
+  ``r^2``; the quadrant from ``k``'s last two bits (:func:`kbit`), by selects.
 - :func:`vatan2`: ``t = min(|x|, |y|) / max(|x|, |y|)`` in [0, 1], reduced about 0, tan(pi/8) or 1
   (whichever is nearest in angle: ``atan t = c0 + atan((t - c) / (1 + t c))`` with the residual
   ``|u| <= tan(pi/16)``), Taylor series of atan to ``u^27``, then the octant by blends and the
   sign of ``y`` (``atan2(+-0, -0) = +-pi`` as libm).
 - :func:`vasin`: ``atan2(x, sqrt((1 - x)(1 + x)))``; :func:`vacos`:
   ``atan2(sqrt((1 - x)(1 + x)), x)``. :func:`select`: ``a if c else b`` as one instruction.
+  :func:`kbit`: bit ``j`` of an integer held in a double, read from its bits (the sum with
+  1.5 * 2^52 holds ``k`` in the low bits of its significand, two's complement when negative).
 
 Accuracy, measured against ``math`` in ``tests/test_vmath.py`` (and stated there as the
 asserted bounds): sin and cos within 2 ulp for ``|x| <= 1e5`` (outside that the two-part
@@ -32,12 +34,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
 from quadtrack._jit import kernel
 
-__all__ = ["select", "vacos", "vasin", "vatan2", "vcos", "vsin", "vsincos"]
+__all__ = ["kbit", "select", "vacos", "vasin", "vatan2", "vcos", "vsin", "vsincos"]
 
 _TWO_OVER_PI = 0.63661977236758134308
 # pi/2 = _P1 + _P2 + _P3 + ..., each with trailing zero bits so that k * _Pi is exact for
@@ -72,6 +75,34 @@ _PI_2 = 1.57079632679489661923
 _PI = 3.14159265358979323846
 
 
+#: 1.5 * 2^52: for an integer |k| < 2^51, k + _KBIT_SHIFT is exact and its significand's low
+#: 51 bits are k's two's complement bits
+_KBIT_SHIFT = 6755399441055744.0
+
+
+@intrinsic
+def kbit(typingctx, k, j):
+    """Bit ``j`` (``0 <= j < 51``) of the integer ``k`` (``|k| < 2^51``) held in a double, as a
+    bool: ``(k >> j) & 1`` in two's complement, so ``kbit(k, 1)`` is the parity of
+    ``floor(k / 2)`` for negative ``k`` too. An add, a bit test and no rounding instruction."""
+    if not isinstance(types.unliteral(k), types.Float) or not isinstance(
+            types.unliteral(j), types.Integer):
+        return None
+    sig = types.boolean(types.float64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        kv, jv = args
+        kv = context.cast(builder, kv, signature.args[0], types.float64)
+        jv = context.cast(builder, jv, signature.args[1], types.int64)
+        i64 = ir.IntType(64)
+        sh = builder.fadd(kv, ir.Constant(ir.DoubleType(), _KBIT_SHIFT))
+        bits = builder.bitcast(sh, i64)
+        one = builder.and_(builder.lshr(bits, jv), ir.Constant(i64, 1))
+        return builder.icmp_unsigned("!=", one, ir.Constant(i64, 0))
+
+    return sig, codegen
+
+
 @kernel(inline=True)
 def vsincos(x):
     """``(sin x, cos x)``, branch-free (module docstring)."""
@@ -83,13 +114,11 @@ def vsincos(x):
     s = r + r * z * ps
     pc = ((((_C6 * z + _C5) * z + _C4) * z + _C3) * z + _C2) * z + _C1
     c = 1.0 - 0.5 * z + z * z * pc
-    # quadrant q = k mod 4: swap when k is odd, sin negative for q in {2, 3} (floor(k / 2)
-    # odd), cos negative for q in {1, 2} (floor((k + 1) / 2) odd); each parity is exact
-    h = np.floor(0.5 * k)
-    h1 = np.floor(0.5 * k + 0.5)
-    odd = (k - 2.0 * h) != 0.0
-    neg_s = (h - 2.0 * np.floor(0.5 * h)) != 0.0
-    neg_c = (h1 - 2.0 * np.floor(0.5 * h1)) != 0.0
+    # quadrant q = k mod 4: swap when k is odd, sin negative for q in {2, 3} (bit 1 of k),
+    # cos negative for q in {1, 2} (bit 1 of k + 1); k + 1 is exact
+    odd = kbit(k, 0)
+    neg_s = kbit(k, 1)
+    neg_c = kbit(k + 1.0, 1)
     sw = select(odd, c, s)
     cw = select(odd, s, c)
     sn = select(neg_s, -sw, sw)

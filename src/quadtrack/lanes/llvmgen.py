@@ -147,7 +147,11 @@ class _Emitter:
     def order(self, roots) -> list[tr.Node]:
         """The nodes ``roots`` need, each after its arguments: depth first from the roots in
         their order (measured on the paper's and the F450's programs: fewer spills, and 1.2x
-        the speed, of the trace's own order)."""
+        the speed, of the trace's own order), and each value's consumers as soon as one of
+        them is the last use of an argument (:meth:`_consume`)."""
+        return self._consume(self._depth_first(roots))
+
+    def _depth_first(self, roots) -> list[tr.Node]:
         out: list[tr.Node] = []
         done: set[int] = set()
         stack = [(r, False) for r in reversed(roots)]
@@ -165,6 +169,52 @@ class _Emitter:
                 x = self.resolve(x)
                 if isinstance(x, tr.Node) and x.id not in done:
                     stack.append((x, False))
+        return out
+
+    def _consume(self, base: list[tr.Node]) -> list[tr.Node]:
+        """``base`` (depth first) reordered: once a node is emitted, a consumer all of whose
+        arguments are ready and which is the last use of one of them follows at once, as its
+        consumers may in turn. Depth first alone leaves, e.g., the sines and cosines of an RK4
+        stage that one state component's cone needed live until the next component's cone
+        takes the rest (paper RAS-BSC: mean live vector values 104 -> 84, spill stores 929 ->
+        816)."""
+        reg = {n.id for n in base if n.lane and not self.invariant(n)}  # what holds a register
+        args: dict[int, list[tr.Node]] = {}
+        every: dict[int, list[tr.Node]] = {}
+        users: dict[int, list[tr.Node]] = {i: [] for i in reg}
+        for n in base:
+            xs = [x for x in map(self.resolve, n.args) if isinstance(x, tr.Node)]
+            every[n.id] = xs
+            mine = list({x.id: x for x in xs if x.id in reg}.values())
+            args[n.id] = mine
+            for x in mine:
+                users[x.id].append(n)
+        left = {i: len(u) for i, u in users.items()}  # users not yet emitted
+        out: list[tr.Node] = []
+        done: set[int] = set()
+
+        def eligible(u: tr.Node) -> bool:
+            return (u.id in reg and u.id not in done
+                    and all(x.id in done for x in every[u.id])
+                    and any(left[x.id] == 1 for x in args[u.id]))
+
+        for n in base:
+            if n.id in done:
+                continue
+            work = [n]
+            while work:
+                m = work.pop()
+                if m.id in done:
+                    continue
+                done.add(m.id)
+                out.append(m)
+                for x in args[m.id]:
+                    left[x.id] -= 1
+                cand = list(users.get(m.id, ()))
+                for x in args[m.id]:
+                    if left[x.id] == 1:
+                        cand += users[x.id]
+                work += [u for u in cand if eligible(u)]
         return out
 
     # operands ---------------------------------------------------------------------------
@@ -410,6 +460,14 @@ class _Emitter:
             return
         if op in ("int", "float"):
             self.copy(out, d, arg(0), T, rk, rl)
+            return
+        if op == "kbit":  # _vmath.kbit: the bit from the significand of k + 1.5 * 2^52
+            FT, IT = self.ty("f", rl), self.ty("i", rl)
+            sh, bits, one = self.new(), self.new(), self.new()
+            out += [f"{sh} = fadd {FT} {arg(0, 'f')}, {self.const(self.vm._KBIT_SHIFT, 'f', rl)}",
+                    f"{bits} = bitcast {FT} {sh} to {IT}",
+                    f"{one} = and {IT} {bits}, {self.const(1 << a[1], 'i', rl)}",
+                    f"{d} = icmp ne {IT} {one}, {self.const(0, 'i', rl)}"]
             return
         if op in _LIBM1 or op == "atan2":
             nargs = 2 if op == "atan2" else 1

@@ -74,6 +74,7 @@ _FOLD = {
     "abs": abs, "min": min, "max": max, "copysign": math.copysign,
     "isfinite": math.isfinite, "isnan": math.isnan, "int": int, "float": float,
     "bitor": lambda a, b: a | b, "lshift": lambda a, b: a << b, "bitand": lambda a, b: a & b,
+    "kbit": lambda k, j: bool((int(k) >> j) & 1),
 }
 
 
@@ -84,7 +85,8 @@ def _div0(a, b):
 
 
 #: ops whose result is a bool / an int given int arguments
-_BOOL_OPS = {"lt", "le", "gt", "ge", "eq", "ne", "and", "or", "not", "isfinite", "isnan"}
+_BOOL_OPS = {"lt", "le", "gt", "ge", "eq", "ne", "and", "or", "not", "isfinite", "isnan",
+             "kbit"}
 _INT_PRESERVING = {"add", "sub", "mul", "floordiv", "mod", "neg", "pos", "abs", "min", "max",
                    "bitor", "lshift", "bitand", "pow"}
 
@@ -599,6 +601,13 @@ def _select(c, a, b):
     return _T.select(_py(c), a, b)
 
 
+def _kbit(k, j):
+    j = _py(j)
+    if not isinstance(j, int):
+        raise TraceError(f"kbit of a bit index that is not a number at {_T.where()}")
+    return _T.op("kbit", k, j)
+
+
 def _abs(a):
     return _T.op("abs", a) if isinstance(a, Node) else abs(a)
 
@@ -1074,6 +1083,8 @@ class _Converter:
             return self.convert(v)
         if v is _vmath.select:  # the numba intrinsic: a select node
             return _select
+        if v is _vmath.kbit:
+            return _kbit
         if isinstance(v, types.ModuleType):
             if v is math:
                 return _MATH
