@@ -98,12 +98,14 @@ PH_SIZE = 12
 
 
 @kernel(inline=True)
-def phasor_anchor(t, dp, ph):
-    """Set the phasors to their exact values at time ``t``."""
+def phasor_anchor(t, dp, ph, on):
+    """Set the phasors to their exact values at time ``t`` where ``on``, else to zero (a
+    period wholly before the onset reads none of them). Written either way, the phasors are
+    the period's scratch, not state carried to the next one."""
     for i in range(6):
         a = dp[D_FREQ + i] * t + dp[D_PHASE + i]
-        ph[PH_SIN + i] = math.sin(a)
-        ph[PH_COS + i] = math.cos(a)
+        ph[PH_SIN + i] = math.sin(a) if on else 0.0
+        ph[PH_COS + i] = math.cos(a) if on else 0.0
 
 
 @kernel(inline=True)

@@ -75,6 +75,7 @@ class _Emitter:
         self.tmp = 0
         self.sub: dict[int, object] = {}  # lane transcendental -> its traced expansion
         self.inv: dict[int, bool] = {}
+        self.fixed: set[tuple] = set()  # (storage, flat) the body reads and never writes
         self.decls: set[str] = set()
         self.conv = tr._Converter()
         self.kname = {"p": "0", "b": "%k", "e": "%kx"}  # the period index in each phase
@@ -106,6 +107,8 @@ class _Emitter:
                 continue
             if m.op in ("ldp", "ldu"):
                 self.inv[m.id] = True
+            elif m.op == "ldm" and m.args[2] == "body" and (m.args[0], m.args[1]) in self.fixed:
+                self.inv[m.id] = True  # memory the prologue leaves and the periods only read
             elif m.op in ("ldm", "ldd", "ldr", "k") or m.id in self.sub:
                 self.inv[m.id] = False
             else:
@@ -598,6 +601,12 @@ def _generate(t, outputs, W):
         return out
 
     stop = lp["stop"]
+    # memory the periods read and never write (what the prologue computed, e.g. the phasors'
+    # rotation): loaded, and what it alone feeds computed, once before the loop
+    # (the alive flag is not among the stores: the loop writes it itself)
+    ai = lp["alive_in"]
+    em.fixed = ({(n.args[0], n.args[1]) for n in t.nodes if n.op == "ldm" and n.args[2] == "body"}
+                - set(plan.stores["body"]) - {(ai.args[0], ai.args[1])})
     pro = phase("pro", "p", [stop])
     hi = em.operand(pro, stop, "i", False, "p")
     body = phase("body", "b", [lp["alive_out"]])
@@ -622,8 +631,15 @@ def _generate(t, outputs, W):
         v = em.new()
         hoist.append(f"{v} = load double, ptr {a}, align 8")
         hoist.append(f"%sb_{_ident(name)} = fptosi double {v} to i64")
+    # what the prologue's memory feeds is computed after the prologue, the rest before it
+    late: set[int] = set()
+    after_pro: list[str] = []
     for n in em.order(hoist_roots):
-        em.emit(hoist, n, "h")
+        if n.op == "ldm" or any(em.node_id(x) in late for x in n.args):
+            late.add(n.id)
+            em.emit(after_pro, n, "h")
+        else:
+            em.emit(hoist, n, "h")
     from quadtrack._jit import SOURCE_DIGEST
 
     ind = "  "
@@ -636,7 +652,7 @@ def _generate(t, outputs, W):
               # and a third of them straddle a vector boundary)
               f" nounwind alignstack({max(32, 8 * W)}) {{",
               "entry:"]
-    lines += [ind + s for s in hoist + pro]
+    lines += [ind + s for s in hoist + pro + after_pro]
     lines += [ind + "br label %head", "head:",
               ind + "%k = phi i64 [0, %entry], [%knext, %body]",
               ind + f"%go = icmp slt i64 %k, {hi}",

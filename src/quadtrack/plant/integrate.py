@@ -110,8 +110,7 @@ def plant_advance(t, dt, n_sub, x, u, vp, dp, wind0, wind1, pc, opts, work, ph, 
     ``phasor_rotation(dp, dt / (2 n_sub))`` (computed once per run); ``wa``, ``wb`` (3) are
     scratch."""
     h = dt / n_sub
-    if t + dt >= dp[D_ONSET]:
-        phasor_anchor(t, dp, ph)
+    phasor_anchor(t, dp, ph, t + dt >= dp[D_ONSET])
     for j in range(n_sub):
         fa = j / n_sub
         fb = (j + 1) / n_sub
