@@ -6,7 +6,8 @@ For each controller: ``quadtrack tune`` with the default training set (resumed i
 it), its wall time, trials flown and refused; then the quick bench leaderboard with the hand and
 the tuned gains side by side (each tuned controller flown alone: RAS-BSC and RA-BSC share the
 ``[gains]`` table), scored by the bench's rule against hand RAS-BSC, and the held-out
-validation per controller. Prints Markdown; writes ``DIR/leaderboard.md``.
+validation per controller. The reference is flown with its hand gains when ``--controllers``
+leaves it out. Prints Markdown; writes ``DIR/leaderboard.md``.
 """
 
 from __future__ import annotations
@@ -76,6 +77,11 @@ def main() -> None:
     import pandas as pd
 
     suite = load_suite(args.suite)
+    if suite.reference not in names:  # the score's reference, hand gains, flown here too
+        ref = run_bench(args.suite, out / "reference", controllers=[suite.reference],
+                        figures=False, echo=None)
+        frames.insert(0, ref.runs)
+        names.insert(0, suite.reference)
     runs = pd.concat(frames, ignore_index=True)
     summary = summarize_runs(runs, suite, controllers=names)
     board = leaderboard(summary, suite)
