@@ -31,13 +31,13 @@ X_SIZE = 12
 def paper_plant_deriv_into(x, u, d, wind, vp, opts, out):
     """Compiled eq. (2): ``out = dx/dt`` for state ``x``, applied input ``u``, disturbance ``d``
     and wind velocity ``wind``."""
-    m = vp[V_MASS]
+    inv_m = 1.0 / vp[V_MASS]  # the parameters' reciprocals: one division each, not per use
     thrust_direction_into(x[X_ATT], x[X_ATT + 1], x[X_ATT + 2], opts[O_B1_PRINTED] != 0, out, 0)
     b = (out[0], out[1], out[2])  # B1(Theta), read before out is overwritten
     for i in range(3):
         out[X_P + i] = x[X_V + i]
     for i in range(3):
-        out[X_V + i] = (b[i] * u[0] - vp[V_LAMBDA1 + i] * (x[X_V + i] - wind[i]) + d[i]) / m
+        out[X_V + i] = (b[i] * u[0] - vp[V_LAMBDA1 + i] * (x[X_V + i] - wind[i]) + d[i]) * inv_m
     out[X_V + 2] -= vp[V_G]
     d2_accel = opts[O_D2_ACCEL] != 0
     for i in range(3):
@@ -47,7 +47,7 @@ def paper_plant_deriv_into(x, u, d, wind, vp, opts, out):
         b2 = vp[V_CD] if i == 2 else vp[V_ARM]
         moment = b2 * u[1 + i] - vp[V_LAMBDA2 + i] * x[X_RATE + i]
         moment += J * d[3 + i] if d2_accel else d[3 + i]
-        out[X_RATE + i] = moment / J
+        out[X_RATE + i] = moment * (1.0 / J)
 
 
 def paper_plant_derivative(x, u, d, vehicle, options, wind=(0.0, 0.0, 0.0)) -> np.ndarray:

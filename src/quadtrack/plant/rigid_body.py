@@ -97,7 +97,7 @@ def rigid_body_deriv_into(t, x, u, d, wind, vp, pc, opts, F, out):
     """Compiled right-hand side at time ``t``. ``u`` is the held actuator input: rotor speed
     commands (rotor actuation) or the applied ``u1..u4`` (per-channel actuation). ``F`` (4) is
     scratch."""
-    m = vp[V_MASS]
+    inv_m = 1.0 / vp[V_MASS]  # the parameters' reciprocals: one division each, not per use
     rotor_forces_from_state(t, x, pc, u, F)
     T = F[0] + F[1] + F[2] + F[3]
     tau0 = vp[V_ARM] * (F[1] - F[3])
@@ -111,7 +111,7 @@ def rigid_body_deriv_into(t, x, u, d, wind, vp, pc, opts, F, out):
     for i in range(3):
         vr = x[RB_V + i] - wind[i]
         drag = vp[V_LAMBDA1 + i] * vr + pc[PC_QDRAG + i] * abs(vr) * vr
-        out[RB_V + i] = (b[i] * T - drag + d[i]) / m
+        out[RB_V + i] = (b[i] * T - drag + d[i]) * inv_m
     out[RB_V + 2] -= vp[V_G]
     w0, w1, w2 = x[RB_W], x[RB_W + 1], x[RB_W + 2]
     out[RB_Q] = -0.5 * (q1 * w0 + q2 * w1 + q3 * w2)
@@ -141,13 +141,14 @@ def rigid_body_deriv_into(t, x, u, d, wind, vp, pc, opts, F, out):
         m0 += d[3]
         m1 += d[4]
         m2 += d[5]
-    out[RB_W] = m0 / J0
-    out[RB_W + 1] = m1 / J1
-    out[RB_W + 2] = m2 / J2
+    out[RB_W] = m0 * (1.0 / J0)
+    out[RB_W + 1] = m1 * (1.0 / J1)
+    out[RB_W + 2] = m2 * (1.0 / J2)
     if pc[PC_ROTORS] != 0.0:
         tau_m = pc[PC_TAU_M]
+        inv_tau = 1.0 / tau_m if tau_m > 0.0 else 0.0
         for i in range(4):
-            out[RB_ROTOR + i] = (u[i] - x[RB_ROTOR + i]) / tau_m if tau_m > 0.0 else 0.0
+            out[RB_ROTOR + i] = (u[i] - x[RB_ROTOR + i]) * inv_tau if tau_m > 0.0 else 0.0
     else:
         for i in range(4):
             out[RB_ROTOR + i] = 0.0
