@@ -508,3 +508,33 @@ def test_a_minimum_snap_reference_flies_in_lanes():
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
     # accumulators: as for the paper (moments near 0: an absolute floor)
     np.testing.assert_allclose(acc, acc2, rtol=1e-9, atol=1e-10)
+
+
+def test_the_emission_order_is_the_depth_first_set_with_consumers_moved_up():
+    """``_Emitter.order``: the same nodes as the plain depth-first order, each after its
+    arguments, and a consumer that is the last use of an argument right behind it (which is
+    what shortens the paper program's live ranges)."""
+    from quadtrack.lanes import codegen, llvmgen
+    from quadtrack.lanes.engine import _OUTPUTS, _trace_args
+    from quadtrack.sim.loop import closed_loop
+
+    run = pack(load_scenario("paper"), "RAS-BSC")
+    t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
+    tr._T = t
+    try:
+        plan = codegen.prepare(t, _OUTPUTS, 4)
+        em = llvmgen._Emitter(t, plan.layout)
+        roots = [*plan.stores["body"].values(), plan.loop["alive_out"]]
+        plain = em._depth_first(roots)
+        order = em.order(roots)
+    finally:
+        tr._T = None
+    assert sorted(n.id for n in order) == sorted(n.id for n in plain)
+    pos = {n.id: i for i, n in enumerate(order)}
+    for n in order:
+        for x in n.args:
+            x = em.resolve(x)
+            if isinstance(x, tr.Node):
+                assert pos[x.id] < pos[n.id]
+    moved = sum(1 for a, b in zip(order, plain, strict=True) if a.id != b.id)
+    assert moved > len(order) // 10  # the reordering is not a no-op on a real program
