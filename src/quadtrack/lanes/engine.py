@@ -18,6 +18,7 @@ batch engine, with the reason (:attr:`LaneReport.fallback`).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import json
@@ -53,9 +54,12 @@ __all__ = ["LaneReport", "default_lanes", "fly_lanes", "vector_doubles"]
 LANE_CHOICES = (2, 4, 8, 16, 32)
 
 
+@functools.cache
 def vector_doubles() -> int:
     """Doubles per vector register of the CPU the kernels compile for (numba's target:
-    ``$NUMBA_CPU_FEATURES`` if set, else the host): 8 with AVX-512, 4 with AVX, else 2."""
+    ``$NUMBA_CPU_FEATURES`` if set, else the host): 8 with AVX-512, 4 with AVX, else 2. Asked
+    once per process (the host's features cost 0.12 ms an asking, which had been once per run:
+    8 ms of a 50 ms call flying 64 runs of 5 s)."""
     import llvmlite.binding as ll
 
     text = numba.config.CPU_FEATURES or ""
@@ -406,7 +410,8 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     if lanes is None:  # by the size of the group a run falls in (its shape and shared values)
         kinds = [(_key(r), u) for r, u in zip(runs, shared, strict=True)]
         size = Counter(kinds)
-        lanes_of = [default_lanes(size[k]) for k in kinds]
+        per_size = {n: default_lanes(n) for n in set(size.values())}
+        lanes_of = [per_size[size[k]] for k in kinds]
     else:
         lanes_of = [lanes] * R
     status = np.full(R, -1, dtype=np.int64)
