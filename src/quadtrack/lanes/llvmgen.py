@@ -179,8 +179,8 @@ class _Emitter:
         arguments are ready and which is the last use of one of them follows at once, as its
         consumers may in turn. Depth first alone leaves, e.g., the sines and cosines of an RK4
         stage that one state component's cone needed live until the next component's cone
-        takes the rest (paper RAS-BSC: mean live vector values 104 -> 84, spill stores 929 ->
-        816)."""
+        takes the rest (paper RAS-BSC, 4 lanes: mean live vector values 104 -> 84, spill stores
+        929 -> 816)."""
         reg = {n.id for n in base if n.lane and not self.invariant(n)}  # what holds a register
         args: dict[int, list[tr.Node]] = {}
         every: dict[int, list[tr.Node]] = {}
@@ -196,9 +196,8 @@ class _Emitter:
         out: list[tr.Node] = []
         done: set[int] = set()
 
-        def eligible(u: tr.Node) -> bool:
-            return (u.id in reg and u.id not in done
-                    and all(x.id in done for x in every[u.id])
+        def eligible(u: tr.Node) -> bool:  # (a user of a lane value is one itself)
+            return (u.id not in done and all(x.id in done for x in every[u.id])
                     and any(left[x.id] == 1 for x in args[u.id]))
 
         for n in base:

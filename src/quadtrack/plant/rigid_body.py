@@ -144,12 +144,12 @@ def rigid_body_deriv_into(t, x, u, d, wind, vp, pc, opts, F, out):
     out[RB_W] = m0 * (1.0 / J0)
     out[RB_W + 1] = m1 * (1.0 / J1)
     out[RB_W + 2] = m2 * (1.0 / J2)
-    if pc[PC_ROTORS] != 0.0:
-        tau_m = pc[PC_TAU_M]
-        inv_tau = 1.0 / tau_m if tau_m > 0.0 else 0.0
+    tau_m = pc[PC_TAU_M]
+    if pc[PC_ROTORS] != 0.0 and tau_m > 0.0:
+        inv_tau = 1.0 / tau_m
         for i in range(4):
-            out[RB_ROTOR + i] = (u[i] - x[RB_ROTOR + i]) * inv_tau if tau_m > 0.0 else 0.0
-    else:
+            out[RB_ROTOR + i] = (u[i] - x[RB_ROTOR + i]) * inv_tau
+    else:  # no rotor states, or speeds that follow their commands at once
         for i in range(4):
             out[RB_ROTOR + i] = 0.0
 
