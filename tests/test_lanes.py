@@ -4,6 +4,7 @@ with the scalar engine."""
 
 from __future__ import annotations
 
+import builtins
 import dataclasses
 import json
 import math
@@ -538,3 +539,29 @@ def test_the_emission_order_is_the_depth_first_set_with_consumers_moved_up():
                 assert pos[x.id] < pos[n.id]
     moved = sum(1 for a, b in zip(order, plain, strict=True) if a.id != b.id)
     assert moved > len(order) // 10  # the reordering is not a no-op on a real program
+
+
+def test_a_second_trace_reuses_the_rewritten_kernels_and_prints_the_same_program(monkeypatch):
+    """Rewriting a kernel for tracing depends on its source alone, so a process rewrites each
+    once (``trace._CODE``); a trace that reuses them gives the same program, character for
+    character, as one that rewrites every kernel afresh."""
+    from quadtrack.lanes import llvmgen
+    from quadtrack.lanes.engine import _OUTPUTS, _trace_args
+    from quadtrack.sim.loop import closed_loop
+
+    run = pack(load_scenario("f450-realistic"), "SE3")
+
+    def program():
+        t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
+        return llvmgen.generate(t, _OUTPUTS, 4)[0]
+
+    monkeypatch.setattr(tr, "_CODE", {})
+    fresh = program()
+    rewritten = dict(tr._CODE)
+    assert len(rewritten) > 20  # the loop, the plant, sensors, SE3, actuation, metrics
+    compile_calls = []
+    real = builtins.compile
+    monkeypatch.setattr(tr, "compile", lambda *a: compile_calls.append(a) or real(*a),
+                        raising=False)
+    assert program() == fresh
+    assert compile_calls == [] and tr._CODE == rewritten

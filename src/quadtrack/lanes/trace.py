@@ -1117,23 +1117,37 @@ class _Converter:
         if f is not None:
             return f
         py = disp.py_func
-        src = textwrap.dedent(inspect.getsource(py))
-        file = inspect.getsourcefile(py)
-        first = py.__code__.co_firstlineno
-        tree = ast.parse(src)
-        ast.increment_lineno(tree, first - 1)
-        try:
-            tree = _Rewrite().visit(tree)
-        except TraceError as err:
-            raise TraceError(f"{err} in {py.__qualname__} ({file}:{first})") from None
-        ast.fix_missing_locations(tree)
-        code = compile(tree, file, "exec")
+        code = _rewritten(py)
         g = self.module_globals(py.__module__)
         ns: dict = {}
         exec(code, g, ns)
         f = ns[py.__name__]
         self.funcs[key] = f
         return f
+
+
+#: the rewritten source of each kernel, compiled (it depends on the source alone; rewriting
+#: copies every branch's statements and is most of a first trace's time: memoised per process)
+_CODE: dict = {}
+
+
+def _rewritten(py):
+    """The compiled module of ``py``'s definition rewritten for tracing (:class:`_Rewrite`)."""
+    code = _CODE.get(py.__code__)
+    if code is not None:
+        return code
+    src = textwrap.dedent(inspect.getsource(py))
+    file = inspect.getsourcefile(py)
+    first = py.__code__.co_firstlineno
+    tree = ast.parse(src)
+    ast.increment_lineno(tree, first - 1)
+    try:
+        tree = _Rewrite().visit(tree)
+    except TraceError as err:
+        raise TraceError(f"{err} in {py.__qualname__} ({file}:{first})") from None
+    ast.fix_missing_locations(tree)
+    code = _CODE[py.__code__] = compile(tree, file, "exec")
+    return code
 
 
 class _Lazy:
