@@ -565,3 +565,42 @@ def test_a_second_trace_reuses_the_rewritten_kernels_and_prints_the_same_program
                         raising=False)
     assert program() == fresh
     assert compile_calls == [] and tr._CODE == rewritten
+
+
+def test_programs_compile_in_processes_of_their_own_to_the_same_object_code(tmp_path,
+                                                                            monkeypatch):
+    """A traced program compiles in a process of its own (``lanes/_objcode.py`` as a
+    script), several at once; its object code is byte for byte what compiling it in this
+    process gives, which is also what the engine falls back to when no process starts."""
+    import subprocess
+
+    from quadtrack.lanes import llvmgen
+
+    def make():
+        return (tr.TArray.of("x", "state", np.zeros(3)), tr.TArray.of("p", "param", np.ones(2)),
+                tr.TArray.of("out", "state", np.zeros(8)),
+                tr.TArray.of("n", "uniform", np.array([5.0]), opaque=True)[0])
+
+    t = tr.trace(_toy_loop, make, keep=frozenset({"x", "out"}))
+    irs = [llvmgen.generate(t, {"x", "out"}, W)[0] for W in (4, 8)]
+    started = []
+    real_run = subprocess.run
+    monkeypatch.setattr(subprocess, "run", lambda cmd, **k: started.append(cmd) or real_run(
+        cmd, **k))
+    (tmp_path / "a").mkdir()
+    futures = [llvmgen.compile_async(ir, tmp_path / "a") for ir in irs]  # both at once
+    progs = [f.result() for f in futures]
+    assert len(started) == 2 and all(c[1].endswith("_objcode.py") for c in started)
+    here = [llvmgen._compile_here(ir) for ir in irs]
+    for p, obj in zip(progs, here, strict=True):
+        assert (tmp_path / "a" / f"{p.name}.o").read_bytes() == obj
+    # no process: compiled here, to the same file
+
+    def no_process(*a, **k):
+        raise OSError("no processes here")
+
+    monkeypatch.setattr(subprocess, "run", no_process)
+    (tmp_path / "b").mkdir()
+    p = llvmgen.compile_ir(irs[0], tmp_path / "b")
+    assert (tmp_path / "b" / f"{p.name}.o").read_bytes() == here[0]
+    assert not list((tmp_path / "b").glob("*.tmp"))

@@ -27,6 +27,7 @@ import sys
 import threading
 from collections import Counter
 from collections.abc import Sequence
+from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -124,6 +125,7 @@ class _Program:
     error: str | None = None
     inputs: list | None = None  #: what the guards read (trace.guard_inputs)
     memo: dict = field(default_factory=dict)  #: those values' bytes -> whether the guards hold
+    compiling: tuple | None = None  #: (future of the module, a run it serves) until ready()
 
     def outcome(self, env) -> tuple:
         if isinstance(self.guards, dict):  # loaded from the disk cache
@@ -250,12 +252,14 @@ def backend() -> str:
 
 
 def _build(t, run, lanes: int):
-    """The compiled program of trace ``t`` and its layout, on :func:`backend`; a program the
-    LLVM backend does not print is printed for numba (traced again: a fresh trace)."""
+    """The program of trace ``t`` and its layout, on :func:`backend`: for the LLVM backend a
+    future of the compiled program (its compile runs while the caller goes on), for numba the
+    program; a program the LLVM backend does not print is printed for numba (traced again: a
+    fresh trace)."""
     if backend() == "llvm":
         try:
             ir, lay = llvmgen.generate(t, _OUTPUTS, lanes)
-            return llvmgen.compile_ir(ir, cache_dir()), lay
+            return llvmgen.compile_async(ir, cache_dir()), lay
         except llvmgen.Unsupported:
             t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
     src, lay = codegen.generate(t, _OUTPUTS, lanes)
@@ -339,31 +343,62 @@ def _to_disk(run, key, p: _Program) -> None:
         pass
 
 
-def program_for(run, lanes: int) -> _Program:
-    """The lane program that flies ``run`` (traced, generated and loaded on first use)."""
+def program_for(run, lanes: int, wait: bool = True) -> _Program:
+    """The lane program that flies ``run`` (traced, generated and loaded on first use). With
+    ``wait=False`` a program traced here may still be compiling (:func:`ready` waits for it):
+    the caller traces the next meanwhile, and the compiles run at once, one per core."""
     key = (_key(run), lanes, backend())
-    env = None
     with _LOCK:
-        for p in _PROGRAMS.get(key, []):
-            hit, env = p.serves(run, env)
-            if hit:
-                return p
-        p = _from_disk(run, key)
-        if p is not None:
-            _PROGRAMS.setdefault(key, []).append(p)
+        p = _lookup(run, key)
+        if p is None:
+            p = _trace_program(run, key, lanes)
+    return ready(p) if wait else p
+
+
+def _lookup(run, key) -> _Program | None:
+    """A program of ``key`` whose guards hold for ``run``, in memory or on disk (under
+    ``_LOCK``)."""
+    env = None
+    for p in _PROGRAMS.get(key, []):
+        hit, env = p.serves(run, env)
+        if hit:
             return p
-        try:
-            t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
-            guards = [g for g, _ in t.guards]
-            sig = tuple(v for _, v in t.guards)
-            module, lay = _build(t, run, lanes)
-            p = _Program(key, guards, sig, lay, module, inputs=tr.guard_inputs(guards))
-            _to_disk(run, key, p)
-        except tr.TraceError as err:
-            # an untraceable configuration: remembered for every run of this key
-            p = _Program(key, [], (), None, None, str(err), inputs=[])
+    p = _from_disk(run, key)
+    if p is not None:
         _PROGRAMS.setdefault(key, []).append(p)
+    return p
+
+
+def _trace_program(run, key, lanes: int) -> _Program:
+    """Trace, print and start compiling the program of ``run`` (under ``_LOCK``)."""
+    try:
+        t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
+        guards = [g for g, _ in t.guards]
+        sig = tuple(v for _, v in t.guards)
+        module, lay = _build(t, run, lanes)
+        p = _Program(key, guards, sig, lay, module, inputs=tr.guard_inputs(guards))
+        if isinstance(module, Future):
+            p.module, p.compiling = None, (module, run)
+        else:
+            _to_disk(run, key, p)
+    except tr.TraceError as err:
+        # an untraceable configuration: remembered for every run of this key
+        p = _Program(key, [], (), None, None, str(err), inputs=[])
+    _PROGRAMS.setdefault(key, []).append(p)
+    return p
+
+
+def ready(p: _Program) -> _Program:
+    """``p`` once its object code is compiled and loaded (and recorded in the disk cache)."""
+    if p.compiling is None:
         return p
+    fut, run = p.compiling
+    module = fut.result()  # outside the lock: other threads trace and wait meanwhile
+    with _LOCK:
+        if p.compiling is not None:
+            p.module, p.compiling = module, None
+            _to_disk(run, p.key, p)
+    return p
 
 
 def _stream_bases(lay, run) -> tuple[dict[str, int], int]:
@@ -421,14 +456,16 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     rep = LaneReport()
     groups: dict[tuple, list[int]] = {}
     progs: dict[tuple, _Program] = {}
-    for i, r in enumerate(runs):
-        p = program_for(r, lanes_of[i])
-        if p.module is None:
+    for i, r in enumerate(runs):  # the programs traced here compile meanwhile
+        p = program_for(r, lanes_of[i], wait=False)
+        if p.error is not None:
             rep.fallback.setdefault(p.error, []).append(i)
             continue
         gk = (id(p), shared[i])
         groups.setdefault(gk, []).append(i)
         progs[gk] = p
+    for p in progs.values():
+        ready(p)
     per_prog: dict[int, int] = {}
     for gk, idx in groups.items():
         per_prog[id(progs[gk])] = per_prog.get(id(progs[gk]), 0) + len(idx)

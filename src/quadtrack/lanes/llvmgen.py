@@ -33,14 +33,14 @@ import math
 import os
 import struct
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
-from quadtrack.lanes import codegen
+from quadtrack.lanes import _objcode, codegen
 from quadtrack.lanes import trace as tr
 
-__all__ = ["IRProgram", "Unsupported", "compile_ir", "generate", "load_object"]
+__all__ = ["IRProgram", "Unsupported", "compile_async", "compile_ir", "generate", "load_object"]
 
 
 class Unsupported(tr.TraceError):
@@ -681,9 +681,7 @@ def _target():
 
     cpu = numba.config.CPU_NAME or ll.get_host_cpu_name()
     feats = numba.config.CPU_FEATURES or ll.get_host_cpu_features().flatten()
-    tm = ll.Target.from_default_triple().create_target_machine(cpu=cpu, features=feats, opt=3,
-                                                               codemodel="jitdefault")
-    return tm, cpu, feats
+    return _objcode.target_machine(cpu, feats), cpu, feats
 
 
 def target_id() -> str:
@@ -727,28 +725,83 @@ def fly_blocks(items) -> None:
     list(pool.map(lambda it: it[0].block(*it[1:]), items))
 
 
-def compile_ir(ir: str, cache) -> IRProgram:
-    """Compile (or load from ``cache``, a folder) the IR; the cache file is named by the hash
-    of the IR and of the target CPU."""
-    import llvmlite.binding as ll
-
+def _compile_here(ir: str) -> bytes:
+    """Object code of ``ir``, compiled in this process (one compile at a time)."""
     with _LOCK:
-        tm, cpu, feats = _target()
-        h = hashlib.sha256(f"{ir}\0{cpu}\0{feats}".encode()).hexdigest()[:20]
-        name = f"quadtrack_lanes_{h}"
-        path = cache / f"{name}.o"
-        obj = path.read_bytes() if path.exists() else None
-        if obj is None:
-            mod = ll.parse_assembly(ir)
-            mod.verify()
-            pto = ll.create_pipeline_tuning_options(speed_level=3)
-            pb = ll.create_pass_builder(tm, pto)
-            pb.getModulePassManager().run(mod, pb)
-            obj = tm.emit_object(mod)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_bytes(obj)
-            os.replace(tmp, path)
-    return load_object(obj, name)
+        tm, _, _ = _target()
+        return _objcode.compile_object(ir, tm)
+
+
+def _compile_to(ir: str, path, cpu: str, feats: str) -> bytes:
+    """Compile ``ir`` into the object file ``path`` in a process of its own (so that several
+    compile at once, one per core), or here if no process can be started."""
+    import subprocess
+    import sys
+
+    tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
+    r = None
+    if sys.executable:
+        try:
+            r = subprocess.run([sys.executable, _objcode.__file__, cpu, feats, str(path),
+                                str(tmp)], input=ir.encode(), capture_output=True, check=False)
+        except OSError:
+            pass
+    if r is not None and r.returncode == 0:
+        return path.read_bytes()
+    tmp.unlink(missing_ok=True)
+    obj = _compile_here(ir)  # no process, or it failed: here (which raises LLVM's error)
+    tmp.write_bytes(obj)
+    os.replace(tmp, path)
+    return obj
+
+
+_COMPILES: dict[str, Future] = {}  # object name -> its compile, while under way
+
+
+def compile_async(ir: str, cache) -> Future:
+    """The program of ``ir`` (an :class:`IRProgram`) as a future: loaded at once from
+    ``cache`` (a folder; the file is named by the hash of the IR and of the target CPU) if it
+    is there, else compiled in a process of its own, as many at once as the numba thread count
+    (the caller traces the next program meanwhile)."""
+    import numba
+
+    _, cpu, feats = _target()
+    h = hashlib.sha256(f"{ir}\0{cpu}\0{feats}".encode()).hexdigest()[:20]
+    name = f"quadtrack_lanes_{h}"
+    path = cache / f"{name}.o"
+    with _LOCK:
+        fut = _COMPILES.get(name)
+        if fut is None and not path.exists():
+            threads = max(1, numba.get_num_threads())
+            pool = _CPOOL.get((os.getpid(), threads))
+            if pool is None:
+                pool = _CPOOL[(os.getpid(), threads)] = ThreadPoolExecutor(
+                    threads, thread_name_prefix="quadtrack-compile")
+
+            def work():
+                try:
+                    return load_object(_compile_to(ir, path, cpu, feats), name)
+                finally:
+                    with _LOCK:
+                        _COMPILES.pop(name, None)
+
+            fut = _COMPILES[name] = pool.submit(work)
+    if fut is None:
+        fut = Future()
+        try:
+            fut.set_result(load_object(path.read_bytes(), name))
+        except Exception as err:  # the caller sees it as a compile's error
+            fut.set_exception(err)
+    return fut
+
+
+_CPOOL: dict[tuple[int, int], ThreadPoolExecutor] = {}
+
+
+def compile_ir(ir: str, cache) -> IRProgram:
+    """Compile (or load from ``cache``, a folder) the IR and wait for it
+    (:func:`compile_async`)."""
+    return compile_async(ir, cache).result()
 
 
 def load_object(obj: bytes, name: str) -> IRProgram:
