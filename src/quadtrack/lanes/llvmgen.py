@@ -756,13 +756,14 @@ def _compile_to(ir: str, path, cpu: str, feats: str) -> bytes:
 
 
 _COMPILES: dict[str, Future] = {}  # object name -> its compile, while under way
+_MAX_COMPILES = 16  # processes at once, at most (about 140 MB each for a paper program)
 
 
 def compile_async(ir: str, cache) -> Future:
     """The program of ``ir`` (an :class:`IRProgram`) as a future: loaded at once from
     ``cache`` (a folder; the file is named by the hash of the IR and of the target CPU) if it
     is there, else compiled in a process of its own, as many at once as the numba thread count
-    (the caller traces the next program meanwhile)."""
+    (16 at most; the caller traces the next program meanwhile)."""
     import numba
 
     _, cpu, feats = _target()
@@ -772,7 +773,7 @@ def compile_async(ir: str, cache) -> Future:
     with _LOCK:
         fut = _COMPILES.get(name)
         if fut is None and not path.exists():
-            threads = max(1, numba.get_num_threads())
+            threads = min(max(1, numba.get_num_threads()), _MAX_COMPILES)
             pool = _CPOOL.get((os.getpid(), threads))
             if pool is None:
                 pool = _CPOOL[(os.getpid(), threads)] = ThreadPoolExecutor(
