@@ -455,18 +455,26 @@ def test_the_numba_backend_flies_the_same_runs(monkeypatch):
         fly_batch(runs, engine="lanes")
 
 
-def test_a_later_process_loads_the_program_without_tracing(tmp_path, monkeypatch):
+def test_a_later_process_loads_the_program_without_tracing(tmp_path, monkeypatch, caplog):
     """The LLVM backend records each program (guards, layout, object code) in the cache: a new
     process flies the same configuration without tracing, bit for bit; an entry whose object
-    file is gone is traced again."""
+    file is gone is traced again. Tracing and compiling is announced (the command line shows
+    it), loading is not."""
+    import logging
+
     from quadtrack.lanes import engine as le
 
     monkeypatch.setenv("QUADTRACK_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(le, "_PROGRAMS", {})
+    caplog.set_level(logging.INFO, logger="quadtrack.lanes")
     runs = _paper_runs(duration=1.0)[:5]
     fa: list = []
     sa, pa, aa, _ = fly_batch(runs, fa, engine="lanes")
     assert len(list((tmp_path / "lanes").glob("quadtrack_programs_*.json"))) == 1
+    notes = [r.getMessage() for r in caplog.records]
+    assert notes[0].startswith("lane engine: tracing and compiling")
+    assert notes[1].startswith("lane engine: 1 new program ready in ")
+    caplog.clear()
     trace = le.tr.trace
 
     def no_trace(*a, **k):
@@ -476,6 +484,7 @@ def test_a_later_process_loads_the_program_without_tracing(tmp_path, monkeypatch
     monkeypatch.setattr(le.tr, "trace", no_trace)
     fb: list = []
     sb, pb, ab, _ = fly_batch(runs, fb, engine="lanes")
+    assert caplog.records == []
     np.testing.assert_array_equal(sa, sb)
     np.testing.assert_array_equal(pa, pb)
     np.testing.assert_array_equal(aa, ab)

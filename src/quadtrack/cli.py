@@ -513,6 +513,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = sys.stdout
     quiet = _QuietOnBrokenPipe(out)
     sys.stdout = quiet
+    import logging
+
+    notes = logging.StreamHandler(sys.stderr)  # the library's notes (e.g. compiling lanes)
+    notes.setFormatter(logging.Formatter("  %(message)s"))
+    log = logging.getLogger("quadtrack")
+    log_level = log.level
+    log.addHandler(notes)
+    log.setLevel(logging.INFO)
     old = signal.getsignal(signal.SIGTERM)
     try:
         signal.signal(signal.SIGTERM, _terminate)
@@ -531,6 +539,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     finally:
         sys.stdout = out
+        log.removeHandler(notes)
+        log.setLevel(log_level)
         if old is not None:
             signal.signal(signal.SIGTERM, old)
         if quiet.broken:  # keep Python from complaining about the closed pipe at exit

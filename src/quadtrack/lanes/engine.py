@@ -22,9 +22,11 @@ import functools
 import hashlib
 import importlib.util
 import json
+import logging
 import os
 import sys
 import threading
+import time
 from collections import Counter
 from collections.abc import Sequence
 from concurrent.futures import Future
@@ -166,6 +168,8 @@ class LaneReport:
 
 _PROGRAMS: dict[tuple, list[_Program]] = {}
 _LOCK = threading.Lock()
+_TRACED = [0]  # programs traced by this process
+_LOG = logging.getLogger(__name__)  # what the command line shows on stderr
 
 
 def cache_dir() -> Path:
@@ -371,6 +375,7 @@ def _lookup(run, key) -> _Program | None:
 
 def _trace_program(run, key, lanes: int) -> _Program:
     """Trace, print and start compiling the program of ``run`` (under ``_LOCK``)."""
+    _TRACED[0] += 1
     try:
         t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
         guards = [g for g, _ in t.guards]
@@ -456,8 +461,13 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     rep = LaneReport()
     groups: dict[tuple, list[int]] = {}
     progs: dict[tuple, _Program] = {}
+    traced, t0, said = _TRACED[0], time.perf_counter(), False
     for i, r in enumerate(runs):  # the programs traced here compile meanwhile
         p = program_for(r, lanes_of[i], wait=False)
+        if not said and _TRACED[0] > traced:
+            _LOG.info("lane engine: tracing and compiling the programs of new configurations "
+                      "(cached for later runs) ...")
+            said = True
         if p.error is not None:
             rep.fallback.setdefault(p.error, []).append(i)
             continue
@@ -466,6 +476,10 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         progs[gk] = p
     for p in progs.values():
         ready(p)
+    if _TRACED[0] > traced:
+        n = _TRACED[0] - traced
+        _LOG.info("lane engine: %d new program%s ready in %.1f s", n, "s" * (n != 1),
+                  time.perf_counter() - t0)
     per_prog: dict[int, int] = {}
     for gk, idx in groups.items():
         per_prog[id(progs[gk])] = per_prog.get(id(progs[gk]), 0) + len(idx)
