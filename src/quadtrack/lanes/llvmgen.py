@@ -740,12 +740,14 @@ def _compile_to(ir: str, path, cpu: str, feats: str) -> bytes:
 
     tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
     r = None
-    if sys.executable:
+    # (an interpreter embedded in another program has no Python of its own to start)
+    if os.path.basename(sys.executable or "").lower().startswith("python"):
         try:
             r = subprocess.run([sys.executable, _objcode.__file__, cpu, feats, str(path),
-                                str(tmp)], input=ir.encode(), capture_output=True, check=False)
-        except OSError:
-            pass
+                                str(tmp)], input=ir.encode(), capture_output=True, check=False,
+                               timeout=600)
+        except (OSError, subprocess.TimeoutExpired):
+            r = None
     if r is not None and r.returncode == 0:
         return path.read_bytes()
     tmp.unlink(missing_ok=True)
