@@ -8,6 +8,7 @@ import builtins
 import dataclasses
 import json
 import math
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -613,3 +614,24 @@ def test_programs_compile_in_processes_of_their_own_to_the_same_object_code(tmp_
     p = llvmgen.compile_ir(irs[0], tmp_path / "b")
     assert (tmp_path / "b" / f"{p.name}.o").read_bytes() == here[0]
     assert not list((tmp_path / "b").glob("*.tmp"))
+
+
+def test_a_forked_child_forgets_the_compiles_of_its_parent(monkeypatch):
+    """A process forked while programs compile has none of the threads that would finish
+    them: it drops them (and traces them again) instead of waiting forever."""
+    from concurrent.futures import Future
+
+    from quadtrack.lanes import engine as le
+    from quadtrack.lanes import llvmgen
+
+    pending = _Program(key=("k",), guards=[], signature=(), layout=None, module=None,
+                       compiling=(Future(), None))
+    done = _Program(key=("k",), guards=[], signature=(), layout=None, module=object())
+    monkeypatch.setattr(le, "_PROGRAMS", {("k",): [pending, done]})
+    monkeypatch.setattr(llvmgen, "_COMPILES", {"quadtrack_lanes_x": Future()})
+    le._after_fork()
+    assert le._PROGRAMS == {("k",): [done]}
+    pid = os.fork()
+    if pid == 0:  # the child: llvmgen's hook cleared the compiles under way
+        os._exit(0 if not llvmgen._COMPILES else 1)
+    assert os.waitpid(pid, 0)[1] == 0

@@ -393,6 +393,16 @@ def _trace_program(run, key, lanes: int) -> _Program:
     return p
 
 
+def _after_fork() -> None:
+    """In a forked child, forget the programs still compiling in the parent (their compiles
+    finish in the parent's threads only): a child traces them again."""
+    for ps in _PROGRAMS.values():
+        ps[:] = [p for p in ps if p.compiling is None]
+
+
+os.register_at_fork(after_in_child=_after_fork)
+
+
 def ready(p: _Program) -> _Program:
     """``p`` once its object code is compiled and loaded (and recorded in the disk cache)."""
     if p.compiling is None:

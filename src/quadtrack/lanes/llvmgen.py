@@ -758,6 +758,8 @@ def _compile_to(ir: str, path, cpu: str, feats: str) -> bytes:
 
 
 _COMPILES: dict[str, Future] = {}  # object name -> its compile, while under way
+# a forked child has none of its parent's threads, so none of their compiles will finish there
+os.register_at_fork(after_in_child=lambda: _COMPILES.clear())
 _MAX_COMPILES = 16  # processes at once, at most (about 140 MB each for a paper program)
 
 
