@@ -635,3 +635,28 @@ def test_a_forked_child_forgets_the_compiles_of_its_parent(monkeypatch):
     if pid == 0:  # the child: llvmgen's hook cleared the compiles under way
         os._exit(0 if not llvmgen._COMPILES else 1)
     assert os.waitpid(pid, 0)[1] == 0
+
+
+def test_a_small_batch_flies_the_wider_program_this_process_holds(monkeypatch):
+    """Where a group would get blocks of 4 and the process holds the group's program for
+    blocks of 8 only (a campaign's last, smaller batch), it flies those: a run's results do
+    not depend on its block's width, and a compile is saved. ``$QUADTRACK_LANES`` is kept."""
+    from quadtrack.lanes import engine as le
+
+    monkeypatch.delenv("QUADTRACK_LANES", raising=False)
+    run = _paper_runs(duration=1.0)[0]
+    narrow = le.default_lanes(3)  # one vector register: 4 with AVX2, 8 with AVX-512
+
+    def held(*widths):
+        return {(le._key(run), w, le.backend()): [_Program(
+            key=(), guards=[], signature=(), layout=None, module=object())] for w in widths}
+
+    monkeypatch.setattr(le, "_PROGRAMS", held(8))
+    assert le._built_width(run, narrow) == 8
+    monkeypatch.setattr(le, "_PROGRAMS", held(8, narrow))
+    assert le._built_width(run, narrow) == narrow
+    monkeypatch.setattr(le, "_PROGRAMS", {})
+    assert le._built_width(run, narrow) == narrow
+    monkeypatch.setattr(le, "_PROGRAMS", held(8))
+    monkeypatch.setenv("QUADTRACK_LANES", "4")
+    assert le._built_width(run, 4) == 4

@@ -416,6 +416,26 @@ def ready(p: _Program) -> _Program:
     return p
 
 
+def _built_width(run, lanes: int) -> int:
+    """``lanes``, or the other width :func:`default_lanes` chooses between when this process
+    holds a program for ``run`` at that width and not at ``lanes`` (a run's results do not
+    depend on its block's width: e.g. a campaign's last, smaller batch flies the programs its
+    first ones compiled instead of compiling narrower ones); ``$QUADTRACK_LANES`` is kept."""
+    if os.environ.get("QUADTRACK_LANES"):
+        return lanes
+    narrow = max(4, vector_doubles())
+    other = 8 if lanes == narrow else narrow
+    if other == lanes:
+        return lanes
+
+    def held(w: int) -> bool:
+        with _LOCK:
+            return any(p.serves(run, None)[0] for p in _PROGRAMS.get((_key(run), w, backend()),
+                                                                      ()))
+
+    return other if not held(lanes) and held(other) else lanes
+
+
 def _stream_bases(lay, run) -> tuple[dict[str, int], int]:
     bases, n = {}, 0
     for name in lay.s_ubase:
@@ -461,7 +481,11 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         kinds = [(_key(r), u) for r, u in zip(runs, shared, strict=True)]
         size = Counter(kinds)
         per_size = {n: default_lanes(n) for n in set(size.values())}
-        lanes_of = [per_size[size[k]] for k in kinds]
+        first = {}
+        for i, k in enumerate(kinds):
+            first.setdefault(k, i)
+        width = {k: _built_width(runs[first[k]], per_size[n]) for k, n in size.items()}
+        lanes_of = [width[k] for k in kinds]
     else:
         lanes_of = [lanes] * R
     status = np.full(R, -1, dtype=np.int64)
