@@ -675,18 +675,25 @@ _KEEP: list = []  # execution engines of loaded programs (their code lives as lo
 _POOL: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
-def _target():
+def _host() -> tuple[str, str]:
+    """The CPU and its features that programs compile for (numba's: ``$NUMBA_CPU_NAME`` /
+    ``$NUMBA_CPU_FEATURES`` if set, else the host's)."""
     import llvmlite.binding as ll
     import numba
 
     cpu = numba.config.CPU_NAME or ll.get_host_cpu_name()
     feats = numba.config.CPU_FEATURES or ll.get_host_cpu_features().flatten()
+    return cpu, feats
+
+
+def _target():
+    cpu, feats = _host()
     return _objcode.target_machine(cpu, feats), cpu, feats
 
 
 def target_id() -> str:
     """The CPU and features object code is compiled for (part of every cache key)."""
-    _, cpu, feats = _target()
+    cpu, feats = _host()
     return f"{cpu}:{feats}"
 
 
@@ -761,6 +768,7 @@ _COMPILES: dict[str, Future] = {}  # object name -> its compile, while under way
 # a forked child has none of its parent's threads, so none of their compiles will finish there
 os.register_at_fork(after_in_child=lambda: _COMPILES.clear())
 _MAX_COMPILES = 16  # processes at once, at most (about 140 MB each for a paper program)
+_CPOOL: dict[tuple[int, int], ThreadPoolExecutor] = {}  # (pid, threads) -> the compiles' threads
 
 
 def compile_async(ir: str, cache) -> Future:
@@ -770,7 +778,7 @@ def compile_async(ir: str, cache) -> Future:
     (16 at most; the caller traces the next program meanwhile)."""
     import numba
 
-    _, cpu, feats = _target()
+    cpu, feats = _host()
     h = hashlib.sha256(f"{ir}\0{cpu}\0{feats}".encode()).hexdigest()[:20]
     name = f"quadtrack_lanes_{h}"
     path = cache / f"{name}.o"
@@ -799,8 +807,6 @@ def compile_async(ir: str, cache) -> Future:
             fut.set_exception(err)
     return fut
 
-
-_CPOOL: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
 def compile_ir(ir: str, cache) -> IRProgram:
