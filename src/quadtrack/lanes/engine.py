@@ -128,6 +128,7 @@ class _Program:
     inputs: list | None = None  #: what the guards read (trace.guard_inputs)
     memo: dict = field(default_factory=dict)  #: those values' bytes -> whether the guards hold
     compiling: tuple | None = None  #: (future of the module, a run it serves) until ready()
+    gather: list | None = field(default=None, repr=False)  #: inputs as (array, indices)
 
     def outcome(self, env) -> tuple:
         if isinstance(self.guards, dict):  # loaded from the disk cache
@@ -140,14 +141,13 @@ class _Program:
         if self.inputs is None:
             env = env if env is not None else _env(run)
             return self.outcome(env) == self.signature, env
-        flat: dict[str, np.ndarray] = {}
-        vals = np.empty(len(self.inputs))
-        for i, (name, idx) in enumerate(self.inputs):
-            a = flat.get(name)
-            if a is None:
-                a = flat[name] = np.ravel(getattr(run, name))
-            vals[i] = a[idx]
-        key = vals.tobytes()
+        if self.gather is None:  # the inputs by array, as index arrays
+            by: dict[str, list[int]] = {}
+            for name, idx in self.inputs:
+                by.setdefault(name, []).append(idx)
+            self.gather = [(n, np.asarray(ix, dtype=np.intp)) for n, ix in by.items()]
+        key = b"".join(np.asarray(np.ravel(getattr(run, n))[ix], dtype=float).tobytes()
+                       for n, ix in self.gather)
         hit = self.memo.get(key)
         if hit is None:
             env = env if env is not None else _env(run)
@@ -185,9 +185,15 @@ def cache_dir() -> Path:
 
 
 def _key(run) -> tuple:
-    shapes = tuple(np.shape(getattr(run, f))[f in STREAMS:] for f in RunArrays._fields)
+    """What a program's shape depends on: the loop's kind, period and substeps, the history
+    ring, the arrays' shapes (the streams' but their length)."""
+    shapes = tuple(_shape(getattr(run, f))[f in STREAMS:] for f in RunArrays._fields)
     return (int(run.kind), float(run.dt), int(run.substeps), int(run.ring_len), shapes,
-            int(np.shape(run.x0)[0]))
+            int(_shape(run.x0)[0]))
+
+
+def _shape(a) -> tuple:
+    return a.shape if isinstance(a, np.ndarray) else np.shape(a)
 
 
 def _uniform_bytes(run) -> bytes:
@@ -347,11 +353,13 @@ def _to_disk(run, key, p: _Program) -> None:
         pass
 
 
-def program_for(run, lanes: int, wait: bool = True) -> _Program:
+def program_for(run, lanes: int, wait: bool = True, shape_key: tuple | None = None
+                ) -> _Program:
     """The lane program that flies ``run`` (traced, generated and loaded on first use). With
     ``wait=False`` a program traced here may still be compiling (:func:`ready` waits for it):
-    the caller traces the next meanwhile, and the compiles run at once, one per core."""
-    key = (_key(run), lanes, backend())
+    the caller traces the next meanwhile, and the compiles run at once, one per core.
+    ``shape_key``: ``_key(run)`` if the caller has it."""
+    key = (shape_key if shape_key is not None else _key(run), lanes, backend())
     with _LOCK:
         p = _lookup(run, key)
         if p is None:
@@ -477,8 +485,9 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     ``lanes``: per block (default: :func:`default_lanes` of the run's group)."""
     R = len(runs)
     shared = [_uniform_bytes(r) for r in runs]
+    shapes = [_key(r) for r in runs]
     if lanes is None:  # by the size of the group a run falls in (its shape and shared values)
-        kinds = [(_key(r), u) for r, u in zip(runs, shared, strict=True)]
+        kinds = list(zip(shapes, shared, strict=True))
         size = Counter(kinds)
         per_size = {n: default_lanes(n) for n in set(size.values())}
         first = {}
@@ -497,7 +506,7 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     progs: dict[tuple, _Program] = {}
     traced, t0, said = _TRACED[0], time.perf_counter(), False
     for i, r in enumerate(runs):  # the programs traced here compile meanwhile
-        p = program_for(r, lanes_of[i], wait=False)
+        p = program_for(r, lanes_of[i], wait=False, shape_key=shapes[i])
         if not said and _TRACED[0] > traced:
             _LOG.info("lane engine: tracing and compiling the programs of new configurations "
                       "(cached for later runs) ...")
@@ -536,8 +545,10 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         Ss = np.zeros((nb, srow))
         Rs = np.zeros((nb, -(-max(lay.r_slots, 1) * L // 8) * 8))
         blocks = [idx[b * L:(b + 1) * L] for b in range(nb)]
-        for b, members in enumerate(blocks):
-            _pack_block(p, [runs[i] for i in members], Ms[b], Ss[b])
+        # a block is packed by the thread that flies it (copying the runs' noise and wind
+        # into lane order is memory-bound: on the main thread it had held the others up)
+        pack = [functools.partial(_pack_block, p, [runs[i] for i in members], Ms[b], Ss[b])
+                for b, members in enumerate(blocks)]
         rep0 = runs[idx[0]]
         U = np.zeros(max(lay.u_size, 1))
         for name, base in lay.u_base.items():
@@ -553,8 +564,10 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         packed.append((p, blocks, Ms))
         if isinstance(p.module, llvmgen.IRProgram):
             cost = float(rep0.n_steps) * int(rep0.substeps)
-            items += [(cost, p.module, Ms[b], Ss[b], U, Rs[b]) for b in range(nb)]
+            items += [(cost, p.module, Ms[b], Ss[b], U, Rs[b], pack[b]) for b in range(nb)]
         else:  # the numba backend: its own parallel loop over the group's blocks
+            for f in pack:
+                f()
             with numba.parallel_chunksize(1):
                 p.module.blocks(Ms, Ss, U, Rs)
         rep.blocks += nb

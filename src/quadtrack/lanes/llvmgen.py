@@ -711,25 +711,33 @@ class IRProgram:
 
 def fly_blocks(items) -> None:
     """Fly lane blocks of one or several programs together: ``items`` are ``(program, M, S,
-    U, R)``, each a block of an :class:`IRProgram` with its arrays (C-contiguous float64). The
-    blocks are taken in the order given, one at a time by each of the numba thread count's
-    worth of threads (the calls release the GIL): give the longest first."""
+    U, R)`` or ``(program, M, S, U, R, prepare)``, each a block of an :class:`IRProgram` with
+    its arrays (C-contiguous float64) and, if given, a callable that fills them, called by the
+    thread that flies the block just before. The blocks are taken in the order given, one at a
+    time by each of the numba thread count's worth of threads (the calls release the GIL):
+    give the longest first."""
     import numba
 
     for item in items:
-        for a in item[1:]:
+        for a in item[1:5]:
             if a.dtype != np.float64 or not a.flags.c_contiguous:
                 raise ValueError("lane blocks must be C-contiguous float64 arrays")
+
+    def fly(item) -> None:
+        if len(item) > 5:
+            item[5]()
+        item[0].block(*item[1:5])
+
     threads = min(numba.get_num_threads(), len(items))
     if threads <= 1:
-        for prog, M, S, U, R in items:
-            prog.block(M, S, U, R)
+        for item in items:
+            fly(item)
         return
     key = (os.getpid(), threads)  # a forked child has none of its parent's threads
     pool = _POOL.get(key)
     if pool is None:
         pool = _POOL[key] = ThreadPoolExecutor(threads, thread_name_prefix="quadtrack-lanes")
-    list(pool.map(lambda it: it[0].block(*it[1:]), items))
+    list(pool.map(fly, items))
 
 
 def _compile_here(ir: str) -> bytes:
