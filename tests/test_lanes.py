@@ -652,11 +652,11 @@ def test_a_small_batch_flies_the_wider_program_this_process_holds(monkeypatch):
             key=(), guards=[], signature=(), layout=None, module=object())] for w in widths}
 
     monkeypatch.setattr(le, "_PROGRAMS", held(8))
-    assert le._built_width(run, narrow) == 8
+    assert le._built_width(run, narrow, le._key(run)) == 8
     monkeypatch.setattr(le, "_PROGRAMS", held(8, narrow))
-    assert le._built_width(run, narrow) == narrow
+    assert le._built_width(run, narrow, le._key(run)) == narrow
     monkeypatch.setattr(le, "_PROGRAMS", {})
-    assert le._built_width(run, narrow) == narrow
+    assert le._built_width(run, narrow, le._key(run)) == narrow
     monkeypatch.setattr(le, "_PROGRAMS", held(8))
     monkeypatch.setenv("QUADTRACK_LANES", "4")
-    assert le._built_width(run, 4) == 4
+    assert le._built_width(run, 4, le._key(run)) == 4

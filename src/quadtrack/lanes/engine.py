@@ -383,13 +383,13 @@ def _lookup(run, key) -> _Program | None:
 
 def _trace_program(run, key, lanes: int) -> _Program:
     """Trace, print and start compiling the program of ``run`` (under ``_LOCK``)."""
-    _TRACED[0] += 1
     try:
         t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
         guards = [g for g, _ in t.guards]
         sig = tuple(v for _, v in t.guards)
         module, lay = _build(t, run, lanes)
         p = _Program(key, guards, sig, lay, module, inputs=tr.guard_inputs(guards))
+        _TRACED[0] += 1
         if isinstance(module, Future):
             p.module, p.compiling = None, (module, run)
         else:
@@ -424,7 +424,7 @@ def ready(p: _Program) -> _Program:
     return p
 
 
-def _built_width(run, lanes: int) -> int:
+def _built_width(run, lanes: int, shape_key: tuple) -> int:
     """``lanes``, or the other width :func:`default_lanes` chooses between when this process
     holds a program for ``run`` at that width and not at ``lanes`` (a run's results do not
     depend on its block's width: e.g. a campaign's last, smaller batch flies the programs its
@@ -438,8 +438,8 @@ def _built_width(run, lanes: int) -> int:
 
     def held(w: int) -> bool:
         with _LOCK:
-            return any(p.serves(run, None)[0] for p in _PROGRAMS.get((_key(run), w, backend()),
-                                                                      ()))
+            return any(p.serves(run, None)[0]
+                       for p in _PROGRAMS.get((shape_key, w, backend()), ()))
 
     return other if not held(lanes) and held(other) else lanes
 
@@ -493,7 +493,7 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         first = {}
         for i, k in enumerate(kinds):
             first.setdefault(k, i)
-        width = {k: _built_width(runs[first[k]], per_size[n]) for k, n in size.items()}
+        width = {k: _built_width(runs[first[k]], per_size[n], k[0]) for k, n in size.items()}
         lanes_of = [width[k] for k in kinds]
     else:
         lanes_of = [lanes] * R
