@@ -285,3 +285,37 @@ def test_example_campaign_and_figures(tmp_path):
     for name in ("campaign_errors.png", "campaign_rmse_cdf.png", "campaign_worst_runs.png"):
         assert (res.out / "figures" / name).stat().st_size > 10_000
     assert (res.out / "traces" / "run_00000_RAS-BSC.parquet").exists()
+
+
+def test_auto_counts_control_periods_and_a_campaign_resumes_on_its_engine(tmp_path,
+                                                                           monkeypatch, capsys):
+    """``auto`` chooses by a campaign's control periods per controller (a spec alone decides
+    it, not the cache); a campaign records the engine it started on and resumes on it, bit for
+    bit as if it had not stopped; another engine by name is refused in one line."""
+    from quadtrack.campaign import batch
+    from quadtrack.campaign.runner import campaign_engine
+
+    long = load_campaign_spec(_spec(runs=100, duration=150.0))  # 100 x 60,000 periods
+    short = load_campaign_spec(_spec(runs=100, duration=10.0))  # 100 x 4,000
+    assert 100 * 4000 < batch.AUTO_LANES_PERIODS <= 100 * 60000
+    assert campaign_engine(long, None) == "lanes" and campaign_engine(short, None) == "scalar"
+    assert campaign_engine(long, "scalar") == "scalar"
+    assert main(["campaign", "--help"]) == 0  # the help states the threshold
+    assert f"runs hold {batch.AUTO_LANES_PERIODS / 1e6:g} M control periods" in " ".join(
+        capsys.readouterr().out.split())
+    spec = load_campaign_spec(_spec(runs=2, duration=5.0))
+    kw = {"figures": False, "progress": False}
+    whole = run_campaign(spec, tmp_path / "whole", echo=None, engine="scalar", **kw)
+    run_campaign(spec, tmp_path / "c", echo=None, engine="scalar", **kw)
+    db = sqlite3.connect(tmp_path / "c" / "campaign.sqlite")
+    with db:
+        db.execute("DELETE FROM runs WHERE run = 1")
+    db.close()
+    monkeypatch.setattr(batch, "AUTO_LANES_PERIODS", 1)  # auto alone would choose lanes now
+    with pytest.raises(q.InputError, match=r"--engine.*started on the scalar engine"):
+        run_campaign(spec, tmp_path / "c", echo=None, engine="lanes", **kw)
+    assert len(load_results(tmp_path / "c")) == 2  # nothing flown
+    said: list[str] = []
+    res = run_campaign(spec, tmp_path / "c", echo=said.append, **kw)
+    assert res.flown == 2 and "scalar engine" in said[0]
+    pd.testing.assert_frame_equal(_frame(res.out), _frame(whole.out), check_exact=True)

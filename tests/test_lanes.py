@@ -637,13 +637,15 @@ def test_a_forked_child_forgets_the_compiles_of_its_parent(monkeypatch):
     assert os.waitpid(pid, 0)[1] == 0
 
 
-def test_a_small_batch_flies_the_wider_program_this_process_holds(monkeypatch):
-    """Where a group would get blocks of 4 and the process holds the group's program for
-    blocks of 8 only (a campaign's last, smaller batch), it flies those: a run's results do
-    not depend on its block's width, and a compile is saved. ``$QUADTRACK_LANES`` is kept."""
+def test_a_small_batch_flies_the_wider_program_this_process_holds(monkeypatch, tmp_path):
+    """Where a group would get blocks of 4 and the process (or the disk cache) holds the
+    group's program for blocks of 8 only (a campaign's last, smaller batch; an earlier
+    campaign of another size), it flies those: a run's results do not depend on its block's
+    width, and a compile is saved. ``$QUADTRACK_LANES`` is kept."""
     from quadtrack.lanes import engine as le
 
     monkeypatch.delenv("QUADTRACK_LANES", raising=False)
+    monkeypatch.setenv("QUADTRACK_CACHE_DIR", str(tmp_path))  # nothing on disk
     run = _paper_runs(duration=1.0)[0]
     narrow = le.default_lanes(3)  # one vector register: 4 with AVX2, 8 with AVX-512
 
@@ -657,6 +659,34 @@ def test_a_small_batch_flies_the_wider_program_this_process_holds(monkeypatch):
     assert le._built_width(run, narrow, le._key(run)) == narrow
     monkeypatch.setattr(le, "_PROGRAMS", {})
     assert le._built_width(run, narrow, le._key(run)) == narrow
+    on_disk = held(8)  # recorded by an earlier process: found through _from_disk
+    monkeypatch.setattr(le, "_from_disk", lambda r, key: on_disk.get(key, [None])[0])
+    assert le._built_width(run, narrow, le._key(run)) == 8
     monkeypatch.setattr(le, "_PROGRAMS", held(8))
     monkeypatch.setenv("QUADTRACK_LANES", "4")
     assert le._built_width(run, 4, le._key(run)) == 4
+
+
+def test_auto_traces_only_configurations_that_repay_it(monkeypatch):
+    """``auto`` flies a lane program's runs in lanes only when they hold AUTO_LANES_PERIODS
+    control periods together; the runs of a configuration short of that in all fly scalar
+    without being traced (no program of its shape key is built), with the same results."""
+    from quadtrack.campaign import batch
+    from quadtrack.lanes import engine as le
+
+    monkeypatch.setattr(batch, "AUTO_LANES_PERIODS", 1000)
+    sc = load_scenario("paper").with_overrides({"simulation.duration": 1.0})  # 400 periods
+    big = [pack(sc, "RAS-BSC")] * 3  # 1200 periods: lanes
+    small = pack(sc.with_overrides({"simulation.dt": 1 / 333}), "PID")  # 333: scalar
+    rep: dict = {}
+    st, per, acc, _ = fly_batch([*big, small], engine="auto", report=rep)
+    assert rep["lanes"] == 3 and rep["scalar"] == 1
+    assert rep["fallback"] == {"fewer than 1000 control periods of one lane program": 1}
+    assert not any(k[0] == le._key(small) for k in le._PROGRAMS)
+    st2, per2, acc2, _ = fly_batch([small], engine="scalar")
+    assert st[3] == st2[0] and per[3] == per2[0]
+    np.testing.assert_array_equal(acc[3], acc2[0])
+    # below the threshold in all: the batch flies scalar, nothing traced
+    rep = {}
+    fly_batch(big[:2], engine="auto", report=rep)
+    assert rep["lanes"] == 0 and rep["scalar"] == 2 and not rep["fallback"]

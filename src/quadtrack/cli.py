@@ -92,9 +92,10 @@ def _cmd_run(args) -> int:
 
 def _engine_argument(p) -> None:
     p.add_argument("--engine", choices=("auto", "lanes", "scalar"), default=None,
-                   help="batch engine: lane-batched (runs advance together in blocks of one "
-                        "vector register, 4 with AVX2), scalar, or auto (lanes from 256 runs; "
-                        "default, or $QUADTRACK_ENGINE)")
+                   help="batch engine: lane-batched (runs advance together in vector "
+                        "blocks), scalar, or auto (lanes where a controller's runs hold 6 M "
+                        "control periods or more; default, or $QUADTRACK_ENGINE); a campaign "
+                        "resumes on the engine it started on")
 
 
 def _cmd_campaign(args) -> int:

@@ -72,9 +72,13 @@ _FILL = {"faults": -1.0}
 
 #: Engines that fly a batch (``engine`` argument, or ``$QUADTRACK_ENGINE``).
 ENGINES = ("auto", "lanes", "scalar")
-#: ``auto`` flies the runs of one lane program in lanes from this many on (fewer do not repay
-#: its trace and, the first time on a machine, its compile).
-AUTO_LANES_MIN = 256
+#: ``auto`` flies the runs of one lane program in lanes when they hold at least this many
+#: control periods together: fewer do not repay its trace and, the first time on a machine, its
+#: compile (docs/lanes.md: the break-even with an empty lane cache, measured on the robustness
+#: campaign and a paper-plant one, ``benchmarks/bench_engine_choice.py``). A count of
+#: periods, not of runs, and a property of the runs alone, not of what the cache holds: a spec
+#: flies on the same engine, with the same results, on every machine and every time.
+AUTO_LANES_PERIODS = 6_000_000
 
 
 def _fly_scalar(runs: Sequence[PackedRun]):
@@ -111,12 +115,13 @@ def engine_choice(engine: str | None) -> str:
     return e
 
 
-def engine_for(engine: str | None, n_runs: int) -> str:
-    """``"lanes"`` or ``"scalar"``: what :func:`engine_choice` gives for a batch of ``n_runs``
-    runs (``auto`` is lanes from :data:`AUTO_LANES_MIN` runs)."""
+def engine_for(engine: str | None, periods: int) -> str:
+    """``"lanes"`` or ``"scalar"``: what :func:`engine_choice` gives for the runs of one
+    controller holding ``periods`` control periods in all (``auto`` is lanes from
+    :data:`AUTO_LANES_PERIODS`)."""
     e = engine_choice(engine)
     if e == "auto":
-        return "lanes" if n_runs >= AUTO_LANES_MIN else "scalar"
+        return "lanes" if periods >= AUTO_LANES_PERIODS else "scalar"
     return e
 
 
@@ -127,7 +132,8 @@ def fly_batch(runs: Sequence[PackedRun], final: list | None = None, engine: str 
     ``final``, if given, receives each run's last plant state. ``engine``: ``"lanes"`` (the
     lane-batched engine, :mod:`quadtrack.lanes`, for every run it can fly; the others on the
     scalar engine), ``"scalar"`` (one compiled scalar loop per run) or ``"auto"`` (lanes for
-    the runs of a lane program with at least :data:`AUTO_LANES_MIN` runs). ``report``, if
+    the runs of a lane program holding at least :data:`AUTO_LANES_PERIODS` control periods
+    together; the runs of a smaller configuration are not traced). ``report``, if
     given, receives ``lanes`` (runs flown in lanes), ``scalar`` (runs flown scalar) and
     ``fallback`` (reason -> number of runs the lane engine could not fly).
     """
@@ -142,12 +148,12 @@ def fly_batch(runs: Sequence[PackedRun], final: list | None = None, engine: str 
     scalar = list(range(R))
     rep = {"lanes": 0, "scalar": 0, "fallback": {}}
     t0 = time.perf_counter()
-    if engine_for(e, R) == "lanes":
+    if engine_for(e, sum(int(r.n_steps) for r in runs)) == "lanes":
         from quadtrack.lanes.engine import fly_lanes  # a higher layer, imported when used
 
         lane_final: list = []
         st, per, acc, lrep = fly_lanes(runs, final=lane_final,
-                                       min_runs=AUTO_LANES_MIN if e == "auto" else 1)
+                                       min_periods=AUTO_LANES_PERIODS if e == "auto" else 1)
         scalar = [i for i in range(R) if st[i] < 0]
         for i in range(R):
             if st[i] >= 0:

@@ -72,11 +72,32 @@ def _remote_chunk(payload: dict, pairs: list[tuple[int, str]]):
 
 def campaign_engine(spec: CampaignSpec, engine: str | None) -> str:
     """The batch engine a campaign uses: ``engine`` (or ``$QUADTRACK_ENGINE``); ``auto`` is
-    ``lanes`` for campaigns of at least :data:`~quadtrack.campaign.batch.AUTO_LANES_MIN` runs
-    (the batch engine's own threshold), else ``scalar``."""
+    ``lanes`` for campaigns whose runs of one controller hold at least
+    :data:`~quadtrack.campaign.batch.AUTO_LANES_PERIODS` control periods (the batch engine's
+    own threshold), else ``scalar``."""
     from quadtrack.campaign.batch import engine_for
 
-    return engine_for(engine, spec.runs)
+    return engine_for(engine, spec.runs * spec.base.simulation.n_steps)
+
+
+def resume_engine(store, engine: str | None, eng: str) -> str:
+    """The engine a campaign in ``store`` flies on: the one it started on, recorded in the
+    store (the engines agree to rounding, not bit for bit: a resumed campaign is bit-identical
+    to one flown uninterrupted). ``eng`` is :func:`campaign_engine`'s choice for it; an engine
+    asked for by name that is not the recorded one is refused once results are stored."""
+    from quadtrack.campaign.batch import engine_choice
+
+    stored = store.meta("engine")
+    if stored == eng:
+        return eng
+    if stored is None or not store.done():  # nothing flown yet (or a store of an older
+        store.set_meta("engine", eng)       # version, which did not record it)
+        return eng
+    if engine_choice(engine) != "auto":
+        raise InputError("--engine", eng, f"{store.path.parent} holds a campaign started on "
+                         f"the {stored} engine (the engines agree to rounding, not bit for "
+                         f"bit); resume it with --engine {stored} or choose another --out")
+    return stored
 
 
 def _chunks(spec: CampaignSpec, done: set, runs_per_chunk: int):
@@ -188,6 +209,7 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     with folder_lock(out_dir, "campaign"):
         store = ResultStore(out_dir / "campaign.sqlite", spec)
         try:
+            eng = resume_engine(store, engine, eng)
             done = store.done()
             n_pending = spec.runs * len(spec.controllers) - len(done)
             where = f"Dask at {client.scheduler.address}" if client else \
@@ -269,7 +291,7 @@ def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: st
             stack.callback(store.close)
             stores.append(store)
             pending.append(store.done())
-            engines.append(campaign_engine(spec, engine))
+            engines.append(resume_engine(store, engine, campaign_engine(spec, engine)))
         total = sum(s.runs * len(s.controllers) - len(d)
                     for (s, _), d in zip(jobs, pending, strict=True))
 

@@ -123,6 +123,11 @@ class ResultStore:
         return None if row is None else (json.loads(row[0]) if key in ("spec", "base")
                                          else row[0])
 
+    def set_meta(self, key: str, value: str) -> None:
+        """Store (or replace) a meta value."""
+        with self.db:
+            self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
+
     def close(self) -> None:
         """Close the database, leaving it out of WAL mode (one self-contained file that a
         read-only mount can still read)."""

@@ -425,10 +425,12 @@ def ready(p: _Program) -> _Program:
 
 
 def _built_width(run, lanes: int, shape_key: tuple) -> int:
-    """``lanes``, or the other width :func:`default_lanes` chooses between when this process
-    holds a program for ``run`` at that width and not at ``lanes`` (a run's results do not
-    depend on its block's width: e.g. a campaign's last, smaller batch flies the programs its
-    first ones compiled instead of compiling narrower ones); ``$QUADTRACK_LANES`` is kept."""
+    """``lanes``, or the other width :func:`default_lanes` chooses between when a program for
+    ``run`` is held at that width (in this process or in the disk cache) and not at ``lanes``
+    (a run's results do not depend on its block's width: e.g. a campaign's last, smaller batch
+    flies the programs its first ones compiled instead of compiling narrower ones, and a
+    campaign of another size the programs an earlier one cached); ``$QUADTRACK_LANES`` is
+    kept."""
     if os.environ.get("QUADTRACK_LANES"):
         return lanes
     narrow = max(4, vector_doubles())
@@ -438,8 +440,7 @@ def _built_width(run, lanes: int, shape_key: tuple) -> int:
 
     def held(w: int) -> bool:
         with _LOCK:
-            return any(p.serves(run, None)[0]
-                       for p in _PROGRAMS.get((shape_key, w, backend()), ()))
+            return _lookup(run, (shape_key, w, backend())) is not None
 
     return other if not held(lanes) and held(other) else lanes
 
@@ -476,11 +477,12 @@ def _pack_block(prog: _Program, runs: Sequence, M: np.ndarray, S: np.ndarray):
 
 
 def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = None,
-              min_runs: int = 1):
+              min_periods: int = 1):
     """Fly packed runs in lane blocks; returns ``(status, periods, accumulators, report)``.
 
     Runs the lane engine cannot fly have status ``-1`` and are listed in
-    ``report.fallback``; so are the runs of a program with fewer than ``min_runs`` runs.
+    ``report.fallback``; so are the runs of a program holding fewer than ``min_periods``
+    control periods together (those of a configuration that small in all are not traced).
     ``final`` (if given) receives each run's last plant state (``None`` for those).
     ``lanes``: per block (default: :func:`default_lanes` of the run's group)."""
     R = len(runs)
@@ -504,8 +506,15 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     rep = LaneReport()
     groups: dict[tuple, list[int]] = {}
     progs: dict[tuple, _Program] = {}
+    small = f"fewer than {min_periods} control periods of one lane program"
+    held: dict[tuple, int] = {}  # a program's runs share its shape key: the runs of a key
+    for i, r in enumerate(runs):  # short of min_periods are not traced
+        held[shapes[i]] = held.get(shapes[i], 0) + int(r.n_steps)
     traced, t0, said = _TRACED[0], time.perf_counter(), False
     for i, r in enumerate(runs):  # the programs traced here compile meanwhile
+        if held[shapes[i]] < min_periods:
+            rep.fallback.setdefault(small, []).append(i)
+            continue
         p = program_for(r, lanes_of[i], wait=False, shape_key=shapes[i])
         if not said and _TRACED[0] > traced:
             _LOG.info("lane engine: tracing and compiling the programs of new configurations "
@@ -525,11 +534,11 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
                   time.perf_counter() - t0)
     per_prog: dict[int, int] = {}
     for gk, idx in groups.items():
-        per_prog[id(progs[gk])] = per_prog.get(id(progs[gk]), 0) + len(idx)
+        per_prog[id(progs[gk])] = (per_prog.get(id(progs[gk]), 0)
+                                   + sum(int(runs[i].n_steps) for i in idx))
     for gk in list(groups):
-        if per_prog[id(progs[gk])] < min_runs:
-            why = f"fewer than {min_runs} runs of one lane program"
-            rep.fallback.setdefault(why, []).extend(groups.pop(gk))
+        if per_prog[id(progs[gk])] < min_periods:
+            rep.fallback.setdefault(small, []).extend(groups.pop(gk))
     rep.programs = len({id(progs[gk]) for gk in groups})
     packed = []  # per group: its program, blocks and arrays
     items = []  # the blocks of every IR program, flown together (longest first)

@@ -443,7 +443,8 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
                    "objective": objective, "objective_version": OBJECTIVE_VERSION,
                    "cvar_alpha": cvar_alpha, "sampler": sampler, "seed": seed,
                    "space": [(d.name, d.low, d.high, d.log) for d in space]}
-    if engine_for(engine, batch * len(training.runs)) == "lanes":
+    if engine_for(engine, batch * sum(sc.simulation.n_steps for _, _, sc in training.runs)
+                  ) == "lanes":
         # the lane engine's results differ from the scalar engine's by rounding: a study
         # resumes on the engine it started on (bit-identical to an uninterrupted one)
         study_attrs["engine"] = "lanes"
