@@ -551,18 +551,21 @@ def test_the_emission_order_is_the_depth_first_set_with_consumers_moved_up():
     assert moved > len(order) // 10  # the reordering is not a no-op on a real program
 
 
-def test_a_second_trace_reuses_the_rewritten_kernels_and_prints_the_same_program(monkeypatch):
+def test_a_second_trace_reuses_the_rewritten_kernels_and_prints_the_same_program(monkeypatch,
+                                                                                tmp_path):
     """Rewriting a kernel for tracing depends on its source alone, so a process rewrites each
-    once (``trace._CODE``); a trace that reuses them gives the same program, character for
-    character, as one that rewrites every kernel afresh."""
+    once (``trace._CODE``), and keeps it in the cache folder for later processes; a trace that
+    reuses them, from memory or from the folder, gives the same program, character for
+    character, as one that rewrites every kernel afresh. A damaged file is rewritten."""
     from quadtrack.lanes import llvmgen
     from quadtrack.lanes.engine import _OUTPUTS, _trace_args
     from quadtrack.sim.loop import closed_loop
 
     run = pack(load_scenario("f450-realistic"), "SE3")
 
-    def program():
-        t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
+    def program(cache=None):
+        t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS),
+                     code_cache=cache)
         return llvmgen.generate(t, _OUTPUTS, 4)[0]
 
     monkeypatch.setattr(tr, "_CODE", {})
@@ -575,6 +578,19 @@ def test_a_second_trace_reuses_the_rewritten_kernels_and_prints_the_same_program
                         raising=False)
     assert program() == fresh
     assert compile_calls == [] and tr._CODE == rewritten
+    # kept on disk: a process that has not rewritten them (an empty _CODE) reads them
+    monkeypatch.setattr(tr, "_CODE", {})
+    assert program(tmp_path) == fresh and len(compile_calls) == len(rewritten)
+    files = sorted(tmp_path.glob("quadtrack_rewritten_*.marshal"))
+    assert len(files) == len(rewritten)
+    monkeypatch.setattr(tr, "_CODE", {})
+    compile_calls.clear()
+    assert program(tmp_path) == fresh and compile_calls == []
+    files[0].write_bytes(b"not code")  # damaged: rewritten again, and the file mended
+    monkeypatch.setattr(tr, "_CODE", {})
+    assert program(tmp_path) == fresh and len(compile_calls) == 1
+    monkeypatch.setattr(tr, "_CODE", {})
+    assert program(tmp_path) == fresh and len(compile_calls) == 1
 
 
 def test_programs_compile_in_processes_of_their_own_to_the_same_object_code(tmp_path,

@@ -271,7 +271,8 @@ def _build(t, run, lanes: int):
             ir, lay = llvmgen.generate(t, _OUTPUTS, lanes)
             return llvmgen.compile_async(ir, cache_dir()), lay
         except llvmgen.Unsupported:
-            t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
+            t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS),
+                         code_cache=cache_dir())
     src, lay = codegen.generate(t, _OUTPUTS, lanes)
     return _load(src), lay
 
@@ -384,7 +385,8 @@ def _lookup(run, key) -> _Program | None:
 def _trace_program(run, key, lanes: int) -> _Program:
     """Trace, print and start compiling the program of ``run`` (under ``_LOCK``)."""
     try:
-        t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
+        t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS),
+                     code_cache=cache_dir())
         guards = [g for g, _ in t.guards]
         sig = tuple(v for _, v in t.guards)
         module, lay = _build(t, run, lanes)

@@ -77,7 +77,7 @@ class _Emitter:
         self.inv: dict[int, bool] = {}
         self.fixed: set[tuple] = set()  # (storage, flat) the body reads and never writes
         self.decls: set[str] = set()
-        self.conv = tr._Converter()
+        self.conv = tr._Converter(t.code_cache)
         self.kname = {"p": "0", "b": "%k", "e": "%kx"}  # the period index in each phase
         from quadtrack import _vmath
 

@@ -33,11 +33,16 @@ How the kernels' control flow is handled
 from __future__ import annotations
 
 import ast
+import hashlib
 import inspect
 import itertools
+import marshal
 import math
+import os
+import sys
 import textwrap
 import types
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -396,6 +401,7 @@ class Tracer:
         self.written: dict[str, set] = {"pro": set(), "body": set(), "epi": set()}
         self.loop: dict | None = None
         self.storages: list[Storage] = []
+        self.code_cache: Path | None = None  # where rewritten kernels are kept (trace())
         self.ring_writes: dict[str, list] = {"pro": [], "body": [], "epi": []}
 
     # nodes ------------------------------------------------------------------------------
@@ -1074,9 +1080,10 @@ class _Converter:
     """Traced copies of kernels (memoised), each executing in a copy of its module's globals
     where kernels, ``math``, ``numpy`` and the builtins are replaced by their traced forms."""
 
-    def __init__(self):
+    def __init__(self, cache: Path | None = None):
         self.funcs: dict[int, Any] = {}
         self.globs: dict[str, dict] = {}
+        self.cache = cache  # where rewritten kernels are kept between processes
 
     def wrap(self, v):
         if isinstance(v, CPUDispatcher):
@@ -1117,7 +1124,7 @@ class _Converter:
         if f is not None:
             return f
         py = disp.py_func
-        code = _rewritten(py)
+        code = _rewritten(py, self.cache)
         g = self.module_globals(py.__module__)
         ns: dict = {}
         exec(code, g, ns)
@@ -1127,15 +1134,45 @@ class _Converter:
 
 
 #: the rewritten source of each kernel, compiled (it depends on the source alone; rewriting
-#: copies every branch's statements and is most of a first trace's time: memoised per process)
+#: copies every branch's statements, nested branches' copies again, and is most of a first
+#: trace's time: memoised per process, and kept in the cache folder for later processes)
 _CODE: dict = {}
+_FILE_HASH: dict[str, str] = {}
 
 
-def _rewritten(py):
-    """The compiled module of ``py``'s definition rewritten for tracing (:class:`_Rewrite`)."""
+def _code_key(py) -> str | None:
+    """What a kernel's rewritten code depends on: the Python version (the code objects'
+    format), this module (the rewriter), the kernel's file and its place in it."""
+    file = py.__code__.co_filename
+    try:
+        for f in (__file__, file):
+            if f not in _FILE_HASH:
+                with open(f, "rb") as fh:
+                    _FILE_HASH[f] = hashlib.sha256(fh.read()).hexdigest()
+    except OSError:
+        return None
+    h = hashlib.sha256(f"{sys.version}\0{_FILE_HASH[__file__]}\0{file}\0{_FILE_HASH[file]}\0"
+                       f"{py.__qualname__}\0{py.__code__.co_firstlineno}".encode())
+    return h.hexdigest()[:24]
+
+
+def _rewritten(py, cache: Path | None = None):
+    """The compiled module of ``py``'s definition rewritten for tracing (:class:`_Rewrite`);
+    ``cache``: a folder that keeps it for later processes (``marshal``, as ``.pyc`` files keep
+    code; an unreadable or foreign file there is rewritten again)."""
     code = _CODE.get(py.__code__)
     if code is not None:
         return code
+    key = _code_key(py) if cache is not None else None
+    path = cache / f"quadtrack_rewritten_{key}.marshal" if key is not None else None
+    if path is not None:
+        try:
+            code = marshal.loads(path.read_bytes())
+        except (OSError, EOFError, ValueError, TypeError):
+            code = None
+        if isinstance(code, types.CodeType):
+            _CODE[py.__code__] = code
+            return code
     src = textwrap.dedent(inspect.getsource(py))
     file = inspect.getsourcefile(py)
     first = py.__code__.co_firstlineno
@@ -1147,6 +1184,13 @@ def _rewritten(py):
         raise TraceError(f"{err} in {py.__qualname__} ({file}:{first})") from None
     ast.fix_missing_locations(tree)
     code = _CODE[py.__code__] = compile(tree, file, "exec")
+    if path is not None:
+        try:  # best effort, atomic: a concurrent writer writes the same code
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_bytes(marshal.dumps(code))
+            os.replace(tmp, path)
+        except OSError:
+            pass
     return code
 
 
@@ -1159,18 +1203,21 @@ class _Lazy:
         return self.conv.convert(self.disp)(*a, **k)
 
 
-def trace(fn: CPUDispatcher, make_args, keep: frozenset = frozenset()) -> Tracer:
+def trace(fn: CPUDispatcher, make_args, keep: frozenset = frozenset(),
+          code_cache: Path | None = None) -> Tracer:
     """Execute kernel ``fn`` on the traced arguments ``make_args()`` returns (TArrays, nodes,
     numbers); returns the tracer with its nodes, phases, stores and guards (``tracer.result``
     holds the return value). ``keep`` names the state storages read after the run: a lane that
-    stops keeps those as they were (the rest of its memory is dead from then on)."""
+    stops keeps those as they were (the rest of its memory is dead from then on).
+    ``code_cache``: a folder keeping the kernels' rewritten code for later processes."""
     global _T
     t = Tracer()
     t.keep = set(keep)
+    t.code_cache = code_cache
     _T = t
     try:
         args = make_args()
-        conv = _Converter()
+        conv = _Converter(code_cache)
         f = conv.convert(fn)
         try:
             res = f(*args)
