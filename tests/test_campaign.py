@@ -319,3 +319,13 @@ def test_auto_counts_control_periods_and_a_campaign_resumes_on_its_engine(tmp_pa
     res = run_campaign(spec, tmp_path / "c", echo=said.append, **kw)
     assert res.flown == 2 and "scalar engine" in said[0]
     pd.testing.assert_frame_equal(_frame(res.out), _frame(whole.out), check_exact=True)
+    # a store of an earlier version (no engine recorded): auto resumes it on the engine that
+    # version's auto chose (lanes from 256 runs)
+    with sqlite3.connect(tmp_path / "c" / "campaign.sqlite") as db:
+        db.execute("DELETE FROM runs WHERE run = 1")
+        db.execute("DELETE FROM meta WHERE key = 'engine'")
+    db.close()
+    said.clear()
+    res = run_campaign(spec, tmp_path / "c", echo=said.append, **kw)
+    assert res.flown == 2 and "scalar engine" in said[0]
+    pd.testing.assert_frame_equal(_frame(res.out), _frame(whole.out), check_exact=True)

@@ -90,8 +90,13 @@ def resume_engine(store, engine: str | None, eng: str) -> str:
     stored = store.meta("engine")
     if stored == eng:
         return eng
-    if stored is None or not store.done():  # nothing flown yet (or a store of an older
-        store.set_meta("engine", eng)       # version, which did not record it)
+    done = store.done()
+    if stored is None and done and engine_choice(engine) == "auto":
+        # a store of an earlier version, which did not record its engine: its auto flew
+        # campaigns of 256 runs or more on lanes
+        eng = "lanes" if (store.meta("spec") or {}).get("runs", 0) >= 256 else "scalar"
+    if stored is None or not done:  # nothing flown yet, or an earlier version's store
+        store.set_meta("engine", eng)
         return eng
     if engine_choice(engine) != "auto":
         raise InputError("--engine", eng, f"{store.path.parent} holds a campaign started on "
