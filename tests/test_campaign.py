@@ -317,7 +317,7 @@ def test_auto_counts_control_periods_and_a_campaign_resumes_on_its_engine(tmp_pa
     assert len(load_results(tmp_path / "c")) == 2  # nothing flown
     said: list[str] = []
     res = run_campaign(spec, tmp_path / "c", echo=said.append, **kw)
-    assert res.flown == 2 and "scalar engine" in said[0]
+    assert res.flown == 2 and "scalar engine (the engine it started on)" in said[0]
     pd.testing.assert_frame_equal(_frame(res.out), _frame(whole.out), check_exact=True)
     # a store of an earlier version (no engine recorded): auto resumes it on the engine that
     # version's auto chose (lanes from 256 runs)
@@ -327,5 +327,5 @@ def test_auto_counts_control_periods_and_a_campaign_resumes_on_its_engine(tmp_pa
     db.close()
     said.clear()
     res = run_campaign(spec, tmp_path / "c", echo=said.append, **kw)
-    assert res.flown == 2 and "scalar engine" in said[0]
+    assert res.flown == 2 and "scalar engine (the engine it started on)" in said[0]
     pd.testing.assert_frame_equal(_frame(res.out), _frame(whole.out), check_exact=True)

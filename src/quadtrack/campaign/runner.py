@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadtrack.campaign.batch import run_chunk, run_chunks
+from quadtrack.campaign.batch import engine_choice, run_chunk, run_chunks
 from quadtrack.campaign.spec import CampaignSpec, load_campaign_spec
 from quadtrack.campaign.store import ResultStore, load_results
 from quadtrack.errors import InputError
@@ -85,7 +85,6 @@ def resume_engine(store, engine: str | None, eng: str) -> str:
     store (the engines agree to rounding, not bit for bit: a resumed campaign is bit-identical
     to one flown uninterrupted). ``eng`` is :func:`campaign_engine`'s choice for it; an engine
     asked for by name that is not the recorded one is refused once results are stored."""
-    from quadtrack.campaign.batch import engine_choice
 
     stored = store.meta("engine")
     if stored == eng:
@@ -214,12 +213,21 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     with folder_lock(out_dir, "campaign"):
         store = ResultStore(out_dir / "campaign.sqlite", spec)
         try:
+            chosen = eng
             eng = resume_engine(store, engine, eng)
             done = store.done()
             n_pending = spec.runs * len(spec.controllers) - len(done)
             where = f"Dask at {client.scheduler.address}" if client else \
                 f"{os.cpu_count()} local cores"
             where += f", {eng} engine"
+            if eng != chosen:
+                where += " (the engine it started on)"
+            elif engine_choice(engine) == "auto":
+                from quadtrack.campaign.batch import AUTO_LANES_PERIODS
+
+                per = spec.runs * spec.base.simulation.n_steps
+                where += (f" (auto: {per / 1e6:.3g} M control periods per controller; lanes "
+                          f"from {AUTO_LANES_PERIODS / 1e6:g} M)")
             say(f"quadtrack campaign '{spec.name}': {spec.runs} runs x {len(spec.controllers)} "
                 f"controllers on {where}; {len(done)} stored, {n_pending} to fly")
             note = _invalid_draws_note(spec) if n_pending else None
@@ -280,7 +288,6 @@ def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: st
     import contextlib
 
     from quadtrack import _validate as v
-    from quadtrack.campaign.batch import engine_choice
 
     engine_choice(engine)
     if runs_per_batch is not None:
