@@ -1059,8 +1059,23 @@ def _assigned(stmts) -> list[str]:
 
 
 def _copy(stmts):
-    import copy
-    return [copy.deepcopy(s) for s in stmts]
+    return [_clone(s) for s in stmts]
+
+
+def _clone(n):
+    """A deep copy of an AST (its nodes and lists; the leaves are immutable): what
+    ``copy.deepcopy`` gives, without its memo and reduce protocol (a third of a first trace's
+    time went into copying the branches)."""
+    if isinstance(n, list):
+        return [_clone(x) for x in n]
+    if not isinstance(n, ast.AST):
+        return n
+    cls = type(n)
+    new = cls.__new__(cls)
+    d = n.__dict__
+    new.__dict__.update({k: _clone(v) if isinstance(v, (list, ast.AST)) else v
+                         for k, v in d.items()})
+    return new
 
 
 # ---------------------------------------------------------------------------------------------
