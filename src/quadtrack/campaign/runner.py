@@ -85,7 +85,6 @@ def resume_engine(store, engine: str | None, eng: str) -> str:
     store (the engines agree to rounding, not bit for bit: a resumed campaign is bit-identical
     to one flown uninterrupted). ``eng`` is :func:`campaign_engine`'s choice for it; an engine
     asked for by name that is not the recorded one is refused once results are stored."""
-
     stored = store.meta("engine")
     if stored == eng:
         return eng

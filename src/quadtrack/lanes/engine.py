@@ -509,12 +509,12 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
     groups: dict[tuple, list[int]] = {}
     progs: dict[tuple, _Program] = {}
     small = f"fewer than {min_periods} control periods of one lane program"
-    held: dict[tuple, int] = {}  # a program's runs share its shape key: the runs of a key
-    for i, r in enumerate(runs):  # short of min_periods are not traced
-        held[shapes[i]] = held.get(shapes[i], 0) + int(r.n_steps)
+    key_periods: dict[tuple, int] = {}  # a program's runs share its shape key: the runs of
+    for i, r in enumerate(runs):  # a key short of min_periods are not traced
+        key_periods[shapes[i]] = key_periods.get(shapes[i], 0) + int(r.n_steps)
     traced, t0, said = _TRACED[0], time.perf_counter(), False
     for i, r in enumerate(runs):  # the programs traced here compile meanwhile
-        if held[shapes[i]] < min_periods:
+        if key_periods[shapes[i]] < min_periods:
             rep.fallback.setdefault(small, []).append(i)
             continue
         p = program_for(r, lanes_of[i], wait=False, shape_key=shapes[i])
