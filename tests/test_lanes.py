@@ -706,3 +706,43 @@ def test_auto_traces_only_configurations_that_repay_it(monkeypatch):
     rep = {}
     fly_batch(big[:2], engine="auto", report=rep)
     assert rep["lanes"] == 0 and rep["scalar"] == 2 and not rep["fallback"]
+
+
+def test_the_lane_cache_is_bounded_and_keeps_what_was_used_last(tmp_path, monkeypatch):
+    """Past its bound the lane cache loses its least recently used files (down to 80 %), not
+    files being written nor others' files; loading a program marks its files used; a program
+    whose files went is traced again, with the same results."""
+    from quadtrack.lanes import engine as le
+
+    monkeypatch.setenv("QUADTRACK_CACHE_DIR", str(tmp_path))
+    d = le.cache_dir()
+    for k in range(10):  # 10 files of 100 bytes, file k used k hours ago
+        f = d / f"quadtrack_lanes_old{k}.o"
+        f.write_bytes(b"x" * 100)
+        os.utime(f, (1e9 - 3600 * k, 1e9 - 3600 * k))
+    (d / "quadtrack_lanes_x.123.tmp").write_bytes(b"x" * 500)  # being written
+    (d / "notes.txt").write_bytes(b"x" * 500)  # not the engine's
+    assert le.prune_cache(limit=2000) == 0  # under the bound: nothing goes
+    assert le.prune_cache(limit=900) == 300  # down to 720 bytes: the 3 used longest ago
+    left = sorted(f.name for f in d.glob("quadtrack_lanes_old*"))
+    assert left == [f"quadtrack_lanes_old{k}.o" for k in range(7)]
+    assert (d / "quadtrack_lanes_x.123.tmp").exists() and (d / "notes.txt").exists()
+    # a loaded program's files are marked used
+    runs = _paper_runs(duration=1.0)[:4]
+    monkeypatch.setattr(le, "_PROGRAMS", {})
+    st, per, acc, _ = fly_batch(runs, engine="lanes")
+    mine = [*d.glob("quadtrack_programs_*.json"), *d.glob("quadtrack_lanes_*.o")]
+    mine = [f for f in mine if "old" not in f.name]
+    for f in mine:
+        os.utime(f, (1e9, 1e9))
+    monkeypatch.setattr(le, "_PROGRAMS", {})
+    fly_batch(runs, engine="lanes")
+    assert all(f.stat().st_mtime > 1e9 + 3600 for f in mine)
+    # everything gone: traced and compiled again, the same numbers
+    le.prune_cache(limit=1)
+    assert not list(d.glob("quadtrack_programs_*.json"))
+    monkeypatch.setattr(le, "_PROGRAMS", {})
+    st2, per2, acc2, _ = fly_batch(runs, engine="lanes")
+    np.testing.assert_array_equal(st, st2)
+    np.testing.assert_array_equal(per, per2)
+    np.testing.assert_array_equal(acc, acc2)

@@ -323,9 +323,54 @@ def _from_disk(run, key) -> _Program | None:
         except (OSError, KeyError, IndexError, TypeError, ValueError):
             continue  # a stale or partial entry: trace instead
         lay = codegen.Layout(**e["layout"])
+        _touch(path, obj)  # used: the last files the cache's bound removes
         return _Program(key, e["guards"], tuple(e["signature"]), lay, module,
                         inputs=[tuple(i) for i in e["inputs"]])
     return None
+
+
+#: The lane cache is kept under this many bytes: when a process first adds to it and it holds
+#: more, the files used longest ago go until it holds 80 % (a file's use is its modification
+#: time, refreshed when a program is loaded from it). Every file in it can be made again: a
+#: program whose files are gone is traced and compiled once more.
+CACHE_LIMIT = 1 << 30
+_PRUNED = [False]
+
+
+def _touch(*paths: Path) -> None:
+    for f in paths:
+        try:
+            os.utime(f)
+        except OSError:
+            pass
+
+
+def prune_cache(limit: int = CACHE_LIMIT) -> int:
+    """Keep the lane cache under ``limit`` bytes (:data:`CACHE_LIMIT`): if it holds more, remove
+    its least recently used files until it holds 80 % of it; returns the bytes removed. Files
+    being written (``*.tmp``) and files that are not the engine's are left alone."""
+    files = []
+    for f in cache_dir().iterdir():
+        if not f.name.startswith("quadtrack_") or f.suffix == ".tmp":
+            continue
+        try:
+            st = f.stat()
+        except OSError:
+            continue
+        files.append((st.st_mtime, st.st_size, f))
+    total = sum(size for _, size, _ in files)
+    if total <= limit:
+        return 0
+    removed = 0
+    for _, size, f in sorted(files, key=lambda x: x[0]):
+        if total - removed <= 0.8 * limit:
+            break
+        try:
+            f.unlink()
+            removed += size
+        except OSError:
+            pass
+    return removed
 
 
 def _to_disk(run, key, p: _Program) -> None:
@@ -384,6 +429,12 @@ def _lookup(run, key) -> _Program | None:
 
 def _trace_program(run, key, lanes: int) -> _Program:
     """Trace, print and start compiling the program of ``run`` (under ``_LOCK``)."""
+    if not _PRUNED[0]:  # this process adds to the cache: keep it bounded (once)
+        _PRUNED[0] = True
+        try:
+            prune_cache()
+        except OSError:
+            pass
     try:
         t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS),
                      code_cache=cache_dir())

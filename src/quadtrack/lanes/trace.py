@@ -1187,6 +1187,10 @@ def _rewritten(py, cache: Path | None = None):
             code = None
         if isinstance(code, types.CodeType):
             _CODE[py.__code__] = code
+            try:
+                os.utime(path)  # used (the lane cache's bound removes the oldest first)
+            except OSError:
+                pass
             return code
     src = textwrap.dedent(inspect.getsource(py))
     file = inspect.getsourcefile(py)
