@@ -70,6 +70,12 @@ def _remote_chunk(payload: dict, pairs: list[tuple[int, str]]):
     return run_chunk(spec, pairs, engine=payload.get("engine"))
 
 
+def campaign_periods(spec: CampaignSpec) -> int:
+    """The control periods of a campaign's runs of one controller: what ``auto`` compares
+    against :data:`~quadtrack.campaign.batch.AUTO_LANES_PERIODS`."""
+    return spec.runs * spec.base.simulation.n_steps
+
+
 def campaign_engine(spec: CampaignSpec, engine: str | None) -> str:
     """The batch engine a campaign uses: ``engine`` (or ``$QUADTRACK_ENGINE``); ``auto`` is
     ``lanes`` for campaigns whose runs of one controller hold at least
@@ -77,7 +83,7 @@ def campaign_engine(spec: CampaignSpec, engine: str | None) -> str:
     own threshold), else ``scalar``."""
     from quadtrack.campaign.batch import engine_for
 
-    return engine_for(engine, spec.runs * spec.base.simulation.n_steps)
+    return engine_for(engine, campaign_periods(spec))
 
 
 def resume_engine(store, engine: str | None, eng: str) -> str:
@@ -224,7 +230,7 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
             elif engine_choice(engine) == "auto":
                 from quadtrack.campaign.batch import AUTO_LANES_PERIODS
 
-                per = spec.runs * spec.base.simulation.n_steps
+                per = campaign_periods(spec)
                 where += (f" (auto: {per / 1e6:.3g} M control periods per controller; lanes "
                           f"from {AUTO_LANES_PERIODS / 1e6:g} M)")
             say(f"quadtrack campaign '{spec.name}': {spec.runs} runs x {len(spec.controllers)} "

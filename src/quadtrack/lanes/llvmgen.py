@@ -816,7 +816,6 @@ def compile_async(ir: str, cache) -> Future:
     return fut
 
 
-
 def compile_ir(ir: str, cache) -> IRProgram:
     """Compile (or load from ``cache``, a folder) the IR and wait for it
     (:func:`compile_async`)."""
