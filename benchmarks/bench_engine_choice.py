@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -32,7 +33,7 @@ from _machine import machine
 CHILD = r"""
 import json, sys, tempfile, time
 from quadtrack.campaign import load_campaign_spec, run_campaign
-from quadtrack.campaign.batch import AUTO_LANES_PERIODS
+from quadtrack.campaign.runner import campaign_engine, campaign_periods
 name, runs, engine = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 over = {"simulation.duration": float(sys.argv[4])} if len(sys.argv) > 4 else {}
 if name == "robustness":
@@ -50,8 +51,8 @@ with tempfile.TemporaryDirectory() as out:
     t0 = time.perf_counter()
     run_campaign(spec, out=out, figures=False, progress=False, echo=None, engine=engine)
     s = time.perf_counter() - t0
-print(json.dumps({"seconds": s, "periods": spec.runs * spec.base.simulation.n_steps,
-                  "controllers": len(spec.controllers), "threshold": AUTO_LANES_PERIODS}))
+print(json.dumps({"seconds": s, "periods": campaign_periods(spec),
+                  "auto": campaign_engine(spec, "auto")}))
 """
 
 
@@ -84,10 +85,10 @@ def main() -> int:
             with tempfile.TemporaryDirectory(prefix="qt-lanes-cold-") as cold:
                 lc = child(name, n, "lanes", cold)
             lw = child(name, n, "lanes", warm)
-            auto = "lanes" if sc["periods"] >= sc["threshold"] else "scalar"
             print(f"{n:>5} {sc['periods']:>13,} {sc['seconds']:>8.2f} {lc['seconds']:>11.2f} "
-                  f"{lw['seconds']:>11.2f}  {auto}")
+                  f"{lw['seconds']:>11.2f}  {sc['auto']}")
         print()
+        shutil.rmtree(warm, ignore_errors=True)
     return 0
 
 
