@@ -98,3 +98,32 @@ def test_weighted_certificate_for_table2_gains():
     # gains no weighting can rescue: k2 below c4/2 (c_j >= 1e-3) is a negative diagonal
     rb = check_stability(g.replace(k2=(1e-4,) * 3))
     assert not rb.certificate.holds and "no certificate found" in rb.text()
+
+
+def test_search_kernel_matrix_is_theorem2_weighted_bit_for_bit():
+    """The weighted search evaluates its margin with a compiled kernel; the matrix it builds is
+    the one theorem2_weighted scales, entry for entry and bit for bit, over random weights,
+    c_j and diagonal gains, so the search and its verdict see the same numbers."""
+    from quadtrack.analysis.stability import _scaled_margin, _scaled_pi, theorem2_weighted
+
+    rep = check_stability()
+    _, g2, g5 = rep.gamma
+    alpha = rep.theorem1.alpha
+    rng = np.random.default_rng(3)
+    base = q.BacksteppingGains()
+    for _ in range(200):
+        g = base.replace(**{f"k{i}": tuple(rng.uniform(0.5, 20.0, 3)) for i in range(1, 7)})
+        w = np.exp(rng.uniform(-9.2, 9.2, 6))
+        c = np.exp(rng.uniform(-6.9, 2.3, 5))
+        w1, w2 = rng.uniform(2.0, 20.0), rng.uniform(20.0, 80.0)
+        ref = theorem2_weighted(g, w1, w2, g2, g5, alpha, weights=tuple(w), c=tuple(c))
+        s = 1.0 / np.sqrt(np.concatenate([w, np.ones(6)]))
+        scaled = ref.Pi * s[:, None] * s[None, :]
+        kmin = np.array([min(getattr(g, f"k{i}")) for i in range(1, 7)])
+        kmax = np.array([max(getattr(g, f"k{i}")) for i in range(1, 7)])
+        consts = np.array([w1, w2, g2, g5, alpha])
+        M = np.full((12, 12), np.nan)
+        _scaled_pi(w, c, kmin, kmax, consts, M)
+        assert np.array_equal(M, scaled)
+        m = _scaled_margin(w, c, kmin, kmax, consts)
+        assert m == pytest.approx(ref.margin, rel=1e-12, abs=1e-14)

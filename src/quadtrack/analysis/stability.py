@@ -53,6 +53,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from quadtrack import _validate as v
+from quadtrack._jit import kernel
 from quadtrack.control.gains import BacksteppingGains, ESOParams
 from quadtrack.vehicle.params import VehicleParams
 
@@ -374,6 +375,71 @@ def theorem2_weighted(gains: BacksteppingGains, omega1: float, omega2: float, ga
                        holds=lam > 0)
 
 
+@kernel
+def _scaled_pi(w, c, kmin, kmax, consts, M):
+    """Fill ``M`` with :func:`theorem2_weighted`'s scaled ``W^-1/2 Pi_w W^-1/2``.
+
+    The same entries as ``_weighted_pi(*_pi_blocks(...), w)`` scaled there, each computed by
+    the same operations in the same order (bit for bit), without building the blocks: the
+    weighted search evaluates it some 10^4 times per certificate.
+    """
+    omega1, omega2, gamma2, gamma5, alpha = consts[0], consts[1], consts[2], consts[3], consts[4]
+    M[:, :] = 0.0
+    # diagonal of Pi1 (52) times w_i, scaled by 1/sqrt(w_i) twice
+    d0 = kmin[0]
+    d1 = kmin[1] - c[3] / 2
+    d2 = kmin[2] - c[0] / 2
+    d3 = kmin[3]
+    d4 = kmin[4] - c[4] / 2
+    d5 = kmin[5] - c[1] / 2
+    s0 = 1.0 / np.sqrt(w[0])
+    s1 = 1.0 / np.sqrt(w[1])
+    s2 = 1.0 / np.sqrt(w[2])
+    s3 = 1.0 / np.sqrt(w[3])
+    s4 = 1.0 / np.sqrt(w[4])
+    s5 = 1.0 / np.sqrt(w[5])
+    M[0, 0] = ((d0 * w[0]) * s0) * s0
+    M[1, 1] = ((d1 * w[1]) * s1) * s1
+    M[2, 2] = ((d2 * w[2]) * s2) * s2
+    M[3, 3] = ((d3 * w[3]) * s3) * s3
+    M[4, 4] = ((d4 * w[4]) * s4) * s4
+    M[5, 5] = ((d5 * w[5]) * s5) * s5
+    # cross terms -1/2 of Pi1, attributed to the first block of each pair (56)
+    a0 = 0.5 * (w[0] * -1.0)
+    a3 = 0.5 * (w[3] * -1.0)
+    M[0, 1] = (a0 * s0) * s1
+    M[1, 0] = (a0 * s1) * s0
+    M[0, 2] = (a0 * s0) * s2
+    M[2, 0] = (a0 * s2) * s0
+    M[3, 4] = (a3 * s3) * s4
+    M[4, 3] = (a3 * s4) * s3
+    M[3, 5] = (a3 * s3) * s5
+    M[5, 3] = (a3 * s5) * s3
+    # Pi2 rows times w_i, scaled by 1/sqrt(w_i)
+    M[1, 7] = (w[1] * (-0.5 * (gamma2 + kmax[1] / omega1))) * s1
+    M[1, 8] = (w[1] * -0.5) * s1
+    M[3, 9] = (w[3] * (-kmax[3] / (2 * omega2**2))) * s3
+    M[4, 10] = (w[4] * (-0.5 * (gamma5 + kmax[4] / omega2))) * s4
+    M[4, 11] = (w[4] * -0.5) * s4
+    M[7, 1] = M[1, 7]
+    M[8, 1] = M[1, 8]
+    M[9, 3] = M[3, 9]
+    M[10, 4] = M[4, 10]
+    M[11, 4] = M[4, 11]
+    t = alpha / 2 - c[2] / 4  # Pi3
+    for i in range(6, 12):
+        M[i, i] = t
+
+
+@kernel(nrt=True)
+def _scaled_margin(w, c, kmin, kmax, consts):
+    """``lambda_min`` of :func:`_scaled_pi`: the scale-free margin :func:`best_certificate`
+    maximises."""
+    M = np.empty((12, 12))
+    _scaled_pi(w, c, kmin, kmax, consts, M)
+    return np.linalg.eigvalsh(M)[0]
+
+
 def best_certificate(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: float,
                      gamma5: float, alpha: float, *, c_min: float = 1e-3,
                      seed: int = 0, starts: int = 8,
@@ -388,23 +454,22 @@ def best_certificate(gains: BacksteppingGains, omega1: float, omega2: float, gam
     """
     from scipy.optimize import minimize
 
-    blocks = _pi_blocks(gains, omega1, omega2, gamma2, gamma5, alpha, (1.0,) * 5)
+    kmin = np.array([min(getattr(gains, f"k{i}")) for i in range(1, 7)], dtype=float)
+    kmax = np.array([max(getattr(gains, f"k{i}")) for i in range(1, 7)], dtype=float)
+    consts = np.array([omega1, omega2, gamma2, gamma5, alpha], dtype=float)
     lo_w, hi_w = math.log(1e-4), math.log(1e4)
     lo_c, hi_c = math.log(c_min), math.log(10.0)
 
     def unpack(z):
-        w = np.exp(np.clip(z[:6], lo_w, hi_w))
-        c = np.exp(np.clip(z[6:], lo_c, hi_c))
+        # np.clip's values, without its dispatch (the search calls this 10^4 times)
+        w = np.exp(np.minimum(np.maximum(z[:6], lo_w), hi_w))
+        c = np.exp(np.minimum(np.maximum(z[6:], lo_c), hi_c))
         return w, c
 
     def margin(z) -> float:
-        w, c = unpack(z)
-        b = _pi_blocks(gains, omega1, omega2, gamma2, gamma5, alpha, c)
-        Pi = _weighted_pi(*b, w)
-        s = 1.0 / np.sqrt(np.concatenate([w, np.ones(6)]))
-        return float(np.linalg.eigvalsh(Pi * s[:, None] * s[None, :])[0])
+        # the matrix theorem2_weighted scales, entry for entry (tests/test_stability.py)
+        return float(_scaled_margin(*unpack(z), kmin, kmax, consts))
 
-    del blocks
     rng = np.random.default_rng(seed)
     best_z, best = None, -math.inf
     found: list = []
