@@ -632,21 +632,27 @@ def test_programs_compile_in_processes_of_their_own_to_the_same_object_code(tmp_
     assert not list((tmp_path / "b").glob("*.tmp"))
 
 
-def test_a_forked_child_forgets_the_compiles_of_its_parent(monkeypatch):
+def test_a_forked_child_forgets_the_compiles_of_its_parent(monkeypatch, tmp_path):
     """A process forked while programs compile has none of the threads that would finish
-    them: it drops them (and traces them again) instead of waiting forever."""
+    them: it drops them (and traces them again) instead of waiting forever, and closes its
+    copies of their claims' locks (without releasing the parent's)."""
     from concurrent.futures import Future
 
     from quadtrack.lanes import engine as le
     from quadtrack.lanes import llvmgen
 
+    fd = os.open(tmp_path / "claim.lock", os.O_RDWR | os.O_CREAT)
     pending = _Program(key=("k",), guards=[], signature=(), layout=None, module=None,
-                       compiling=(Future(), None))
+                       compiling=(Future(), None), claim=fd)
     done = _Program(key=("k",), guards=[], signature=(), layout=None, module=object())
     monkeypatch.setattr(le, "_PROGRAMS", {("k",): [pending, done]})
+    monkeypatch.setattr(le, "_HELD", {("k",)})
     monkeypatch.setattr(llvmgen, "_COMPILES", {"quadtrack_lanes_x": Future()})
     le._after_fork()
     assert le._PROGRAMS == {("k",): [done]}
+    assert pending.claim is None and not le._HELD
+    with pytest.raises(OSError):
+        os.fstat(fd)
     pid = os.fork()
     if pid == 0:  # the child: llvmgen's hook cleared the compiles under way
         os._exit(0 if not llvmgen._COMPILES else 1)
@@ -746,3 +752,56 @@ def test_the_lane_cache_is_bounded_and_keeps_what_was_used_last(tmp_path, monkey
     np.testing.assert_array_equal(st, st2)
     np.testing.assert_array_equal(per, per2)
     np.testing.assert_array_equal(acc, acc2)
+
+
+_BUILD_ONCE = r"""
+import dataclasses, hashlib, json, logging, os, sys, time
+import numpy as np
+from quadtrack.campaign.batch import fly_batch
+from quadtrack.lanes import engine as le
+from quadtrack.scenario.builtin import load_scenario
+from quadtrack.sim.engine import pack
+
+sc = load_scenario("paper").with_overrides({"simulation.duration": 1.0})
+runs = [pack(sc, "RAS-BSC")] * 3
+notes = []
+logging.getLogger("quadtrack.lanes").addHandler(
+    type("H", (logging.Handler,), {"emit": lambda self, r: notes.append(r.getMessage())})())
+logging.getLogger("quadtrack.lanes").setLevel(logging.INFO)
+trace = le.tr.trace
+def slow_trace(*a, **k):  # holds the claim long enough for the other process to meet it
+    time.sleep(1.5)
+    return trace(*a, **k)
+le.tr.trace = slow_trace
+open(os.path.join(sys.argv[1], f"ready.{os.getpid()}"), "w").close()
+while len([f for f in os.listdir(sys.argv[1]) if f.startswith("ready.")]) < 2:
+    time.sleep(0.01)
+final = []
+status, periods, acc, _ = fly_batch(runs, final, engine="lanes")
+h = hashlib.sha256(np.ascontiguousarray(acc).tobytes() + np.concatenate(final).tobytes())
+print(json.dumps({"traced": le._TRACED[0], "waited": any("waiting" in n for n in notes),
+                  "digest": h.hexdigest()}))
+"""
+
+
+def test_processes_sharing_the_cache_build_a_program_once(tmp_path):
+    """Two processes that need the same new program at once (Dask workers on one machine):
+    the first claims it and builds it, the other waits for it and loads it from the cache,
+    and both fly the same numbers."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, QUADTRACK_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("QUADTRACK_LANES", None)
+    procs = [subprocess.Popen([sys.executable, "-c", _BUILD_ONCE, str(tmp_path)], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = []
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+        outs.append(json.loads(out.strip().splitlines()[-1]))
+    assert sorted(o["traced"] for o in outs) == [0, 1]
+    assert [o["waited"] for o in outs if o["traced"] == 0] == [True]
+    assert outs[0]["digest"] == outs[1]["digest"]
+    assert not list((tmp_path / "cache" / "lanes").glob("*.tmp"))

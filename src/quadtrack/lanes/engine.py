@@ -36,6 +36,11 @@ from pathlib import Path
 import numba
 import numpy as np
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: each process builds what it needs
+    fcntl = None
+
 from quadtrack.analysis.streaming import ACC_SIZE
 from quadtrack.errors import InputError
 from quadtrack.lanes import codegen, llvmgen
@@ -128,6 +133,7 @@ class _Program:
     inputs: list | None = None  #: what the guards read (trace.guard_inputs)
     memo: dict = field(default_factory=dict)  #: those values' bytes -> whether the guards hold
     compiling: tuple | None = None  #: (future of the module, a run it serves) until ready()
+    claim: int | None = field(default=None, repr=False)  #: the lock held while it is built
     gather: list | None = field(default=None, repr=False)  #: inputs as (array, indices)
 
     def outcome(self, env) -> tuple:
@@ -348,10 +354,11 @@ def _touch(*paths: Path) -> None:
 def prune_cache(limit: int = CACHE_LIMIT) -> int:
     """Keep the lane cache under ``limit`` bytes (:data:`CACHE_LIMIT`): if it holds more, remove
     its least recently used files until it holds 80 % of it; returns the bytes removed. Files
-    being written (``*.tmp``) and files that are not the engine's are left alone."""
+    being written (``*.tmp``), claims' lock files (empty) and files that are not the engine's
+    are left alone."""
     files = []
     for f in cache_dir().iterdir():
-        if not f.name.startswith("quadtrack_") or f.suffix == ".tmp":
+        if not f.name.startswith("quadtrack_") or f.suffix in (".tmp", ".lock"):
             continue
         try:
             st = f.stat()
@@ -404,13 +411,102 @@ def program_for(run, lanes: int, wait: bool = True, shape_key: tuple | None = No
     """The lane program that flies ``run`` (traced, generated and loaded on first use). With
     ``wait=False`` a program traced here may still be compiling (:func:`ready` waits for it):
     the caller traces the next meanwhile, and the compiles run at once, one per core.
-    ``shape_key``: ``_key(run)`` if the caller has it."""
+    ``shape_key``: ``_key(run)`` if the caller has it.
+
+    Processes sharing the cache folder (Dask workers on one machine, a campaign and a bench
+    started side by side) build each program once: a process about to trace a configuration
+    claims it (:func:`_claim`); one that finds it claimed finishes its own compiles, waits
+    for the claim's release (at most :data:`CLAIM_WAIT_S`) and loads what the other wrote."""
     key = (shape_key if shape_key is not None else _key(run), lanes, backend())
+    waited = False
+    while True:
+        with _LOCK:
+            p = _lookup(run, key)
+            if p is None:
+                claim = _claim(key)
+                if claim is _BUSY and waited:  # still claimed after the wait: build it here
+                    claim = None
+                if claim is not _BUSY:
+                    p = _trace_program(run, key, lanes, claim)
+        if p is not None:
+            return ready(p) if wait else p
+        _wait_for_claim(key)  # another process is building it: let it finish, look again
+        waited = True
+
+
+#: How long a process waits for another that claimed the program it needs (then builds it
+#: itself): a compile takes seconds; this only bounds a stuck or stopped claimant.
+CLAIM_WAIT_S = 120.0
+_BUSY = object()
+_HELD: set = set()  # keys this process has claimed (under _LOCK)
+
+
+def _claim_path(key) -> Path:
+    return _disk_file(key).with_suffix(".lock")
+
+
+def _claim(key):
+    """Claim the building of ``key``'s programs for this process (under ``_LOCK``): an open,
+    exclusively locked (``flock``) descriptor of its lock file; ``None`` when there is nothing
+    to claim (the numba backend, no ``flock``, a folder that takes no file, or a key this
+    process already holds); :data:`_BUSY` when another process holds it. The lock goes with
+    the process: one that dies releases it."""
+    if key[2] != "llvm" or fcntl is None or key in _HELD:
+        return None
+    try:
+        fd = os.open(_claim_path(key), os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return _BUSY
+    except OSError:  # a file system without locks
+        os.close(fd)
+        return None
+    _HELD.add(key)
+    return fd
+
+
+def _release(key, fd) -> None:
+    """Give up a claim of :func:`_claim` (under ``_LOCK``)."""
+    if fd is None:
+        return
+    _HELD.discard(key)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
+def _wait_for_claim(key) -> None:
+    """Wait until no process claims ``key`` (at most :data:`CLAIM_WAIT_S`). This process's
+    own compiles are finished first, so that their claims are released: two processes each
+    waiting for a program the other has claimed would otherwise wait for each other."""
     with _LOCK:
-        p = _lookup(run, key)
-        if p is None:
-            p = _trace_program(run, key, lanes)
-    return ready(p) if wait else p
+        mine = [p for ps in _PROGRAMS.values() for p in ps if p.compiling is not None]
+    for p in mine:
+        ready(p)
+    _LOG.info("lane engine: waiting for another process building the same program")
+    deadline = time.monotonic() + CLAIM_WAIT_S
+    try:
+        fd = os.open(_claim_path(key), os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:
+        return
+    try:
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    return
+                time.sleep(0.02)
+                continue
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            return
+    finally:
+        os.close(fd)
 
 
 def _lookup(run, key) -> _Program | None:
@@ -427,8 +523,9 @@ def _lookup(run, key) -> _Program | None:
     return p
 
 
-def _trace_program(run, key, lanes: int) -> _Program:
-    """Trace, print and start compiling the program of ``run`` (under ``_LOCK``)."""
+def _trace_program(run, key, lanes: int, claim=None) -> _Program:
+    """Trace, print and start compiling the program of ``run`` (under ``_LOCK``); ``claim``
+    (:func:`_claim`) is released once the program is on disk, or now if it cannot be."""
     if not _PRUNED[0]:  # this process adds to the cache: keep it bounded (once)
         _PRUNED[0] = True
         try:
@@ -441,15 +538,22 @@ def _trace_program(run, key, lanes: int) -> _Program:
         guards = [g for g, _ in t.guards]
         sig = tuple(v for _, v in t.guards)
         module, lay = _build(t, run, lanes)
-        p = _Program(key, guards, sig, lay, module, inputs=tr.guard_inputs(guards))
+        p = _Program(key, guards, sig, lay, module, inputs=tr.guard_inputs(guards),
+                     claim=claim)
         _TRACED[0] += 1
         if isinstance(module, Future):
             p.module, p.compiling = None, (module, run)
         else:
             _to_disk(run, key, p)
+            p.claim = None
+            _release(key, claim)
     except tr.TraceError as err:
         # an untraceable configuration: remembered for every run of this key
         p = _Program(key, [], (), None, None, str(err), inputs=[])
+        _release(key, claim)
+    except BaseException:
+        _release(key, claim)
+        raise
     _PROGRAMS.setdefault(key, []).append(p)
     return p
 
@@ -458,7 +562,15 @@ def _after_fork() -> None:
     """In a forked child, forget the programs still compiling in the parent (their compiles
     finish in the parent's threads only): a child traces them again."""
     for ps in _PROGRAMS.values():
+        for p in ps:
+            if p.claim is not None:  # the parent's lock: close this copy, keep it locked
+                try:
+                    os.close(p.claim)
+                except OSError:
+                    pass
+                p.claim = None
         ps[:] = [p for p in ps if p.compiling is None]
+    _HELD.clear()
 
 
 os.register_at_fork(after_in_child=_after_fork)
@@ -469,11 +581,19 @@ def ready(p: _Program) -> _Program:
     if p.compiling is None:
         return p
     fut, run = p.compiling
-    module = fut.result()  # outside the lock: other threads trace and wait meanwhile
+    try:
+        module = fut.result()  # outside the lock: other threads trace and wait meanwhile
+    except BaseException:
+        with _LOCK:
+            claim, p.claim = p.claim, None
+            _release(p.key, claim)
+        raise
     with _LOCK:
         if p.compiling is not None:
             p.module, p.compiling = module, None
             _to_disk(run, p.key, p)
+        claim, p.claim = p.claim, None
+        _release(p.key, claim)
     return p
 
 
