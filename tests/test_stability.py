@@ -100,30 +100,34 @@ def test_weighted_certificate_for_table2_gains():
     assert not rb.certificate.holds and "no certificate found" in rb.text()
 
 
-def test_search_kernel_matrix_is_theorem2_weighted_bit_for_bit():
-    """The weighted search evaluates its margin with a compiled kernel; the matrix it builds is
-    the one theorem2_weighted scales, entry for entry and bit for bit, over random weights,
-    c_j and diagonal gains, so the search and its verdict see the same numbers."""
-    from quadtrack.analysis.stability import _scaled_margin, _scaled_pi, theorem2_weighted
+def test_the_weighted_search_finds_the_largest_margin():
+    """best_certificate reduces the search to two one-dimensional ones (its docstring's
+    argument): over random diagonal gains and bandwidths, no weights and c_j drawn at random
+    over the whole box, nor near the optimum it returns, give a larger scale-free margin; and
+    the returned certificate is theorem2_weighted's at those weights."""
+    from quadtrack.analysis.stability import best_certificate, theorem2_weighted
 
     rep = check_stability()
     _, g2, g5 = rep.gamma
     alpha = rep.theorem1.alpha
     rng = np.random.default_rng(3)
     base = q.BacksteppingGains()
-    for _ in range(200):
-        g = base.replace(**{f"k{i}": tuple(rng.uniform(0.5, 20.0, 3)) for i in range(1, 7)})
-        w = np.exp(rng.uniform(-9.2, 9.2, 6))
-        c = np.exp(rng.uniform(-6.9, 2.3, 5))
-        w1, w2 = rng.uniform(2.0, 20.0), rng.uniform(20.0, 80.0)
-        ref = theorem2_weighted(g, w1, w2, g2, g5, alpha, weights=tuple(w), c=tuple(c))
-        s = 1.0 / np.sqrt(np.concatenate([w, np.ones(6)]))
-        scaled = ref.Pi * s[:, None] * s[None, :]
-        kmin = np.array([min(getattr(g, f"k{i}")) for i in range(1, 7)])
-        kmax = np.array([max(getattr(g, f"k{i}")) for i in range(1, 7)])
-        consts = np.array([w1, w2, g2, g5, alpha])
-        M = np.full((12, 12), np.nan)
-        _scaled_pi(w, c, kmin, kmax, consts, M)
-        assert np.array_equal(M, scaled)
-        m = _scaled_margin(w, c, kmin, kmax, consts)
-        assert m == pytest.approx(ref.margin, rel=1e-12, abs=1e-14)
+    for _ in range(12):
+        g = base.replace(**{f"k{i}": tuple(np.array(getattr(base, f"k{i}"))
+                                           * np.exp(rng.uniform(-2.0, 2.0, 3)))
+                            for i in range(1, 7)})
+        w1, w2 = rng.uniform(2.0, 10.0), rng.uniform(15.0, 60.0)
+        cert = best_certificate(g, w1, w2, g2, g5, alpha)
+        again = theorem2_weighted(g, w1, w2, g2, g5, alpha, weights=cert.weights, c=cert.c)
+        assert again.margin == cert.margin and again.holds == cert.holds
+        lw = np.log(cert.weights)
+        for k in range(120):
+            if k % 2:  # anywhere in the box
+                w = np.exp(rng.uniform(np.log(1e-4), np.log(1e4), 6))
+                c = np.exp(rng.uniform(np.log(1e-3), np.log(10.0), 5))
+            else:  # near the optimum
+                w = np.exp(np.clip(lw + rng.normal(0.0, 0.3, 6), np.log(1e-4), np.log(1e4)))
+                c = np.exp(np.clip(np.log(1e-3) + np.abs(rng.normal(0.0, 0.3, 5)),
+                                   np.log(1e-3), np.log(10.0)))
+            other = theorem2_weighted(g, w1, w2, g2, g5, alpha, weights=tuple(w), c=tuple(c))
+            assert other.margin <= cert.margin + 1e-9

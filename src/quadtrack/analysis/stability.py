@@ -19,8 +19,9 @@ Weighted certificate. The proof's Lyapunov function (53) gives every error block
 With weights, ``V_w = sum_i w_i/2 |z_i|^2 + 1/2 theta^T P theta`` over the blocks ``z = (e1, e2 -
 zeta1, zeta1, e4, e5 - zeta2, zeta2)``, the same steps give ``Pi_w``: row ``i`` of ``Pi1``,
 ``Pi2`` multiplied by ``w_i`` and symmetrised (each cross term of (56) comes from one block's
-derivative only). :func:`theorem2_weighted` evaluates it; :func:`best_certificate` searches the
-weights and the ``c_j`` for the largest ``lambda_min(W^-1/2 Pi_w W^-1/2)`` (scale-free), so
+derivative only). :func:`theorem2_weighted` evaluates it; :func:`best_certificate` finds the
+weights and the ``c_j`` with the largest ``lambda_min(W^-1/2 Pi_w W^-1/2)`` (scale-free; the
+matrix's sign pattern and block structure reduce it to two one-dimensional searches), so
 Theorem 2 can be certified for gains whose unit-weight ``Pi`` is indefinite (Table 2's).
 
 Gaps of the proof a reviewer would flag (the certificate inherits them): (48) drops the
@@ -53,7 +54,6 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from quadtrack import _validate as v
-from quadtrack._jit import kernel
 from quadtrack.control.gains import BacksteppingGains, ESOParams
 from quadtrack.vehicle.params import VehicleParams
 
@@ -375,123 +375,81 @@ def theorem2_weighted(gains: BacksteppingGains, omega1: float, omega2: float, ga
                        holds=lam > 0)
 
 
-@kernel
-def _scaled_pi(w, c, kmin, kmax, consts, M):
-    """Fill ``M`` with :func:`theorem2_weighted`'s scaled ``W^-1/2 Pi_w W^-1/2``.
-
-    The same entries as ``_weighted_pi(*_pi_blocks(...), w)`` scaled there, each computed by
-    the same operations in the same order (bit for bit), without building the blocks: the
-    weighted search evaluates it some 10^4 times per certificate.
-    """
-    omega1, omega2, gamma2, gamma5, alpha = consts[0], consts[1], consts[2], consts[3], consts[4]
-    M[:, :] = 0.0
-    # diagonal of Pi1 (52) times w_i, scaled by 1/sqrt(w_i) twice
-    d0 = kmin[0]
-    d1 = kmin[1] - c[3] / 2
-    d2 = kmin[2] - c[0] / 2
-    d3 = kmin[3]
-    d4 = kmin[4] - c[4] / 2
-    d5 = kmin[5] - c[1] / 2
-    s0 = 1.0 / np.sqrt(w[0])
-    s1 = 1.0 / np.sqrt(w[1])
-    s2 = 1.0 / np.sqrt(w[2])
-    s3 = 1.0 / np.sqrt(w[3])
-    s4 = 1.0 / np.sqrt(w[4])
-    s5 = 1.0 / np.sqrt(w[5])
-    M[0, 0] = ((d0 * w[0]) * s0) * s0
-    M[1, 1] = ((d1 * w[1]) * s1) * s1
-    M[2, 2] = ((d2 * w[2]) * s2) * s2
-    M[3, 3] = ((d3 * w[3]) * s3) * s3
-    M[4, 4] = ((d4 * w[4]) * s4) * s4
-    M[5, 5] = ((d5 * w[5]) * s5) * s5
-    # cross terms -1/2 of Pi1, attributed to the first block of each pair (56)
-    a0 = 0.5 * (w[0] * -1.0)
-    a3 = 0.5 * (w[3] * -1.0)
-    M[0, 1] = (a0 * s0) * s1
-    M[1, 0] = (a0 * s1) * s0
-    M[0, 2] = (a0 * s0) * s2
-    M[2, 0] = (a0 * s2) * s0
-    M[3, 4] = (a3 * s3) * s4
-    M[4, 3] = (a3 * s4) * s3
-    M[3, 5] = (a3 * s3) * s5
-    M[5, 3] = (a3 * s5) * s3
-    # Pi2 rows times w_i, scaled by 1/sqrt(w_i)
-    M[1, 7] = (w[1] * (-0.5 * (gamma2 + kmax[1] / omega1))) * s1
-    M[1, 8] = (w[1] * -0.5) * s1
-    M[3, 9] = (w[3] * (-kmax[3] / (2 * omega2**2))) * s3
-    M[4, 10] = (w[4] * (-0.5 * (gamma5 + kmax[4] / omega2))) * s4
-    M[4, 11] = (w[4] * -0.5) * s4
-    M[7, 1] = M[1, 7]
-    M[8, 1] = M[1, 8]
-    M[9, 3] = M[3, 9]
-    M[10, 4] = M[4, 10]
-    M[11, 4] = M[4, 11]
-    t = alpha / 2 - c[2] / 4  # Pi3
-    for i in range(6, 12):
-        M[i, i] = t
-
-
-@kernel(nrt=True)
-def _scaled_margin(w, c, kmin, kmax, consts):
-    """``lambda_min`` of :func:`_scaled_pi`: the scale-free margin :func:`best_certificate`
-    maximises."""
-    M = np.empty((12, 12))
-    _scaled_pi(w, c, kmin, kmax, consts, M)
-    return np.linalg.eigvalsh(M)[0]
-
-
 def best_certificate(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: float,
                      gamma5: float, alpha: float, *, c_min: float = 1e-3,
-                     seed: int = 0, starts: int = 8,
-                     stop_at: float | None = None) -> Certificate:
-    """Search the block weights (``1e-4 .. 1e4``) and ``c_j`` (``c_min .. 10``) for the largest
-    scale-free margin of :func:`theorem2_weighted` (Nelder-Mead in log space, several starts).
+                     grid: int = 161) -> Certificate:
+    """The weights (``1e-4 .. 1e4``) and ``c_j`` (``c_min .. 10``) with the largest scale-free
+    margin of :func:`theorem2_weighted`, and that certificate.
 
-    Smaller ``c_j`` only help ``Pi`` but enlarge the ultimate bound ``sigma`` of (59), hence
-    the floor ``c_min``. Deterministic for a given ``seed``. ``stop_at``: end the search as
-    soon as a margin above it is found (a certificate, not the best one; what a tuner that only
-    needs a yes or no asks for).
+    The search is exact but for two one-dimensional maximisations. With ``S = diag(W^-1/2,
+    I_6)`` the scaled matrix ``S Pi_w S`` has the diagonal of ``Pi`` (the weights cancel) and
+    the off-diagonal entries ``-1/2 sqrt(w1/w2)``, ``-1/2 sqrt(w1/w3)`` (e1's cross terms),
+    ``sqrt(w2) Pi2[1, 1:3]``, ``-1/2 sqrt(w4/w5)``, ``-1/2 sqrt(w4/w6)``, ``sqrt(w4) Pi2[3,
+    3]``, ``sqrt(w5) Pi2[4, 4:6]``, all <= 0 (blocks numbered from 1 here). Its graph splits
+    into a translational block ``(e1, e2 - zeta1, zeta1, theta2, theta3)``, a rotational block
+    ``(e4, e5 - zeta2, zeta2, theta4, theta5, theta6)`` and ``theta1`` alone, and each block's
+    graph is a tree. A symmetric matrix with off-diagonal entries <= 0 has a nonnegative
+    eigenvector ``x`` for ``lambda_min`` (Perron-Frobenius), so shrinking any off-diagonal
+    entry's magnitude cannot lower ``lambda_min`` (``x^T A' x >= x^T A x``), and lowering a
+    diagonal entry cannot raise it. Hence the optimum has every ``c_j = c_min`` (each only
+    subtracts from a diagonal), ``w1 = w4 = 1e-4`` (they appear only in numerators), ``w3 = w6
+    = 1e4`` (only in a denominator), and ``w2``, ``w5`` each trade one coupling against
+    another: each is found on a log grid of ``grid`` points then refined by a bounded Brent
+    search between the grid point's neighbours. The margin is the smallest of the two blocks'
+    and ``alpha/2 - c_min/4``. (Earlier versions ran Nelder-Mead over all eleven numbers from
+    several starts: some 10^4 margins a candidate, and on gains far from Table 2's it missed
+    certificates this finds; ``tests/test_stability.py`` compares the two.)
     """
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize_scalar
 
-    kmin = np.array([min(getattr(gains, f"k{i}")) for i in range(1, 7)], dtype=float)
-    kmax = np.array([max(getattr(gains, f"k{i}")) for i in range(1, 7)], dtype=float)
-    consts = np.array([omega1, omega2, gamma2, gamma5, alpha], dtype=float)
-    lo_w, hi_w = math.log(1e-4), math.log(1e4)
-    lo_c, hi_c = math.log(c_min), math.log(10.0)
+    v.positive("c_min", c_min)
+    lo, hi = 1e-4, 1e4
+    kmin = [min(getattr(gains, f"k{i}")) for i in range(1, 7)]
+    kmax = [max(getattr(gains, f"k{i}")) for i in range(1, 7)]
+    d = (kmin[0], kmin[1] - c_min / 2, kmin[2] - c_min / 2,  # diagonal of Pi1 (52)
+         kmin[3], kmin[4] - c_min / 2, kmin[5] - c_min / 2)
+    t = alpha / 2 - c_min / 4  # Pi3
+    p22 = -0.5 * (gamma2 + kmax[1] / omega1)  # Pi2 entries
+    p44 = -kmax[3] / (2 * omega2**2)
+    p55 = -0.5 * (gamma5 + kmax[4] / omega2)
 
-    def unpack(z):
-        # np.clip's values, without its dispatch (the search calls this 10^4 times)
-        w = np.exp(np.minimum(np.maximum(z[:6], lo_w), hi_w))
-        c = np.exp(np.minimum(np.maximum(z[6:], lo_c), hi_c))
-        return w, c
+    def translational(u: np.ndarray) -> np.ndarray:
+        """lambda_min of the scaled translational block for w2 = exp(u) (a stack)."""
+        w = np.exp(u)
+        M = np.zeros((u.size, 5, 5))
+        M[:, 0, 0], M[:, 1, 1], M[:, 2, 2] = d[0], d[1], d[2]
+        M[:, 3, 3] = M[:, 4, 4] = t
+        M[:, 0, 1] = M[:, 1, 0] = -0.5 * np.sqrt(lo / w)
+        M[:, 0, 2] = M[:, 2, 0] = -0.5 * math.sqrt(lo / hi)
+        M[:, 1, 3] = M[:, 3, 1] = p22 * np.sqrt(w)
+        M[:, 1, 4] = M[:, 4, 1] = -0.5 * np.sqrt(w)
+        return np.linalg.eigvalsh(M)[:, 0]
 
-    def margin(z) -> float:
-        # the matrix theorem2_weighted scales, entry for entry (tests/test_stability.py)
-        return float(_scaled_margin(*unpack(z), kmin, kmax, consts))
+    def rotational(u: np.ndarray) -> np.ndarray:
+        """lambda_min of the scaled rotational block for w5 = exp(u) (a stack)."""
+        w = np.exp(u)
+        M = np.zeros((u.size, 6, 6))
+        M[:, 0, 0], M[:, 1, 1], M[:, 2, 2] = d[3], d[4], d[5]
+        M[:, 3, 3] = M[:, 4, 4] = M[:, 5, 5] = t
+        M[:, 0, 1] = M[:, 1, 0] = -0.5 * np.sqrt(lo / w)
+        M[:, 0, 2] = M[:, 2, 0] = -0.5 * math.sqrt(lo / hi)
+        M[:, 0, 3] = M[:, 3, 0] = p44 * math.sqrt(lo)
+        M[:, 1, 4] = M[:, 4, 1] = p55 * np.sqrt(w)
+        M[:, 1, 5] = M[:, 5, 1] = -0.5 * np.sqrt(w)
+        return np.linalg.eigvalsh(M)[:, 0]
 
-    rng = np.random.default_rng(seed)
-    best_z, best = None, -math.inf
-    found: list = []
-
-    def stop(intermediate_result) -> None:
-        if stop_at is not None and -intermediate_result.fun > stop_at:
-            found.append(intermediate_result.x)
-            raise StopIteration
-
-    for i in range(starts):
-        z0 = np.concatenate([np.zeros(6) if i == 0 else rng.uniform(-4, 2, 6),
-                             np.full(5, lo_c) if i == 0 else rng.uniform(lo_c, 0.0, 5)])
-        r = minimize(lambda z: -margin(z), z0, method="Nelder-Mead", callback=stop,
-                     options={"maxiter": 4000, "xatol": 1e-6, "fatol": 1e-10})
-        if -r.fun > best:
-            best, best_z = -r.fun, r.x
-        if found:
-            best_z = found[0]
-            break
-    w, c = unpack(best_z)
-    return theorem2_weighted(gains, omega1, omega2, gamma2, gamma5, alpha,
-                             weights=tuple(float(x) for x in w), c=tuple(float(x) for x in c))
+    us = np.linspace(math.log(lo), math.log(hi), max(int(grid), 3))
+    best = []
+    for block in (translational, rotational):
+        vals = block(us)
+        i = int(np.argmax(vals))
+        r = minimize_scalar(lambda u, f=block: -f(np.array([u]))[0], method="bounded",
+                            bounds=(us[max(i - 1, 0)], us[min(i + 1, us.size - 1)]),
+                            options={"xatol": 1e-9})
+        best.append(math.exp(r.x) if -r.fun > vals[i] else math.exp(us[i]))
+    w = (lo, best[0], hi, lo, best[1], hi)
+    return theorem2_weighted(gains, omega1, omega2, gamma2, gamma5, alpha, weights=w,
+                             c=(c_min,) * 5)
 
 
 def check_stability(gains: BacksteppingGains | None = None, eso: ESOParams | None = None,

@@ -92,8 +92,7 @@ def _backstepping(gains, eso, scenario) -> Verdict:
         figs["theorem2_margin"] = float(t2.lambda_min_Pi)
         cert = "Theorem 1 and Theorem 2 (unit weights, c_j = 1e-3)"
     else:
-        c = best_certificate(gains, w1, w2, gamma[1], gamma[2], t1.alpha, starts=4,
-                             stop_at=1e-3)
+        c = best_certificate(gains, w1, w2, gamma[1], gamma[2], t1.alpha)
         figs["theorem2_margin"] = float(c.margin)
         if not c.holds:
             bad.append(f"Theorem 2: no weighted certificate found (best scale-free margin "
