@@ -224,6 +224,32 @@ def test_a_tuning_on_the_lane_engine_matches_the_scalar_one_and_keeps_its_engine
         _tune(suite, tmp_path / "l", engine="scalar", **dict(kw, trials=12))
 
 
+def test_auto_counts_the_tunings_periods_and_a_resume_keeps_its_engine(suite, tmp_path,
+                                                                       monkeypatch):
+    """``auto`` flies a tuning's trials in lanes when they hold AUTO_LANES_PERIODS control
+    periods together (trials x the training runs'), not one batch's; a resumed tuning keeps the
+    engine it started on whatever --trials and the threshold say now."""
+    from quadtrack.campaign import batch
+
+    per_trial = 2 * 1200  # hover-0 x 2 seeds, 3 s at 2.5 ms
+    monkeypatch.setattr(batch, "AUTO_LANES_PERIODS", 8 * per_trial)
+    kw = dict(controller="RAS-BSC", validate=False, figures=False, engine="auto")
+    said: list[str] = []
+    small = run_tune(suite=suite, train=["hover-0"], train_seeds=2, trials=4, batch=4,
+                     out=tmp_path / "small", echo=said.append, **kw)
+    assert "scalar engine (auto: 0.0096 M control periods; lanes from 0.0192 M)" in said[0]
+    said.clear()
+    run_tune(suite=suite, train=["hover-0"], train_seeds=2, trials=8, batch=4,
+             out=tmp_path / "long", echo=said.append, **kw)
+    assert "lanes engine (auto: 0.0192 M control periods" in said[0]
+    monkeypatch.setattr(batch, "AUTO_LANES_PERIODS", 10**9)
+    said.clear()
+    more = run_tune(suite=suite, train=["hover-0"], train_seeds=2, trials=12, batch=4,
+                    out=tmp_path / "long", echo=said.append, **kw)
+    assert "lanes engine (the engine it started on)" in said[0]
+    assert len(more.trials) == 12 and len(small.trials) == 4
+
+
 def test_hover_margins_of_a_pd_loop_match_the_closed_form():
     # SE3's attitude loop without motor or delay is (kR + kW s) / s^2: at the crossover
     # w^2 = |kR + i kW w|, the phase margin is atan(kW w / kR)

@@ -95,7 +95,7 @@ def _engine_argument(p) -> None:
                    help="batch engine: lane-batched (runs advance together in vector "
                         "blocks), scalar, or auto (lanes where a controller's runs hold 6 M "
                         "control periods or more; default, or $QUADTRACK_ENGINE); a campaign "
-                        "resumes on the engine it started on")
+                        "or a tuning resumes on the engine it started on")
 
 
 def _cmd_campaign(args) -> int:

@@ -34,8 +34,10 @@ RA-BSC also search the ESO's bandwidths), seeded TPE (multivariate, constant lia
 constraint-aware) or CMA-ES (from the centre of the space, which is the hand gains where the
 space is symmetric around them; it ignores the constraints and sees the penalised values).
 Trials are asked ``batch`` at a time and their runs flown together on the batch engine (all
-cores) or a Dask scheduler. The sampler is re-seeded from the seed and the trial's number
-before each ask, so a study is the same whether it ran at once or was killed and resumed.
+cores; under ``auto`` in lane blocks when the tuning's trials hold 6 M control periods
+together, as the default 200 trials do) or a Dask scheduler. The sampler is re-seeded from
+the seed and the trial's number before each ask, so a study is the same whether it ran at
+once or was killed and resumed.
 
 **Storage.** ``<out>/study.db`` (Optuna's SQLite storage): a killed tuning resumes where it
 stopped. Trials a kill left running are flown again with the parameters they were given, so
@@ -399,9 +401,11 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     figures : bool
     engine : {"auto", "lanes", "scalar"}, optional
         The batch engine of the trial batches and of the validation (default
-        ``$QUADTRACK_ENGINE`` or ``auto``: a batch of a few trials stays scalar; ``lanes``
-        flies each batch in lane blocks, worth it for long studies once the lane programs of
-        the training rungs are compiled, 30-120 s each the first time).
+        ``$QUADTRACK_ENGINE`` or ``auto``: the trials fly in lane blocks when together they
+        hold :data:`~quadtrack.campaign.batch.AUTO_LANES_PERIODS` control periods, ``trials``
+        times the training runs' (the training rungs' lane programs, a few seconds each to
+        compile the first time, serve every batch), else on the scalar engine; a resumed
+        tuning keeps the engine it started on; the validation's bench rungs choose their own).
     echo : callable or None
     """
     import optuna
@@ -415,7 +419,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     v.choice("--sampler", sampler, SAMPLERS)
     v.choice("--objective", objective, OBJECTIVES)
     trials = v.positive_int("--trials", trials)
-    from quadtrack.campaign.batch import engine_choice, engine_for
+    from quadtrack.campaign.batch import AUTO_LANES_PERIODS, engine_choice, engine_for
 
     engine_choice(engine)  # a bad name is refused before anything is written
     batch = v.positive_int("--batch", batch)
@@ -438,16 +442,11 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     dists = _distributions(space)
     base = training.runs[0][2]
     hand = point_of_scenario(controller, base)
-    flyer = _Flyer(training, controller, client, engine)
     study_attrs = {"controller": controller, "training": training.digest(),
                    "objective": objective, "objective_version": OBJECTIVE_VERSION,
                    "cvar_alpha": cvar_alpha, "sampler": sampler, "seed": seed,
                    "space": [(d.name, d.low, d.high, d.log) for d in space]}
-    if engine_for(engine, batch * sum(sc.simulation.n_steps for _, _, sc in training.runs)
-                  ) == "lanes":
-        # the lane engine's results differ from the scalar engine's by rounding: a study
-        # resumes on the engine it started on (bit-identical to an uninterrupted one)
-        study_attrs["engine"] = "lanes"
+    periods = trials * sum(sc.simulation.n_steps for _, _, sc in training.runs)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     t0 = time.perf_counter()
     flown = 0
@@ -457,6 +456,20 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True,
                                     directions=["minimize"] * (2 if pareto else 1))
         stored = study.user_attrs.get("setup")
+        if stored is not None and engine_choice(engine) == "auto":
+            # the lane engine's results differ from the scalar engine's by rounding: a study
+            # resumes on the engine it started on (bit-identical to an uninterrupted one),
+            # whatever --trials asks now; one without a recorded engine flew scalar
+            eng, why = ("lanes" if stored.get("engine") == "lanes" else "scalar",
+                        " (the engine it started on)")
+        else:
+            eng = engine_for(engine, periods)
+            why = (f" (auto: {periods / 1e6:.3g} M control periods; lanes from "
+                   f"{AUTO_LANES_PERIODS / 1e6:g} M)" if engine_choice(engine) == "auto"
+                   else "")
+        if eng == "lanes":
+            study_attrs["engine"] = "lanes"
+        flyer = _Flyer(training, controller, client, eng)
         if stored is None:
             study.set_user_attr("setup", json.loads(json.dumps(study_attrs)))
         elif stored != json.loads(json.dumps(study_attrs)):
@@ -467,7 +480,8 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         say(f"quadtrack tune {controller}: {trials} trials, {len(space)} gains, "
             f"{len(training.runs)} training runs per trial ({', '.join(training.keys)} x "
             f"{train_seeds} seeds), {sampler}, "
-            + ("CVaR" if not pareto else "CVaR and effort") + f" (alpha {cvar_alpha:g})")
+            + ("CVaR" if not pareto else "CVaR and effort") + f" (alpha {cvar_alpha:g}), "
+            f"{eng} engine{why}")
         ref = study.user_attrs.get("reference")
         if not study.trials:
             study.enqueue_trial(hand, user_attrs={"hand": True})
