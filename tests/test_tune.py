@@ -353,3 +353,27 @@ def test_campaign_and_bench_fly_a_gains_file(suite, tmp_path):
     write_gains_file(bs, TunedGains("RAS-BSC", BacksteppingGains()))
     assert main(["run", "paper", "--gains", str(bs), "--gains", str(bs),
                  "--out", str(tmp_path / "r")]) == 2
+
+
+def test_trials_fly_the_training_runs_packed_once_with_their_gains():
+    """A tuning packs each training run once (the noise and the wind are every trial's) and
+    swaps in each trial's gains and ESO: for every tunable controller and a random point of its
+    space, every array is what packing the trial's scenario from scratch gives."""
+    import dataclasses
+
+    from quadtrack.sim.engine import pack, with_controller
+    from quadtrack.tune.constraints import TUNABLE
+    from quadtrack.tune.tuner import space_of, training_set, with_gains
+
+    training = training_set("quick", seeds=1)
+    rng = np.random.default_rng(5)
+    for controller in TUNABLE:
+        point = {d.name: float(np.exp(rng.uniform(np.log(d.low), np.log(d.high)))) if d.log
+                 else float(rng.uniform(d.low, d.high)) for d in space_of(controller)}
+        for _, _, sc in training.runs:
+            fresh = with_gains(controller, sc, *apply_point(controller, sc, point))
+            fast = with_controller(pack(sc, controller), fresh, controller)
+            full = pack(fresh, controller)
+            for f in dataclasses.fields(full):
+                a, b = getattr(fast, f.name), getattr(full, f.name)
+                assert np.array_equal(a, b), (controller, f.name)

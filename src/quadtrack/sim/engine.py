@@ -188,12 +188,14 @@ def pack(scenario: Scenario, controller: str, *, recorded_rows: int = 0) -> Pack
 
 
 def with_controller(run: PackedRun, scenario: Scenario, controller: str) -> PackedRun:
-    """``run`` (what :func:`pack` gave for ``scenario``) for ``controller``: the same arrays,
-    shared, but the controller's index and gains. What :func:`pack` gives for the pair,
-    without drawing the sensor noise and the wind again (most of a pack's time)."""
+    """``run`` (what :func:`pack` gave for ``scenario``, or for a scenario that differs from it
+    in its gains and ESO bandwidths only) for ``controller``: the same arrays, shared, but the
+    controller's index, gains and ESO. What :func:`pack` gives for the pair, without drawing
+    the sensor noise and the wind again (most of a pack's time): a bench flies one scenario
+    with every controller, a tuning one training run with every trial's gains."""
     v.choice("controller", controller, CONTROLLER_NAMES)
     return replace(run, kind=CONTROLLER_NAMES.index(controller),
-                   gains=pack_gains(controller, scenario))
+                   gains=pack_gains(controller, scenario), eso=scenario.eso.pack())
 
 
 def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> SimResult:

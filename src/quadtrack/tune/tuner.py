@@ -196,13 +196,19 @@ def training_set(suite="quick", keys: Sequence[str] = DEFAULT_TRAINING, seeds: i
 def _fly(scenarios: Sequence[Any], controller: str,
          engine: str | None = None) -> list[dict[str, float | str]]:
     """Fly ``scenarios`` on the batch engine; per run its status and the metrics tuning uses."""
+    from quadtrack.sim.engine import pack
+
+    return _fly_packed([pack(sc, controller) for sc in scenarios], engine)
+
+
+def _fly_packed(packed: Sequence[Any], engine: str | None = None
+                ) -> list[dict[str, float | str]]:
+    """:func:`_fly` for runs already packed."""
     from quadtrack.analysis.streaming import metrics_from_accumulator
     from quadtrack.campaign.batch import fly_batch
     from quadtrack.campaign.store import flatten_metrics
-    from quadtrack.sim.engine import pack
     from quadtrack.sim.status import STATUS_NAMES
 
-    packed = [pack(sc, controller) for sc in scenarios]
     status, _, accs, _ = fly_batch(packed, engine=engine)
     out = []
     for k, p in enumerate(packed):
@@ -224,6 +230,7 @@ class _Flyer:
                  engine: str | None = None) -> None:
         self.training, self.controller, self.client = training, controller, client
         self.engine = engine
+        self._packed: list | None = None  # the training runs, packed once (local flights)
 
     def __call__(self, trials: Sequence[tuple[Any, Any]]) -> list[list[dict]]:
         scs = [[with_gains(self.controller, sc, g, e) for _, _, sc in self.training.runs]
@@ -231,7 +238,12 @@ class _Flyer:
         if not scs:
             return []
         if self.client is None:
-            flat = _fly([s for group in scs for s in group], self.controller, self.engine)
+            from quadtrack.sim.engine import pack, with_controller
+
+            if self._packed is None:  # the noise and the wind are every trial's: drawn once
+                self._packed = [pack(sc, self.controller) for _, _, sc in self.training.runs]
+            flat = _fly_packed([with_controller(self._packed[j], s, self.controller)
+                                for group in scs for j, s in enumerate(group)], self.engine)
             n = len(self.training.runs)
             return [flat[i * n:(i + 1) * n] for i in range(len(scs))]
         futures = [self.client.submit(_fly, group, self.controller, self.engine, pure=False)
