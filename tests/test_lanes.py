@@ -805,3 +805,35 @@ def test_processes_sharing_the_cache_build_a_program_once(tmp_path):
     assert [o["waited"] for o in outs if o["traced"] == 0] == [True]
     assert outs[0]["digest"] == outs[1]["digest"]
     assert not list((tmp_path / "cache" / "lanes").glob("*.tmp"))
+
+
+def test_a_claim_goes_with_the_process_that_holds_it(tmp_path, monkeypatch):
+    """A program's claim is a lock its process holds: while another process holds it this one
+    is told it is busy; once that process is killed (SIGKILL: no clean-up of its own) the claim
+    is free and this process takes it; a claim this process holds is not taken twice."""
+    import signal
+    import subprocess
+    import sys
+
+    from quadtrack.lanes import engine as le
+
+    monkeypatch.setenv("QUADTRACK_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(le, "_HELD", set())
+    key = (("shape",), 8, "llvm")
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, os, sys, time\n"
+         "fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT)\n"
+         "fcntl.flock(fd, fcntl.LOCK_EX)\nprint('held', flush=True)\ntime.sleep(60)\n",
+         str(le._claim_path(key))], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert le._claim(key) is le._BUSY
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    fd = le._claim(key)
+    assert isinstance(fd, int) and key in le._HELD
+    assert le._claim(key) is None  # held here already: the trace goes on without a second
+    le._release(key, fd)
+    assert key not in le._HELD
+    assert le._claim((("shape",), 8, "numba")) is None  # no disk programs: nothing to claim
