@@ -193,17 +193,9 @@ def training_set(suite="quick", keys: Sequence[str] = DEFAULT_TRAINING, seeds: i
                        tuple(designs.items()))
 
 
-def _fly(scenarios: Sequence[Any], controller: str,
-         engine: str | None = None) -> list[dict[str, float | str]]:
-    """Fly ``scenarios`` on the batch engine; per run its status and the metrics tuning uses."""
-    from quadtrack.sim.engine import pack
-
-    return _fly_packed([pack(sc, controller) for sc in scenarios], engine)
-
-
 def _fly_packed(packed: Sequence[Any], engine: str | None = None
                 ) -> list[dict[str, float | str]]:
-    """:func:`_fly` for runs already packed."""
+    """Fly packed runs on the batch engine; per run its status and the metrics tuning uses."""
     from quadtrack.analysis.streaming import metrics_from_accumulator
     from quadtrack.campaign.batch import fly_batch
     from quadtrack.campaign.store import flatten_metrics
@@ -223,31 +215,62 @@ def _fly_packed(packed: Sequence[Any], engine: str | None = None
     return out
 
 
+#: Per process (the tuning's, or a Dask worker's): the training runs packed once, by training
+#: set and controller; the two most recent are kept.
+_PACKED: dict[tuple[str, str], list] = {}
+
+
+def _packed_training(key: tuple[str, str], scenarios: Sequence[Any], controller: str) -> list:
+    from quadtrack.sim.engine import pack
+
+    runs = _PACKED.pop(key, None)
+    if runs is None:
+        runs = [pack(sc, controller) for sc in scenarios]
+    _PACKED[key] = runs
+    while len(_PACKED) > 2:
+        del _PACKED[next(iter(_PACKED))]
+    return runs
+
+
+def _fly_trials(key: tuple[str, str], scenarios: Sequence[Any], controller: str,
+                trials: Sequence[tuple[Any, Any]], engine: str | None = None
+                ) -> list[dict[str, float | str]]:
+    """Fly the training runs ``scenarios`` with each trial's ``(gains, eso)``: each run packed
+    once per process (the noise and the wind are every trial's) and every trial's gains and
+    ESO swapped in (:func:`~quadtrack.sim.engine.with_controller`)."""
+    from quadtrack.sim.engine import with_controller
+
+    base = _packed_training(key, scenarios, controller)
+    return _fly_packed([with_controller(b, with_gains(controller, sc, g, e), controller)
+                        for g, e in trials for b, sc in zip(base, scenarios, strict=True)],
+                       engine)
+
+
 class _Flyer:
-    """Flies the training runs of several trials, locally or on a Dask client."""
+    """Flies the training runs of several trials, locally or on a Dask client (which gets the
+    training scenarios once, and per trial only its gains)."""
 
     def __init__(self, training: TrainingSet, controller: str, client=None,
                  engine: str | None = None) -> None:
         self.training, self.controller, self.client = training, controller, client
         self.engine = engine
-        self._packed: list | None = None  # the training runs, packed once (local flights)
+        self._key = (training.digest(), controller)
+        self._scenarios = [sc for _, _, sc in training.runs]
+        self._remote = None  # the scenarios scattered to the workers
 
     def __call__(self, trials: Sequence[tuple[Any, Any]]) -> list[list[dict]]:
-        scs = [[with_gains(self.controller, sc, g, e) for _, _, sc in self.training.runs]
-               for g, e in trials]
-        if not scs:
+        trials = list(trials)
+        if not trials:
             return []
         if self.client is None:
-            from quadtrack.sim.engine import pack, with_controller
-
-            if self._packed is None:  # the noise and the wind are every trial's: drawn once
-                self._packed = [pack(sc, self.controller) for _, _, sc in self.training.runs]
-            flat = _fly_packed([with_controller(self._packed[j], s, self.controller)
-                                for group in scs for j, s in enumerate(group)], self.engine)
-            n = len(self.training.runs)
-            return [flat[i * n:(i + 1) * n] for i in range(len(scs))]
-        futures = [self.client.submit(_fly, group, self.controller, self.engine, pure=False)
-                   for group in scs]
+            flat = _fly_trials(self._key, self._scenarios, self.controller, trials,
+                               self.engine)
+            n = len(self._scenarios)
+            return [flat[i * n:(i + 1) * n] for i in range(len(trials))]
+        if self._remote is None:
+            self._remote = self.client.scatter(self._scenarios, broadcast=True, hash=False)
+        futures = [self.client.submit(_fly_trials, self._key, self._remote, self.controller,
+                                      [t], self.engine, pure=False) for t in trials]
         return self.client.gather(futures)
 
 
