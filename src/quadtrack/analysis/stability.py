@@ -382,23 +382,27 @@ def best_certificate(gains: BacksteppingGains, omega1: float, omega2: float, gam
     margin of :func:`theorem2_weighted`, and that certificate.
 
     The search is exact but for two one-dimensional maximisations. With ``S = diag(W^-1/2,
-    I_6)`` the scaled matrix ``S Pi_w S`` has the diagonal of ``Pi`` (the weights cancel) and
-    the off-diagonal entries ``-1/2 sqrt(w1/w2)``, ``-1/2 sqrt(w1/w3)`` (e1's cross terms),
-    ``sqrt(w2) Pi2[1, 1:3]``, ``-1/2 sqrt(w4/w5)``, ``-1/2 sqrt(w4/w6)``, ``sqrt(w4) Pi2[3,
-    3]``, ``sqrt(w5) Pi2[4, 4:6]``, all <= 0 (blocks numbered from 1 here). Its graph splits
-    into a translational block ``(e1, e2 - zeta1, zeta1, theta2, theta3)``, a rotational block
-    ``(e4, e5 - zeta2, zeta2, theta4, theta5, theta6)`` and ``theta1`` alone, and each block's
-    graph is a tree. A symmetric matrix with off-diagonal entries <= 0 has a nonnegative
-    eigenvector ``x`` for ``lambda_min`` (Perron-Frobenius), so shrinking any off-diagonal
-    entry's magnitude cannot lower ``lambda_min`` (``x^T A' x >= x^T A x``), and lowering a
-    diagonal entry cannot raise it. Hence the optimum has every ``c_j = c_min`` (each only
-    subtracts from a diagonal), ``w1 = w4 = 1e-4`` (they appear only in numerators), ``w3 = w6
-    = 1e4`` (only in a denominator), and ``w2``, ``w5`` each trade one coupling against
-    another: each is found on a log grid of ``grid`` points then refined by a bounded Brent
-    search between the grid point's neighbours. The margin is the smallest of the two blocks'
-    and ``alpha/2 - c_min/4``. (Earlier versions ran Nelder-Mead over all eleven numbers from
-    several starts: some 10^4 margins a candidate, and on gains far from Table 2's it missed
-    certificates this finds; ``tests/test_stability.py`` compares the two.)
+    I_6)`` the scaled matrix ``S Pi_w S`` has the diagonal of ``Pi`` (the weights cancel). Its
+    off-diagonal entries (blocks numbered from 1) are ``-1/2 sqrt(w1/w2)``, ``-1/2
+    sqrt(w1/w3)`` (e1's cross terms), ``sqrt(w2)`` times the two ``Pi2`` entries of ``e2 -
+    zeta1`` (with ``theta2``, ``theta3``), ``-1/2 sqrt(w4/w5)``, ``-1/2 sqrt(w4/w6)``,
+    ``sqrt(w4)`` times e4's (``theta4``) and ``sqrt(w5)`` times the two of ``e5 - zeta2``
+    (``theta5``, ``theta6``): all <= 0. Its graph splits into a translational block ``(e1, e2 -
+    zeta1, zeta1, theta2, theta3)``, a rotational block ``(e4, e5 - zeta2, zeta2, theta4,
+    theta5, theta6)`` and ``theta1`` alone, and each block's graph is a tree. A symmetric ``A'``
+    with off-diagonal entries <= 0 has a nonnegative unit eigenvector ``x`` for its
+    ``lambda_min`` (Perron-Frobenius); an ``A`` with the same diagonal and larger off-diagonal
+    magnitudes has ``lambda_min(A') = x^T A' x >= x^T A x >= lambda_min(A)``. So shrinking an
+    off-diagonal entry's magnitude cannot lower ``lambda_min``, and lowering a diagonal entry
+    cannot raise it. Hence the optimum has every ``c_j = c_min`` (each only subtracts from a
+    diagonal), ``w1 = w4 = 1e-4`` (they appear only in numerators), ``w3 = w6 = 1e4`` (only in a
+    denominator), and ``w2``, ``w5`` each trade one coupling against another: each is found on
+    a log grid of ``grid`` points, then refined by a bounded Brent search between the best grid
+    point's neighbours. The margin is the smallest of the two blocks' and ``alpha/2 -
+    c_min/4``. (Earlier versions ran Nelder-Mead over all eleven numbers from several starts:
+    some 10^4 margins a candidate, and on gains far from Table 2's it missed certificates this
+    finds; ``tests/test_stability.py`` checks that no weights and ``c_j`` drawn over the box or
+    near the optimum beat it.)
     """
     from scipy.optimize import minimize_scalar
 
