@@ -744,9 +744,18 @@ def test_the_lane_cache_is_bounded_and_keeps_what_was_used_last(tmp_path, monkey
     monkeypatch.setattr(le, "_PROGRAMS", {})
     fly_batch(runs, engine="lanes")
     assert all(f.stat().st_mtime > 1e9 + 3600 for f in mine)
-    # everything gone: traced and compiled again, the same numbers
+    # everything gone: traced and compiled again, the same numbers; the claims' lock files go
+    # with their entries, but not one a process holds
+    import fcntl
+
+    held = d / "quadtrack_programs_held.lock"
+    fd = os.open(held, os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    assert list(d.glob("quadtrack_programs_*.lock")) != [held]
     le.prune_cache(limit=1)
     assert not list(d.glob("quadtrack_programs_*.json"))
+    assert list(d.glob("quadtrack_programs_*.lock")) == [held]
+    os.close(fd)
     monkeypatch.setattr(le, "_PROGRAMS", {})
     st2, per2, acc2, _ = fly_batch(runs, engine="lanes")
     np.testing.assert_array_equal(st, st2)

@@ -354,8 +354,8 @@ def _touch(*paths: Path) -> None:
 def prune_cache(limit: int = CACHE_LIMIT) -> int:
     """Keep the lane cache under ``limit`` bytes (:data:`CACHE_LIMIT`): if it holds more, remove
     its least recently used files until it holds 80 % of it; returns the bytes removed. Files
-    being written (``*.tmp``), claims' lock files (empty) and files that are not the engine's
-    are left alone."""
+    being written (``*.tmp``) and files that are not the engine's are left alone; a claim's
+    lock file (empty) goes once its program's entry has gone and no process holds it."""
     files = []
     for f in cache_dir().iterdir():
         if not f.name.startswith("quadtrack_") or f.suffix in (".tmp", ".lock"):
@@ -377,7 +377,29 @@ def prune_cache(limit: int = CACHE_LIMIT) -> int:
             removed += size
         except OSError:
             pass
+    _prune_claims()
     return removed
+
+
+def _prune_claims() -> None:
+    """Remove the lock files of claims whose program entry is gone and that no process
+    holds."""
+    if fcntl is None:
+        return
+    for f in cache_dir().glob("quadtrack_programs_*.lock"):
+        if f.with_suffix(".json").exists():
+            continue
+        try:
+            fd = os.open(f, os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            f.unlink()
+        except OSError:  # held: a program being built
+            pass
+        finally:
+            os.close(fd)
 
 
 def _to_disk(run, key, p: _Program) -> None:
