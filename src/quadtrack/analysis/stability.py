@@ -336,7 +336,8 @@ def _pi_blocks(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: f
 
 
 def _weighted_pi(Pi1: np.ndarray, Pi2: np.ndarray, Pi3: np.ndarray, w) -> np.ndarray:
-    """``Pi_w``: each block's row scaled by its weight, symmetrised.
+    """``Pi_w``: each block's row scaled by its weight, symmetrised (``w``: 6 weights, or a
+    stack of them, shape ``(..., 6)``, giving a stack of matrices).
 
     In (56) every cross term of ``Pi1`` (the ``-1/2`` between ``e1`` and ``e2 - zeta1``,
     ``zeta1``; likewise for ``e4``) comes from the derivative of the first block of the pair, and
@@ -344,9 +345,20 @@ def _weighted_pi(Pi1: np.ndarray, Pi2: np.ndarray, Pi3: np.ndarray, w) -> np.nda
     """
     w = np.asarray(w, dtype=float)
     upper = np.triu(Pi1, 1) * 2.0  # the whole cross term, attributed to the row's block
-    P1 = np.diag(np.diag(Pi1) * w) + 0.5 * (w[:, None] * upper + (w[:, None] * upper).T)
-    P2 = w[:, None] * Pi2
-    return np.block([[P1, P2], [P2.T, Pi3]])
+    wu = w[..., :, None] * upper
+    P1 = 0.5 * (wu + np.swapaxes(wu, -1, -2))
+    i = np.arange(6)
+    P1[..., i, i] += np.diag(Pi1) * w
+    P2 = w[..., :, None] * Pi2
+    lower = np.concatenate([np.swapaxes(P2, -1, -2), np.broadcast_to(Pi3, P2.shape)], axis=-1)
+    return np.concatenate([np.concatenate([P1, P2], axis=-1), lower], axis=-2)
+
+
+def _scale_free(Pi_w: np.ndarray, w) -> np.ndarray:
+    """``W^-1/2 Pi_w W^-1/2`` with ``W = diag(w, I_6)`` (stacks as :func:`_weighted_pi`)."""
+    w = np.asarray(w, dtype=float)
+    s = 1.0 / np.sqrt(np.concatenate([w, np.ones((*w.shape[:-1], 6))], axis=-1))
+    return Pi_w * s[..., :, None] * s[..., None, :]
 
 
 def theorem2_weighted(gains: BacksteppingGains, omega1: float, omega2: float, gamma2: float,
@@ -369,8 +381,7 @@ def theorem2_weighted(gains: BacksteppingGains, omega1: float, omega2: float, ga
     c = v.vector("c", c, 5, v.positive)
     Pi = _weighted_pi(*_pi_blocks(gains, omega1, omega2, gamma2, gamma5, alpha, c), w)
     lam = float(np.linalg.eigvalsh(Pi)[0])
-    s = 1.0 / np.sqrt(np.concatenate([np.asarray(w), np.ones(6)]))
-    margin = float(np.linalg.eigvalsh(Pi * s[:, None] * s[None, :])[0])
+    margin = float(np.linalg.eigvalsh(_scale_free(Pi, w))[0])
     return Certificate(weights=tuple(w), c=tuple(c), Pi=Pi, lambda_min_Pi=lam, margin=margin,
                        holds=lam > 0)
 
@@ -408,50 +419,29 @@ def best_certificate(gains: BacksteppingGains, omega1: float, omega2: float, gam
 
     v.positive("c_min", c_min)
     lo, hi = 1e-4, 1e4
-    kmin = [min(getattr(gains, f"k{i}")) for i in range(1, 7)]
-    kmax = [max(getattr(gains, f"k{i}")) for i in range(1, 7)]
-    d = (kmin[0], kmin[1] - c_min / 2, kmin[2] - c_min / 2,  # diagonal of Pi1 (52)
-         kmin[3], kmin[4] - c_min / 2, kmin[5] - c_min / 2)
-    t = alpha / 2 - c_min / 4  # Pi3
-    p22 = -0.5 * (gamma2 + kmax[1] / omega1)  # Pi2 entries
-    p44 = -kmax[3] / (2 * omega2**2)
-    p55 = -0.5 * (gamma5 + kmax[4] / omega2)
+    blocks = _pi_blocks(gains, omega1, omega2, gamma2, gamma5, alpha, (c_min,) * 5)
+    fixed = np.array([lo, 1.0, hi, lo, 1.0, hi])  # w1..w6 but the two searched
 
-    def translational(u: np.ndarray) -> np.ndarray:
-        """lambda_min of the scaled translational block for w2 = exp(u) (a stack)."""
-        w = np.exp(u)
-        M = np.zeros((u.size, 5, 5))
-        M[:, 0, 0], M[:, 1, 1], M[:, 2, 2] = d[0], d[1], d[2]
-        M[:, 3, 3] = M[:, 4, 4] = t
-        M[:, 0, 1] = M[:, 1, 0] = -0.5 * np.sqrt(lo / w)
-        M[:, 0, 2] = M[:, 2, 0] = -0.5 * math.sqrt(lo / hi)
-        M[:, 1, 3] = M[:, 3, 1] = p22 * np.sqrt(w)
-        M[:, 1, 4] = M[:, 4, 1] = -0.5 * np.sqrt(w)
-        return np.linalg.eigvalsh(M)[:, 0]
-
-    def rotational(u: np.ndarray) -> np.ndarray:
-        """lambda_min of the scaled rotational block for w5 = exp(u) (a stack)."""
-        w = np.exp(u)
-        M = np.zeros((u.size, 6, 6))
-        M[:, 0, 0], M[:, 1, 1], M[:, 2, 2] = d[3], d[4], d[5]
-        M[:, 3, 3] = M[:, 4, 4] = M[:, 5, 5] = t
-        M[:, 0, 1] = M[:, 1, 0] = -0.5 * np.sqrt(lo / w)
-        M[:, 0, 2] = M[:, 2, 0] = -0.5 * math.sqrt(lo / hi)
-        M[:, 0, 3] = M[:, 3, 0] = p44 * math.sqrt(lo)
-        M[:, 1, 4] = M[:, 4, 1] = p55 * np.sqrt(w)
-        M[:, 1, 5] = M[:, 5, 1] = -0.5 * np.sqrt(w)
+    def block_min(u: np.ndarray, free: int, rows: list[int]) -> np.ndarray:
+        """lambda_min of the scaled matrix's block ``rows`` with ``w[free] = exp(u)`` (a
+        stack)."""
+        W = np.repeat(fixed[None], u.size, axis=0)
+        W[:, free] = np.exp(u)
+        M = _scale_free(_weighted_pi(*blocks, W), W)[:, rows][:, :, rows]
         return np.linalg.eigvalsh(M)[:, 0]
 
     us = np.linspace(math.log(lo), math.log(hi), max(int(grid), 3))
-    best = []
-    for block in (translational, rotational):
-        vals = block(us)
+    w = fixed.copy()
+    # the translational block (e1, e2 - zeta1, zeta1, theta2, theta3) searches w2, the
+    # rotational one (e4, e5 - zeta2, zeta2, theta4..6) w5
+    for free, rows in ((1, [0, 1, 2, 7, 8]), (4, [3, 4, 5, 9, 10, 11])):
+        vals = block_min(us, free, rows)
         i = int(np.argmax(vals))
-        r = minimize_scalar(lambda u, f=block: -f(np.array([u]))[0], method="bounded",
-                            bounds=(us[max(i - 1, 0)], us[min(i + 1, us.size - 1)]),
-                            options={"xatol": 1e-9})
-        best.append(math.exp(r.x) if -r.fun > vals[i] else math.exp(us[i]))
-    w = (lo, best[0], hi, lo, best[1], hi)
+        r = minimize_scalar(lambda u, f=free, b=rows: -block_min(np.array([u]), f, b)[0],
+                            method="bounded", options={"xatol": 1e-9},
+                            bounds=(us[max(i - 1, 0)], us[min(i + 1, us.size - 1)]))
+        w[free] = math.exp(r.x) if -r.fun > vals[i] else math.exp(us[i])
+    w = tuple(float(x) for x in w)
     return theorem2_weighted(gains, omega1, omega2, gamma2, gamma5, alpha, weights=w,
                              c=(c_min,) * 5)
 
