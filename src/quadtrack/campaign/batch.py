@@ -125,6 +125,16 @@ def engine_for(engine: str | None, periods: int) -> str:
     return e
 
 
+def auto_note(engine: str | None, periods: int, per: str = "") -> str:
+    """Why ``auto`` chose its engine for runs holding ``periods`` control periods (``per``:
+    what they are counted over), as the first line of a campaign or a tuning says it; ``""``
+    for an engine asked for by name."""
+    if engine_choice(engine) != "auto":
+        return ""
+    return (f" (auto: {periods / 1e6:.3g} M control periods{per}; lanes from "
+            f"{AUTO_LANES_PERIODS / 1e6:g} M)")
+
+
 def fly_batch(runs: Sequence[PackedRun], final: list | None = None, engine: str | None = None,
               report: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Fly packed runs in parallel; returns ``(status, periods, accumulators, seconds)``.

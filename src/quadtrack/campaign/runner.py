@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadtrack.campaign.batch import engine_choice, run_chunk, run_chunks
+from quadtrack.campaign.batch import auto_note, engine_choice, run_chunk, run_chunks
 from quadtrack.campaign.spec import CampaignSpec, load_campaign_spec
 from quadtrack.campaign.store import ResultStore, load_results
 from quadtrack.errors import InputError
@@ -225,14 +225,8 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
             where = f"Dask at {client.scheduler.address}" if client else \
                 f"{os.cpu_count()} local cores"
             where += f", {eng} engine"
-            if eng != chosen:
-                where += " (the engine it started on)"
-            elif engine_choice(engine) == "auto":
-                from quadtrack.campaign.batch import AUTO_LANES_PERIODS
-
-                per = campaign_periods(spec)
-                where += (f" (auto: {per / 1e6:.3g} M control periods per controller; lanes "
-                          f"from {AUTO_LANES_PERIODS / 1e6:g} M)")
+            where += (" (the engine it started on)" if eng != chosen
+                      else auto_note(engine, campaign_periods(spec), " per controller"))
             say(f"quadtrack campaign '{spec.name}': {spec.runs} runs x {len(spec.controllers)} "
                 f"controllers on {where}; {len(done)} stored, {n_pending} to fly")
             note = _invalid_draws_note(spec) if n_pending else None

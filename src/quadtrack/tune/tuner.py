@@ -252,8 +252,7 @@ class _Flyer:
 
     def __init__(self, training: TrainingSet, controller: str, client=None,
                  engine: str | None = None) -> None:
-        self.training, self.controller, self.client = training, controller, client
-        self.engine = engine
+        self.controller, self.client, self.engine = controller, client, engine
         self._key = (training.digest(), controller)
         self._scenarios = [sc for _, _, sc in training.runs]
         self._remote = None  # the scenarios scattered to the workers
@@ -454,7 +453,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     v.choice("--sampler", sampler, SAMPLERS)
     v.choice("--objective", objective, OBJECTIVES)
     trials = v.positive_int("--trials", trials)
-    from quadtrack.campaign.batch import AUTO_LANES_PERIODS, engine_choice, engine_for
+    from quadtrack.campaign.batch import auto_note, engine_choice, engine_for
 
     engine_choice(engine)  # a bad name is refused before anything is written
     batch = v.positive_int("--batch", batch)
@@ -498,10 +497,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
             eng, why = ("lanes" if stored.get("engine") == "lanes" else "scalar",
                         " (the engine it started on)")
         else:
-            eng = engine_for(engine, periods)
-            why = (f" (auto: {periods / 1e6:.3g} M control periods; lanes from "
-                   f"{AUTO_LANES_PERIODS / 1e6:g} M)" if engine_choice(engine) == "auto"
-                   else "")
+            eng, why = engine_for(engine, periods), auto_note(engine, periods)
         if eng == "lanes":
             study_attrs["engine"] = "lanes"
         flyer = _Flyer(training, controller, client, eng)
