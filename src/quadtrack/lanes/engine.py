@@ -45,6 +45,7 @@ from quadtrack.analysis.streaming import ACC_SIZE
 from quadtrack.errors import InputError
 from quadtrack.lanes import codegen, llvmgen
 from quadtrack.lanes import trace as tr
+from quadtrack.lanes.cachefiles import touch, write_atomic
 from quadtrack.sensors.model import TRUTH_SIZE
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import (
@@ -243,9 +244,7 @@ def _load(src: str):
         return sys.modules[name]
     path = cache_dir() / f"{name}.py"
     if not path.exists() or path.read_text() != src:
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(src)
-        os.replace(tmp, path)
+        write_atomic(path, src)
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
@@ -329,7 +328,7 @@ def _from_disk(run, key) -> _Program | None:
         except (OSError, KeyError, IndexError, TypeError, ValueError):
             continue  # a stale or partial entry: trace instead
         lay = codegen.Layout(**e["layout"])
-        _touch(path, obj)  # used: the last files the cache's bound removes
+        touch(path, obj)  # used: the last files the cache's bound removes
         return _Program(key, e["guards"], tuple(e["signature"]), lay, module,
                         inputs=[tuple(i) for i in e["inputs"]])
     return None
@@ -341,14 +340,6 @@ def _from_disk(run, key) -> _Program | None:
 #: program whose files are gone is traced and compiled once more.
 CACHE_LIMIT = 1 << 30
 _PRUNED = [False]
-
-
-def _touch(*paths: Path) -> None:
-    for f in paths:
-        try:
-            os.utime(f)
-        except OSError:
-            pass
 
 
 def prune_cache(limit: int = CACHE_LIMIT) -> int:
@@ -421,9 +412,7 @@ def _to_disk(run, key, p: _Program) -> None:
                     "inputs": [list(i) for i in p.inputs], "layout": asdict(p.layout),
                     "object": obj})
     try:
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(entries))
-        os.replace(tmp, path)
+        write_atomic(path, json.dumps(entries))
     except OSError:
         pass
 

@@ -38,7 +38,6 @@ import inspect
 import itertools
 import marshal
 import math
-import os
 import sys
 import textwrap
 import types
@@ -49,6 +48,7 @@ import numpy as np
 from numba.core.registry import CPUDispatcher
 
 from quadtrack import _vmath
+from quadtrack.lanes.cachefiles import touch, write_atomic
 
 __all__ = ["Node", "TArray", "TraceError", "Tracer", "evaluate", "evaluate_guards", "trace"]
 
@@ -1187,10 +1187,7 @@ def _rewritten(py, cache: Path | None = None):
             code = None
         if isinstance(code, types.CodeType):
             _CODE[py.__code__] = code
-            try:
-                os.utime(path)  # used (the lane cache's bound removes the oldest first)
-            except OSError:
-                pass
+            touch(path)
             return code
     src = textwrap.dedent(inspect.getsource(py))
     file = inspect.getsourcefile(py)
@@ -1204,10 +1201,8 @@ def _rewritten(py, cache: Path | None = None):
     ast.fix_missing_locations(tree)
     code = _CODE[py.__code__] = compile(tree, file, "exec")
     if path is not None:
-        try:  # best effort, atomic: a concurrent writer writes the same code
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_bytes(marshal.dumps(code))
-            os.replace(tmp, path)
+        try:  # best effort: a concurrent writer writes the same code
+            write_atomic(path, marshal.dumps(code))
         except OSError:
             pass
     return code
