@@ -14,11 +14,13 @@ PID (PX4 cascade, :mod:`quadtrack.control.pid`)
     / s) A D_pos / s``; position ``L_p = k_p T_v / s``.
 ADRC (:mod:`quadtrack.control.adrc`)
     per channel the LESO and PD form one controller ``u = C_r(s) r + C_y(s) y`` (Gao 2003,
-    r's derivatives zero for the attitude) when the LESO is driven by the command itself:
-    attitude ``L = -C_y A D_att / s^2`` and z ``L = -C_y A D_pos / s^2`` (b0 scaled out). The
+    r's derivatives zero for the attitude) when the LESO is driven by the command through its
+    nominal rotors ``A_n = 1 / (tau_m s + 1)``: with ``K z = K (Z_u A_n u + Z_y y)`` the LESO's
+    feedback, ``C_y = -K Z_y / (1 + K Z_u A_n)``; attitude ``L = -C_y A D_att / s^2`` and z ``L
+    = -C_y A D_pos / s^2`` (b0 scaled out). The
     x, y LESOs are driven by the acceleration the measured attitude produces, ``g theta =
     T_att a_c`` with ``T_att = P C_r / (1 - P C_y)``: broken at ``a_c``, ``L = K (Z_u + Z_y
-    D_pos / s^2) T_att`` with ``K z = K (Z_u u + Z_y y)`` the LESO's feedback.
+    D_pos / s^2) T_att``.
 SE3 (:mod:`quadtrack.control.geometric`)
     attitude ``L_R = (k_R + k_W s) A D_att / s^2``; position ``L_x = (k_x + k_v s) T_R D_pos /
     s^2`` (z: ``A`` for ``T_R``).
@@ -129,15 +131,20 @@ def _sensor_delay(spec, enabled: bool) -> float:
     return spec.latency_s + 0.5 / spec.rate_hz
 
 
-def _delays(scenario) -> tuple[float, float, float]:
-    """(attitude, horizontal, vertical) loop delays [s] of ``scenario``."""
+def _delays(scenario, controller: str) -> tuple[float, float, float]:
+    """(attitude, horizontal, vertical) loop delays [s] of ``controller`` in ``scenario``: the
+    slowest sensor each loop reads (ADRC reads no rates: INS, GPS position, barometer)."""
     s = scenario.sensors
     half = 0.5 * scenario.simulation.dt
-    att = half + max(_sensor_delay(s.ins, s.enabled), _sensor_delay(s.gyro, s.enabled))
-    hor = half + max(_sensor_delay(s.gps_position, s.enabled),
-                     _sensor_delay(s.gps_velocity, s.enabled))
-    ver = half + max(_sensor_delay(s.baro, s.enabled), _sensor_delay(s.gps_velocity, s.enabled))
-    return att, hor, ver
+    rates = controller != "ADRC"
+
+    def late(*specs):
+        return half + max(_sensor_delay(x, s.enabled) for x in specs)
+
+    if rates:
+        return (late(s.ins, s.gyro), late(s.gps_position, s.gps_velocity),
+                late(s.baro, s.gps_velocity))
+    return late(s.ins), late(s.gps_position), late(s.baro)
 
 
 def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
@@ -157,7 +164,7 @@ def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
         num, den = ct.pade(t, 3)
         return ct.tf(num, den)
 
-    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario))
+    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario, controller))
 
     def closed(L):
         return ct.feedback(L, 1)
@@ -202,34 +209,42 @@ def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
         Bo = np.array([[0.0], [1], [0]])
         C = np.array([[1.0, 0, 0]])
 
-        def leso(wc: float, wo: float):
-            """Gao's LESO + PD with b0 = 1 (the plant is scaled to b0): ``K``, the LESO's
-            transfer functions from its input ``u`` and from ``y`` to ``K z``, and the
-            controller ``u = C_r r + C_y y`` with the LESO driven by ``u`` itself."""
+        An = 1 / (gains.tau_m * s + 1) if gains.tau_m > 0 else ct.tf(1, 1)
+
+        def chain(d: float):
+            """The LESO's input delay: three lags of ``d / 3``, as the kernel has it."""
+            return 1 / (d / 3 * s + 1) ** 3 if d > 0 else ct.tf(1, 1)
+
+        def leso(wc: float, wo: float, lag):
+            """Gao's LESO + PD with b0 = 1 (the plant is scaled to b0): the LESO's transfer
+            functions ``K_zu``, ``K_zy`` from its input and from ``y`` to ``K z``, and the
+            controller ``u = C_r r + C_y y`` when the LESO is driven by ``lag u``."""
             Lo = np.array([[3 * wo], [3 * wo**2], [wo**3]])
             K = np.array([[wc**2, 2 * wc, 1.0]])
             Ae = Ao - Lo @ C
             Kzu = ct.ss2tf(ct.ss(Ae, Bo, K, 0))
             Kzy = ct.ss2tf(ct.ss(Ae, Lo, K, 0))
-            Acl = Ae - Bo @ K
-            Cy = ct.ss2tf(ct.ss(Acl, Lo, -K, 0))
-            Cr = ct.ss2tf(ct.ss(Acl, Bo * wc**2, -K, wc**2))
+            # u = wc^2 r - K_zu lag u - K_zy y
+            Cy = ct.minreal(-Kzy / (1 + Kzu * lag), verbose=False)
+            Cr = ct.minreal(wc**2 / (1 + Kzu * lag), verbose=False)
             return Kzu, Kzy, Cr, Cy
 
-        # attitude channels: the LESO is driven by the applied (commanded) moment, the plant
-        # answers through the motor: broken at the plant input, L = -C_y P
+        # attitude channels: the LESO is driven by the applied moment through the nominal
+        # rotors An and its delay chain, the plant answers through the motor A: broken at the
+        # plant input, L = -C_y P
         for ax, c in (("rp", 3), ("yaw", 5)):
-            _, _, Cr, Cy = leso(gains.wc[c], gains.wo[c])
+            _, _, Cr, Cy = leso(gains.wc[c], gains.wo[c], An * chain(gains.delay_s[c]))
             P = A * d_att / s**2
             loops[f"att.{ax}"] = -Cy * P
             if c == 3:
                 Tatt = ct.minreal(P * Cr / (1 - P * Cy), verbose=False)
         # x, y: the LESO is driven by the acceleration the measured attitude produces, g theta
-        # = T_att a_c, which the plant integrates: broken at a_c, L = (K_zu + K_zy D / s^2)
-        # T_att; z: driven by the applied thrust, the plant answers through the motor
-        Kzu, Kzy, _, _ = leso(gains.wc[0], gains.wo[0])
-        loops["pos.xy"] = (Kzu + Kzy * d_hor / s**2) * Tatt
-        _, _, _, Cy = leso(gains.wc[2], gains.wo[2])
+        # = T_att a_c, through its delay chain, and the plant integrates it (the thrust's lag is
+        # second order at hover): broken at a_c, L = (K_zu chain + K_zy D / s^2) T_att; z:
+        # driven by the applied thrust through An and its chain, the plant answers through A
+        Kzu, Kzy, _, _ = leso(gains.wc[0], gains.wo[0], An)
+        loops["pos.xy"] = (Kzu * chain(gains.delay_s[0]) + Kzy * d_hor / s**2) * Tatt
+        _, _, _, Cy = leso(gains.wc[2], gains.wo[2], An * chain(gains.delay_s[2]))
         loops["pos.z"] = -Cy * A * d_ver / s**2
     del g
     return loops

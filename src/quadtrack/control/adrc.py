@@ -17,11 +17,31 @@ law derive them from ``F`` and ``psi_d``); three attitude channels (Euler angles
 ``u2, u3, u4`` with ``b0 = l / J1, l / J2, c_d / J3``; their references' derivatives are taken as
 zero (Gao's setpoint form), the position references' from the trajectory.
 
-It measures position and attitude only, like RAS-BSC: every rate comes from its own LESOs. The
-LESOs are driven by what was applied: the attitude channels by ``u2..u4`` after actuation, the
-position channels by the acceleration the applied thrust produces along the measured body axis,
-``(u1 / m) R e3 - g e3``. Each LESO is integrated over a control period by forward Euler (``3
-w_o dt <= 0.27`` at the defaults); it starts at the first measurement.
+It measures position and attitude only, like RAS-BSC: every rate comes from its own LESOs.
+
+The LESOs are driven by what nominal rotors deliver: the applied ``u1..u4`` (after actuation)
+through ``1 / (tau_m s + 1)``, started at the first applied input; the attitude channels by
+``b0 u2..u4``, the position channels by the acceleration the delivered thrust produces along the
+measured body axis, ``(u1 / m) R e3 - g e3``; and each channel's input is delayed by the nominal
+delay of its measurement (``delay_s``: the GPS's, the barometer's, the INS's). Both are
+departures from Gao 2003, whose LESO is driven by ``u`` itself, after Zhao & Gao's modified ADRC
+(S. Zhao, Z. Gao, "Modified active disturbance rejection control for time-delay systems", ISA
+Transactions 53(4), 2014, pp. 882-888), which delays the LESO's input like the plant's output so
+that the observer sees input and output in step. Why: fed ``u`` itself, the LESO books the
+motor's lag and the sensors' delay as disturbance, and its estimate ``z3`` leads the truth; on
+the F450 (40 ms motors, a 10 Hz GPS 0.1 s late) that left the roll loop 4.4 deg of phase margin
+at hover and 1.6 dB of gain margin (``quadtrack margins``). ``tau_m`` and ``delay_s`` are gains,
+the controller's nominal rotors and sensors (a 450-size airframe's), not the plant's, so that a
+slower motor stays a model error.
+
+Departures in the implementation: the delay is approximated by three first-order lags of
+``delay / 3`` each (within 1 deg of phase of a third-order Pade approximant of it up to the
+position loops' crossover; a ring of past inputs would need a time index the controllers'
+kernels do not get), and the lags are integrated by backward Euler, stable for every time
+constant; ``tau_m = 0`` and ``delay_s = 0`` are Gao's LESO, bit for bit.
+
+Each LESO is integrated over a control period by forward Euler (``3 w_o dt <= 0.27`` at the
+defaults); it starts at the first measurement.
 
 Gains (:class:`ADRCGains`), by the stated procedure of ``docs/controllers.md``: ``k_p = w_c^2``
 equals RAS-BSC's position-loop ``k1 k2`` (``w_c = sqrt(k1 k2)``), the attitude cascade has
@@ -52,15 +72,21 @@ __all__ = ["ADRCGains"]
 D_WC = 0  # controller bandwidths: x, y, z, phi, theta, psi [rad/s] (6)
 D_WO = 6  # observer bandwidths, same order (6)
 D_TILT_TAN = 12
-D_SIZE = 13
+D_TAU = 13  # nominal motor time constant of the LESOs' input model [s]
+D_DELAY = 14  # nominal delay of each channel's measurement behind its LESO's input [s] (6)
+D_SIZE = 20
 
 # State: six LESOs (z1, z2, z3 each), past RAS-BSC's diagnostic slots; started flag.
 CS_Z = 25  # channel c at CS_Z + 3 c (18)
 CS_STARTED = 43
-CS_SIZE = 44
+CS_UF = 44  # the nominal rotors' delivered u1..u4 (4)
+CS_DL = 48  # channel c's delay chain at CS_DL + 3 c (18)
+CS_DL_START = 66  # 1 until the nominal rotors and the delay chains hold their first input
+CS_SIZE = 67
 # Per-period outputs besides AUX_U and AUX_X4BAR.
 A_Y = 0  # the measured outputs the LESOs are corrected with (6)
 A_B3 = 6  # R e3 of the measured attitude (3), scratch of the commit
+A_UM = 12  # the nominal rotors' mean delivered u1..u4 over the period (4), scratch of the commit
 AUX_SIZE = 25
 
 
@@ -76,6 +102,16 @@ class ADRCGains:
         Observer bandwidths ``w_o``, same order [rad/s].
     tilt_max_deg : float
         Largest tilt of the thrust vector [deg].
+    tau_m : float
+        Nominal motor time constant of the LESOs' input model [s]: the LESOs are driven by the
+        applied input through ``1 / (tau_m s + 1)``, what nominal rotors deliver. 0 drives them
+        by the applied input itself (Gao's LESO).
+    delay_s : tuple of 6 floats
+        Nominal delay of each channel's measurement behind what drives its LESO [s], same order
+        as ``wc``: the LESO's input is delayed alike (three first-order lags of ``delay / 3``
+        each). 0 (the default) is Gao's LESO. The F450's sensors would give ``(0.143, 0.143,
+        0.03, 0.007, 0.007, 0.007)``: latency plus half the sample interval, the GPS's 0.15 s
+        less the INS's 0.007 s that the x, y input already has, the barometer's, the INS's.
     """
 
     wc: tuple[float, ...] = (math.sqrt(0.8 * 0.38), math.sqrt(0.8 * 0.38),
@@ -83,6 +119,8 @@ class ADRCGains:
                              math.sqrt(8.0))
     wo: tuple[float, ...] = (5.0, 5.0, 5.0, 35.0, 35.0, 35.0)
     tilt_max_deg: float = 45.0
+    tau_m: float = 0.04
+    delay_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name in ("wc", "wo"):
@@ -91,6 +129,8 @@ class ADRCGains:
         if not t < 90.0:
             raise InputError("tilt_max_deg", t, "must be below 90")
         object.__setattr__(self, "tilt_max_deg", t)
+        object.__setattr__(self, "tau_m", v.nonnegative("tau_m", self.tau_m))
+        object.__setattr__(self, "delay_s", v.vector("delay_s", self.delay_s, 6, v.nonnegative))
 
     def replace(self, **changes) -> ADRCGains:
         """Copy with some gains changed (validated again)."""
@@ -98,7 +138,8 @@ class ADRCGains:
 
     def pack(self) -> np.ndarray:
         """Flat float64 array read by the kernels (layout ``D_*``)."""
-        return np.array([*self.wc, *self.wo, math.tan(math.radians(self.tilt_max_deg))])
+        return np.array([*self.wc, *self.wo, math.tan(math.radians(self.tilt_max_deg)),
+                         self.tau_m, *self.delay_s])
 
 
 @kernel
@@ -112,6 +153,7 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
             cs[CS_Z + 3 * c] = y[c]
             cs[CS_Z + 3 * c + 1] = 0.0
             cs[CS_Z + 3 * c + 2] = 0.0
+        cs[CS_DL_START] = 1.0
         cs[CS_STARTED] = 1.0
     for c in range(6):
         aux[A_Y + c] = y[c]
@@ -159,18 +201,41 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
 
 @kernel
 def adrc_commit(u_app, cs, gp, cvp, aux, dt):
-    """Advance the six LESOs over the period with what was applied (forward Euler)."""
+    """Advance the nominal rotors and the delay chains with what was applied (backward Euler),
+    and the six LESOs with what they deliver (forward Euler)."""
     m = cvp[V_MASS]
     g = cvp[V_G]
     # R e3 of the measured attitude (the thrust direction B1 of eq. (2)) into scratch
     thrust_direction_into(aux[A_Y + 3], aux[A_Y + 4], aux[A_Y + 5], False, aux, A_B3)
-    a_app = u_app[0] / m
+    # nominal rotors 1 / (tau s + 1), backward Euler (stable for every tau); tau = 0 is the
+    # applied input itself, exactly; started at the first applied input, in steady state
+    first = cs[CS_DL_START]
+    cs[CS_DL_START] = 0.0
+    tau = gp[D_TAU]
+    r = dt / (tau + dt)
+    for i in range(4):
+        prev = u_app[i] if first > 0.5 else cs[CS_UF + i]
+        uf = prev + r * (u_app[i] - prev)
+        cs[CS_UF + i] = uf
+        aux[A_UM + i] = u_app[i] if tau <= 0.0 else uf
+    a_app = aux[A_UM] / m
     for c in range(6):
         if c < 3:
             u = a_app * aux[A_B3 + c] - (g if c == 2 else 0.0)
         else:
             j = c - 3
-            u = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j] * u_app[1 + j]
+            u = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j] * aux[A_UM + 1 + j]
+        # the input delayed like the measurement (Zhao & Gao): three lags of delay / 3, each by
+        # backward Euler, started at the first input; delay = 0 (q = 0) is the input, exactly
+        h = gp[D_DELAY + c] / 3.0
+        q = h / (h + dt)
+        w = u
+        for n in range(3):
+            o = CS_DL + 3 * c + n
+            prev = u if first > 0.5 else cs[o]
+            w = w + q * (prev - w)
+            cs[o] = w
+        u = w
         wo = gp[D_WO + c]
         o = CS_Z + 3 * c
         e = aux[A_Y + c] - cs[o]
@@ -191,4 +256,4 @@ SEARCH_SPACE: tuple[Dim, ...] = tuple(
     for k in ("wc", "wo")
     for axes, comp in (("xy", (0, 1)), ("z", (2,)), ("rp", (3, 4)), ("yaw", (5,)))
 )
-SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg",)
+SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "tau_m", "delay_s")  # limits and models

@@ -1,0 +1,143 @@
+"""ADRC's LESO input model: the nominal rotors' lag and the delay chains (control/adrc.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadtrack._math import wrap_angle
+from quadtrack.analysis.margins import hover_margins
+from quadtrack.control import adrc
+from quadtrack.control.adrc import ADRCGains, adrc_commit
+from quadtrack.errors import InputError
+from quadtrack.plant.thrust import thrust_direction_into
+from quadtrack.scenario.builtin import load_scenario
+from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS, VehicleParams
+
+VP = VehicleParams().pack()
+DT = 0.0025
+
+
+def _gao_commit(u_app, cs, gp, cvp, aux, dt):
+    """Gao's LESO driven by the applied input itself (the law before its input model), written
+    out in Python as the reference."""
+    thrust_direction_into(aux[adrc.A_Y + 3], aux[adrc.A_Y + 4], aux[adrc.A_Y + 5], False, aux,
+                          adrc.A_B3)
+    b3 = aux[adrc.A_B3:adrc.A_B3 + 3]
+    for c in range(6):
+        if c < 3:
+            u = u_app[0] / cvp[V_MASS] * b3[c] - (cvp[V_G] if c == 2 else 0.0)
+        else:
+            j = c - 3
+            u = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j] * u_app[1 + j]
+        wo = gp[adrc.D_WO + c]
+        o = adrc.CS_Z + 3 * c
+        e = aux[adrc.A_Y + c] - cs[o]
+        if c == 5:
+            e = wrap_angle(e)
+        z1, z2, z3 = cs[o], cs[o + 1], cs[o + 2]
+        cs[o] = z1 + dt * (z2 + 3.0 * wo * e)
+        cs[o + 1] = z2 + dt * (z3 + u + 3.0 * wo * wo * e)
+        cs[o + 2] = z3 + dt * (wo * wo * wo * e)
+
+
+def _aux(rng):
+    aux = np.zeros(adrc.AUX_SIZE)
+    aux[adrc.A_Y:adrc.A_Y + 6] = rng.normal(0, 0.3, 6)
+    return aux
+
+
+def test_no_lag_and_no_delay_is_gaos_leso():
+    rng = np.random.default_rng(3)
+    gp = ADRCGains(tau_m=0.0).pack()
+    cs = np.zeros(adrc.CS_SIZE)
+    cs[adrc.CS_Z:adrc.CS_Z + 18] = rng.normal(0, 1, 18)
+    cs[adrc.CS_DL_START] = 1.0
+    ref = cs.copy()
+    for _ in range(50):
+        u = np.array([rng.uniform(5, 25), *rng.normal(0, 0.5, 3)])
+        aux = _aux(rng)
+        adrc_commit(u, cs, gp, VP, aux.copy(), DT)
+        _gao_commit(u, ref, gp, VP, aux.copy(), DT)
+        z = slice(adrc.CS_Z, adrc.CS_Z + 18)
+        np.testing.assert_array_equal(cs[z], ref[z])  # bit for bit
+
+
+def _leso_inputs(gains, u_series):
+    """What drives the roll LESO each period: read back from the LESO's z2 increment."""
+    gp = gains.pack()
+    cs = np.zeros(adrc.CS_SIZE)
+    cs[adrc.CS_DL_START] = 1.0
+    b0 = VP[V_ARM] / VP[V_J]
+    out = []
+    o = adrc.CS_Z + 3 * 3
+    for u2 in u_series:
+        aux = np.zeros(adrc.AUX_SIZE)  # level, every measurement 0: the LESO's error stays 0
+        cs[o:o + 3] = 0.0
+        adrc_commit(np.array([10.0, u2, 0.0, 0.0]), cs, gp, VP, aux, DT)
+        out.append(cs[o + 1] / DT / b0)
+    return np.array(out)
+
+
+def test_the_nominal_rotors_are_a_first_order_lag():
+    tau = 0.04
+    n = 400
+    u = np.ones(n + 1)
+    u[0] = 0.0  # the first period starts the lag at its input: at rest
+    got = _leso_inputs(ADRCGains(tau_m=tau), u)
+    assert got[0] == 0.0
+    got = got[1:]
+    k = np.arange(1, n + 1)
+    # backward Euler of 1 / (tau s + 1) from rest: 1 - (tau / (tau + dt))^k
+    want = 1.0 - (tau / (tau + DT)) ** k
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    # within 2 % of the continuous step response 1 - exp(-t / tau) at every period
+    assert np.max(np.abs(got - (1 - np.exp(-k * DT / tau)))) < 0.02
+
+
+def test_the_delay_chain_delays_by_its_nominal_delay():
+    d = 0.15
+    n = 800
+    g = ADRCGains(tau_m=0.0, delay_s=(0.0, 0.0, 0.0, d, 0.0, 0.0))
+    u = np.zeros(n)
+    u[1] = 1.0  # an impulse (after the first period, which starts the chain at its input)
+    h = _leso_inputs(g, u)
+    assert h[0] == 0.0 and h.sum() == pytest.approx(1.0, rel=1e-9)  # unit DC gain
+    centroid = (np.arange(-1, n - 1) * h).sum() * DT
+    # three backward-Euler lags of d/3, each a mean delay of d/3
+    assert centroid == pytest.approx(d, rel=1e-6)
+    assert np.argmax(h) * DT < d  # spread, not a pure delay: the mode comes first
+    # undelayed, the LESO sees the impulse at once
+    assert _leso_inputs(ADRCGains(tau_m=0.0), u)[1] == 1.0
+
+
+def test_input_model_gains_are_validated():
+    with pytest.raises(InputError, match="tau_m"):
+        ADRCGains(tau_m=-0.01)
+    with pytest.raises(InputError, match="delay_s"):
+        ADRCGains(delay_s=(0, 0, 0, 0, 0, -1))
+    with pytest.raises(InputError, match="delay_s"):
+        ADRCGains(delay_s=(0, 0, 0))
+
+
+def test_the_lag_model_raises_the_f450_margins():
+    sc = load_scenario("f450-bench")
+    gao = hover_margins("ADRC", ADRCGains(tau_m=0.0), sc)
+    lag = hover_margins("ADRC", ADRCGains(), sc)
+    sync = hover_margins("ADRC", ADRCGains(delay_s=(0.143, 0.143, 0.03, 0.007, 0.007, 0.007)),
+                         sc)
+
+    def roll(r):
+        return next(m for m in r.loops if m.loop == "att.rp")
+
+    def pos(r):
+        return next(m for m in r.loops if m.loop == "pos.xy")
+
+    assert roll(gao).pm_deg < 10 and roll(lag).pm_deg > 20  # 4.4 -> 22.9 deg
+    assert roll(lag).gm_db > roll(gao).gm_db + 3
+    assert pos(sync).pm_deg > pos(lag).pm_deg + 5  # 36.3 -> 44.3 deg
+    # the motor model exactly matching the plant's lag removes the mismatch the LESO sees:
+    # without motor, delay or lag model the loop is Gao's
+    ideal = load_scenario("paper").with_overrides({"simulation.dt": 1e-7})
+    a = roll(hover_margins("ADRC", ADRCGains(tau_m=0.0), ideal))
+    assert a.stable and a.pm_deg > 30
