@@ -377,3 +377,33 @@ def test_trials_fly_the_training_runs_packed_once_with_their_gains():
             for f in dataclasses.fields(full):
                 a, b = getattr(fast, f.name), getattr(full, f.name)
                 assert np.array_equal(a, b), (controller, f.name)
+
+
+def test_a_trials_results_are_one_attribute_and_older_studies_still_read():
+    import optuna
+
+    from quadtrack.tune.tuner import RESULT_ATTR, trial_attrs
+
+    d = {"x": optuna.distributions.FloatDistribution(0.0, 1.0)}
+    new = optuna.trial.create_trial(params={"x": 0.5}, distributions=d, value=1.0,
+                                    user_attrs={"hand": True, RESULT_ATTR: {
+                                        "flown": True, "failures": 2, "per_rung": {"a": 1.5}}})
+    old = optuna.trial.create_trial(params={"x": 0.5}, distributions=d, value=1.0,
+                                    user_attrs={"hand": True, "flown": True, "failures": 2,
+                                                "per_rung": {"a": 1.5}})
+    assert trial_attrs(new) == trial_attrs(old) == {"hand": True, "flown": True,
+                                                    "failures": 2, "per_rung": {"a": 1.5}}
+
+
+def test_tuning_writes_each_trials_results_once(suite, tmp_path):
+    r = _tune(suite, tmp_path / "t", trials=4, validate=False, figures=False)
+    import optuna
+
+    from quadtrack.tune.tuner import RESULT_ATTR
+
+    study = optuna.load_study(study_name="tune-PID",
+                              storage=f"sqlite:///{r.out / 'study.db'}")
+    for t in study.trials:
+        assert set(t.user_attrs) <= {"hand", RESULT_ATTR}
+        assert "certified" in t.user_attrs[RESULT_ATTR]
+    assert len(r.trials) == 4 and "feasible" in r.trials

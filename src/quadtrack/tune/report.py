@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from quadtrack.bench.stats import geomean
+from quadtrack.tune.tuner import trial_attrs
 
 __all__ = ["finish", "validate_gains"]
 
@@ -38,7 +39,7 @@ def trials_frame(study) -> Any:
     for t in study.get_trials(deepcopy=False):
         if not t.state.is_finished():
             continue
-        u = t.user_attrs
+        u = trial_attrs(t)
         row = {"trial": t.number, "hand": bool(u.get("hand", False)),
                "objective": t.values[0] if t.values else math.nan}
         if t.values and len(t.values) > 1:
@@ -96,10 +97,11 @@ def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, val
     df.to_csv(out_dir / "trials.csv", index=False)
     best = _best(study, pareto)
     hand_t = study.trials[0]
+    hand_u = trial_attrs(hand_t)
     hand = {"number": 0, "values": list(hand_t.values or []), "params": dict(hand_t.params),
-            "feasible": bool(hand_t.user_attrs.get("feasible")),
-            "violated": hand_t.user_attrs.get("violated", []),
-            "certificate": hand_t.user_attrs.get("certificate", "")}
+            "feasible": bool(hand_u.get("feasible")),
+            "violated": hand_u.get("violated", []),
+            "certificate": hand_u.get("certificate", "")}
     base = training.runs[0][2]
     gains_file = validation = None
     lines = [f"# quadtrack tune {controller}", "",
@@ -129,7 +131,7 @@ def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, val
             note = (f"No trial meets every constraint: the returned trial passes its "
                     f"certificate but fails {best['failures']} of {len(training.runs)} "
                     f"training runs (on {failing}); the hand gains fail "
-                    f"{hand_t.user_attrs.get('failures', -1)}.")
+                    f"{hand_u.get('failures', -1)}.")
             lines += [note, ""]
             say(note)
         lines += [f"Tuned gains (trial {best['number']}): objective {best['values'][0]:.3f} "
@@ -264,7 +266,7 @@ def _importances(study) -> dict[str, float]:
     import optuna
 
     feas = [t for t in study.get_trials(deepcopy=False)
-            if t.state.is_finished() and t.user_attrs.get("flown")]
+            if t.state.is_finished() and trial_attrs(t).get("flown")]
     if len(feas) < 8:
         return {}
     sub = optuna.create_study(directions=study.directions)

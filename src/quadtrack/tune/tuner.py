@@ -602,8 +602,7 @@ def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: T
         attrs["certified"] = verdict.holds
         attrs["feasible"] = not attrs["violated"]
         tr = trial_of[number]
-        for k, val in attrs.items():
-            tr.set_user_attr(k, val)
+        tr.set_user_attr(RESULT_ATTR, attrs)  # one write (a storage commit each)
         # <= 0: feasible. A violated certificate outweighs any failed runs, so the sampler ranks
         # certified trials first, then by the failures' severity (how far each failed run was
         # off); the deficit steers it towards the certified region
@@ -618,25 +617,38 @@ def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: T
     return len(results)
 
 
+#: The user attribute holding a trial's results (certificate, flown, failures, ratios, ...).
+#: Studies of earlier versions hold them as separate attributes; :func:`trial_attrs` reads both.
+RESULT_ATTR = "result"
+
+
+def trial_attrs(t) -> dict[str, Any]:
+    """A finished trial's user attributes, its results unpacked."""
+    u = dict(t.user_attrs)
+    u.update(u.pop(RESULT_ATTR, None) or {})
+    return u
+
+
 def _best(study, pareto: bool) -> dict | None:
     """The returned trial: the feasible one with the lowest (first) objective (for a Pareto
     study: the lowest first objective, which is on the feasible front); with none feasible,
     the certified, flown trial with the fewest failed training runs, then the lowest
     objective, then the lowest mean ratio over the rungs (the CVaR saturates when the worst
     runs all fail). ``None`` when no trial was certified."""
-    done = [t for t in study.get_trials(deepcopy=False)
-            if t.state.is_finished() and t.values and t.user_attrs.get("certified")
-            and t.user_attrs.get("flown")]
+    done = [(t, u) for t in study.get_trials(deepcopy=False)
+            if t.state.is_finished() and t.values
+            and (u := trial_attrs(t)).get("certified") and u.get("flown")]
     if not done:
         return None
-    def mean_ratio(t) -> float:
-        per = t.user_attrs.get("per_rung") or {}
+
+    def mean_ratio(u) -> float:
+        per = u.get("per_rung") or {}
         return float(np.mean(list(per.values()))) if per else math.inf
 
-    t = min(done, key=lambda t: (t.user_attrs.get("failures", 0), t.values[0], mean_ratio(t),
-                                 t.number))
+    t, u = min(done, key=lambda tu: (tu[1].get("failures", 0), tu[0].values[0],
+                                     mean_ratio(tu[1]), tu[0].number))
     return {"number": t.number, "values": list(t.values), "params": dict(t.params),
-            "certificate": t.user_attrs.get("certificate", ""),
-            "feasible": bool(t.user_attrs.get("feasible")),
-            "failures": int(t.user_attrs.get("failures", 0)),
-            "per_rung": dict(t.user_attrs.get("per_rung") or {})}
+            "certificate": u.get("certificate", ""),
+            "feasible": bool(u.get("feasible")),
+            "failures": int(u.get("failures", 0)),
+            "per_rung": dict(u.get("per_rung") or {})}
