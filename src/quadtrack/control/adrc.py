@@ -22,17 +22,21 @@ It measures position and attitude only, like RAS-BSC: every rate comes from its 
 The LESOs are driven by what nominal rotors deliver: the applied ``u1..u4`` (after actuation)
 through ``1 / (tau_m s + 1)``, started at the first applied input; the attitude channels by
 ``b0 u2..u4``, the position channels by the acceleration the delivered thrust produces along the
-measured body axis, ``(u1 / m) R e3 - g e3``; and each channel's input is delayed by the nominal
-delay of its measurement (``delay_s``: the GPS's, the barometer's, the INS's). Both are
-departures from Gao 2003, whose LESO is driven by ``u`` itself, after Zhao & Gao's modified ADRC
+measured body axis, ``(u1 / m) R e3 - g e3``; and, optionally, each channel's input is delayed
+by the nominal delay of its measurement (``delay_s``, off by default). Both are departures from
+Gao 2003, whose LESO is driven by ``u`` itself, after Zhao & Gao's modified ADRC
 (S. Zhao, Z. Gao, "Modified active disturbance rejection control for time-delay systems", ISA
 Transactions 53(4), 2014, pp. 882-888), which delays the LESO's input like the plant's output so
 that the observer sees input and output in step. Why: fed ``u`` itself, the LESO books the
 motor's lag and the sensors' delay as disturbance, and its estimate ``z3`` leads the truth; on
 the F450 (40 ms motors, a 10 Hz GPS 0.1 s late) that left the roll loop 4.4 deg of phase margin
-at hover and 1.6 dB of gain margin (``quadtrack margins``). ``tau_m`` and ``delay_s`` are gains,
-the controller's nominal rotors and sensors (a 450-size airframe's), not the plant's, so that a
-slower motor stays a model error.
+at hover and 1.6 dB of gain margin, against 22.9 deg and 6.0 dB with the rotors modelled
+(``quadtrack margins``). ``tau_m`` and ``delay_s`` are gains, the controller's nominal rotors
+and sensors (a 450-size airframe's), not the plant's, so that a slower motor stays a model
+error. The delay is off by default because it did not fly better: with the F450's sensor delays
+it raises the x, y loop's phase margin from 36.3 to 44.3 deg, but the quick bench scored 1.56
+against 1.55 without it, and the paper's rung, whose measurements are not late, got worse
+(``docs/controllers.md``).
 
 Departures in the implementation: the delay is approximated by three first-order lags of
 ``delay / 3`` each (within 1 deg of phase of a third-order Pade approximant of it up to the
@@ -86,7 +90,7 @@ CS_SIZE = 67
 # Per-period outputs besides AUX_U and AUX_X4BAR.
 A_Y = 0  # the measured outputs the LESOs are corrected with (6)
 A_B3 = 6  # R e3 of the measured attitude (3), scratch of the commit
-A_UM = 12  # the nominal rotors' mean delivered u1..u4 over the period (4), scratch of the commit
+A_UM = 12  # what the nominal rotors deliver this period, u1..u4 (4), scratch of the commit
 AUX_SIZE = 25
 
 
