@@ -15,7 +15,7 @@ PID (PX4 cascade, :mod:`quadtrack.control.pid`)
 ADRC (:mod:`quadtrack.control.adrc`)
     per channel the LESO and PD form one controller ``u = C_r(s) r + C_y(s) y`` (Gao 2003,
     r's derivatives zero for the attitude) when the LESO is driven by the command through its
-    nominal rotors ``A_n = 1 / (tau_m s + 1)``: with ``K z = K (Z_u A_n u + Z_y y)`` the LESO's
+    nominal rotors ``A_n = 1 / (tau_m s + 1)``: with ``K z = K (Z_u A_n C_d u + Z_y y)`` the LESO's
     feedback, ``C_y = -K Z_y / (1 + K Z_u A_n C_d)`` with ``C_d = (d s / 3 + 1)^-3`` the
     LESO's delay chain of ``delay_s`` (1 by default); attitude ``L = -C_y A D_att / s^2`` and z
     ``L = -C_y A D_pos / s^2`` (b0 scaled out). The x, y LESOs are driven by the acceleration
