@@ -230,16 +230,17 @@ def adrc_commit(u_app, cs, gp, cvp, aux, dt):
             j = c - 3
             u = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j] * aux[A_UM + 1 + j]
         # the input delayed like the measurement (Zhao & Gao): three lags of delay / 3, each by
-        # backward Euler, started at the first input; delay = 0 (q = 0) is the input, exactly
+        # backward Euler, started at the first input
         h = gp[D_DELAY + c] / 3.0
-        q = h / (h + dt)
-        w = u
-        for n in range(3):
-            o = CS_DL + 3 * c + n
-            prev = u if first > 0.5 else cs[o]
-            w = w + q * (prev - w)
-            cs[o] = w
-        u = w
+        if h > 0.0:  # off by default: no work in the loop
+            q = h / (h + dt)
+            w = u
+            for n in range(3):
+                o = CS_DL + 3 * c + n
+                prev = u if first > 0.5 else cs[o]
+                w = w + q * (prev - w)
+                cs[o] = w
+            u = w
         wo = gp[D_WO + c]
         o = CS_Z + 3 * c
         e = aux[A_Y + c] - cs[o]
