@@ -52,7 +52,7 @@ def test_no_lag_and_no_delay_is_gaos_leso():
     gp = ADRCGains(tau_m=0.0).pack()
     cs = np.zeros(adrc.CS_SIZE)
     cs[adrc.CS_Z:adrc.CS_Z + 18] = rng.normal(0, 1, 18)
-    cs[adrc.CS_DL_START] = 1.0
+    cs[adrc.CS_FIRST_INPUT] = 1.0
     ref = cs.copy()
     for _ in range(50):
         u = np.array([rng.uniform(5, 25), *rng.normal(0, 0.5, 3)])
@@ -67,7 +67,7 @@ def _leso_inputs(gains, u_series):
     """What drives the roll LESO each period: read back from the LESO's z2 increment."""
     gp = gains.pack()
     cs = np.zeros(adrc.CS_SIZE)
-    cs[adrc.CS_DL_START] = 1.0
+    cs[adrc.CS_FIRST_INPUT] = 1.0
     b0 = VP[V_ARM] / VP[V_J]
     out = []
     o = adrc.CS_Z + 3 * 3

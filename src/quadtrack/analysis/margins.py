@@ -132,20 +132,19 @@ def _sensor_delay(spec, enabled: bool) -> float:
     return spec.latency_s + 0.5 / spec.rate_hz
 
 
-def _delays(scenario, controller: str) -> tuple[float, float, float]:
-    """(attitude, horizontal, vertical) loop delays [s] of ``controller`` in ``scenario``: the
-    slowest sensor each loop reads (ADRC reads no rates: INS, GPS position, barometer)."""
+def _delays(scenario, measurements) -> tuple[float, float, float]:
+    """(attitude, horizontal, vertical) loop delays [s] in ``scenario`` of a controller that
+    reads ``measurements`` (its registry entry's): the slowest sensor each loop reads, the
+    rates' (gyro, GPS velocity) only where it reads them."""
     s = scenario.sensors
     half = 0.5 * scenario.simulation.dt
-    rates = controller != "ADRC"
 
     def late(*specs):
         return half + max(_sensor_delay(x, s.enabled) for x in specs)
 
-    if rates:
-        return (late(s.ins, s.gyro), late(s.gps_position, s.gps_velocity),
-                late(s.baro, s.gps_velocity))
-    return late(s.ins), late(s.gps_position), late(s.baro)
+    rate = (s.gyro,) if "angular_rate" in measurements else ()
+    vel = (s.gps_velocity,) if "velocity" in measurements else ()
+    return late(s.ins, *rate), late(s.gps_position, *vel), late(s.baro, *vel)
 
 
 def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
@@ -165,7 +164,10 @@ def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
         num, den = ct.pade(t, 3)
         return ct.tf(num, den)
 
-    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario, controller))
+    from quadtrack.control.registry import controller_spec
+
+    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario,
+                                                     controller_spec(controller).measurements))
 
     def closed(L):
         return ct.feedback(L, 1)

@@ -85,7 +85,7 @@ CS_Z = 25  # channel c at CS_Z + 3 c (18)
 CS_STARTED = 43
 CS_UF = 44  # the nominal rotors' delivered u1..u4 (4)
 CS_DL = 48  # channel c's delay chain at CS_DL + 3 c (18)
-CS_DL_START = 66  # 1 until the nominal rotors and the delay chains hold their first input
+CS_FIRST_INPUT = 66  # 1 until the nominal rotors and the delay chains start at their input
 CS_SIZE = 67
 # Per-period outputs besides AUX_U and AUX_X4BAR.
 A_Y = 0  # the measured outputs the LESOs are corrected with (6)
@@ -157,7 +157,7 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
             cs[CS_Z + 3 * c] = y[c]
             cs[CS_Z + 3 * c + 1] = 0.0
             cs[CS_Z + 3 * c + 2] = 0.0
-        cs[CS_DL_START] = 1.0
+        cs[CS_FIRST_INPUT] = 1.0
         cs[CS_STARTED] = 1.0
     for c in range(6):
         aux[A_Y + c] = y[c]
@@ -203,6 +203,13 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
         aux[AUX_U + 1 + j] = (wc * wc * err - 2.0 * wc * z2 - z3) / b0j
 
 
+@kernel(inline=True)
+def _lag(x, u, r):
+    """One period of ``1 / (T s + 1)`` by backward Euler, ``r = dt / (T + dt)``: stable for every
+    ``T``; a lag started at its input (``x = u``) stays there."""
+    return x + r * (u - x)
+
+
 @kernel
 def adrc_commit(u_app, cs, gp, cvp, aux, dt):
     """Advance the nominal rotors and the delay chains with what was applied (backward Euler),
@@ -211,17 +218,16 @@ def adrc_commit(u_app, cs, gp, cvp, aux, dt):
     g = cvp[V_G]
     # R e3 of the measured attitude (the thrust direction B1 of eq. (2)) into scratch
     thrust_direction_into(aux[A_Y + 3], aux[A_Y + 4], aux[A_Y + 5], False, aux, A_B3)
-    # nominal rotors 1 / (tau s + 1), backward Euler (stable for every tau); tau = 0 is the
-    # applied input itself, exactly; started at the first applied input, in steady state
-    first = cs[CS_DL_START]
-    cs[CS_DL_START] = 0.0
+    # nominal rotors 1 / (tau s + 1); tau = 0: the applied input itself
+    first = cs[CS_FIRST_INPUT]
+    cs[CS_FIRST_INPUT] = 0.0
     tau = gp[D_TAU]
-    r = dt / (tau + dt)
     for i in range(4):
-        prev = u_app[i] if first > 0.5 else cs[CS_UF + i]
-        uf = prev + r * (u_app[i] - prev)
-        cs[CS_UF + i] = uf
-        aux[A_UM + i] = u_app[i] if tau <= 0.0 else uf
+        ui = u_app[i]
+        if tau > 0.0:
+            ui = _lag(ui if first > 0.5 else cs[CS_UF + i], ui, dt / (tau + dt))
+            cs[CS_UF + i] = ui
+        aux[A_UM + i] = ui
     a_app = aux[A_UM] / m
     for c in range(6):
         if c < 3:
@@ -229,18 +235,13 @@ def adrc_commit(u_app, cs, gp, cvp, aux, dt):
         else:
             j = c - 3
             u = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j] * aux[A_UM + 1 + j]
-        # the input delayed like the measurement (Zhao & Gao): three lags of delay / 3, each by
-        # backward Euler, started at the first input
+        # the input delayed like the measurement (Zhao & Gao): three lags of delay / 3
         h = gp[D_DELAY + c] / 3.0
         if h > 0.0:  # off by default: no work in the loop
-            q = h / (h + dt)
-            w = u
             for n in range(3):
                 o = CS_DL + 3 * c + n
-                prev = u if first > 0.5 else cs[o]
-                w = w + q * (prev - w)
-                cs[o] = w
-            u = w
+                u = _lag(u if first > 0.5 else cs[o], u, dt / (h + dt))
+                cs[o] = u
         wo = gp[D_WO + c]
         o = CS_Z + 3 * c
         e = aux[A_Y + c] - cs[o]
