@@ -1,4 +1,5 @@
-"""ADRC's LESO input model: the nominal rotors' lag and the delay chains (control/adrc.py)."""
+"""ADRC's LESO input model (the nominal rotors' lag, the delay chains) and its collective thrust
+(control/adrc.py)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,10 @@ import pytest
 from quadtrack._math import wrap_angle
 from quadtrack.analysis.margins import hover_margins
 from quadtrack.control import adrc
-from quadtrack.control.adrc import ADRCGains, adrc_commit
+from quadtrack.control.adrc import ADRCGains, adrc_commit, adrc_compute
 from quadtrack.errors import InputError
 from quadtrack.plant.thrust import thrust_direction_into
+from quadtrack.reference.trajectory import REF_P, REF_SIZE
 from quadtrack.scenario.builtin import load_scenario
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS, VehicleParams
 
@@ -141,3 +143,36 @@ def test_the_lag_model_raises_the_f450_margins():
     ideal = load_scenario("paper").with_overrides({"simulation.dt": 1e-7})
     a = roll(hover_margins("ADRC", ADRCGains(tau_m=0.0), ideal))
     assert a.stable and a.pm_deg > 30
+
+
+def _b3(phi, theta, psi):
+    out = np.zeros(3)
+    thrust_direction_into(phi, theta, psi, False, out, 0)
+    return out
+
+
+@pytest.mark.parametrize("att", [(0.2, -0.15, 0.3), (-0.3, 0.25, -1.0), (0.0, 0.0, 0.0)])
+def test_vertical_thrust_holds_the_vertical_force_of_the_thrust_vector(att):
+    """u1 b3_z(measured) equals the vertical part of the limited thrust vector, which the norm
+    form gives along the desired axis: |F| b3_z(desired)."""
+    y = np.array([0.4, -0.3, 1.2, *att])
+    ref = np.zeros(REF_SIZE)
+    ref[REF_P:REF_P + 3] = (1.0, 0.5, 2.0)
+    umax = np.array([1e3, 1e3, 1e3, 1e3])
+    u = {}
+    for mode in ("norm", "vertical"):
+        aux = np.zeros(adrc.AUX_SIZE)
+        cs = np.zeros(adrc.CS_SIZE)
+        adrc_compute(y, ref, cs, ADRCGains(thrust=mode).pack(), VP, umax, aux)
+        u[mode] = aux[adrc.AUX_U]
+        desired = aux[adrc.AUX_X4BAR:adrc.AUX_X4BAR + 3].copy()
+    vertical_force = u["norm"] * _b3(*desired)[2]
+    assert u["vertical"] * _b3(*att)[2] == pytest.approx(vertical_force, rel=1e-12)
+    if att == (0.0, 0.0, 0.0):
+        assert u["vertical"] < u["norm"]  # level, the vertical part alone
+
+
+def test_thrust_mode_is_validated():
+    with pytest.raises(InputError, match="thrust"):
+        ADRCGains(thrust="projected")
+    assert ADRCGains().thrust == "vertical"

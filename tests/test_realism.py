@@ -277,3 +277,26 @@ def test_an_oscillating_wind_is_its_constant_plus_a_sine():
     t = np.linspace(0.0, 10.0, 101)
     np.testing.assert_allclose(w.series(t)[:, 0], 8.5 + 2.4 * np.sin(t), rtol=0, atol=1e-12)
     assert not w.calm
+
+
+@pytest.mark.parametrize("controller, key, mode, lo, hi", [
+    ("RAS-BSC", "control.thrust", "vertical", -0.05, 0.05),
+    ("RAS-BSC", "control.thrust", "projected", -0.6, -0.2),
+    ("RAS-BSC", "control.thrust", "norm", 1.0, 3.0),
+    ("ADRC", "controller_gains.ADRC.thrust", "vertical", -0.05, 0.05),
+    ("ADRC", "controller_gains.ADRC.thrust", "norm", 0.4, 1.5),
+])
+def test_a_lagging_attitude_biases_the_altitude_unless_the_thrust_holds_the_vertical(
+        controller, key, mode, lo, hi):
+    """On the noisy F450 the desired tilt is noisier than the attitude that follows it. u1 =
+    m |w| then climbs and u1 = m w . B1 sinks, both of second order in the lag and booked by
+    the observer as known input, not as disturbance; u1 = m w_z / b3_z holds the vertical force
+    (the mean z error over t = 20-60 s, measured: +1.83, -0.39, +0.87 m against -0.008 m)."""
+    sc = load_scenario("f450-realistic").with_overrides({"simulation.duration": 60.0, key: mode})
+    r = q.simulate(sc, controller)
+    assert r.status == "ok"
+    d = r.data
+    col = {n: k for k, n in enumerate(r.columns)}
+    late = d[:, 0] > 20.0
+    ez = d[late, col["z"]] - d[late, col["z_ref"]]
+    assert lo < ez.mean() < hi

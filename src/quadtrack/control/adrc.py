@@ -11,9 +11,12 @@ is closed by a PD of bandwidth ``w_c``:
     u = (k_p (r - z1) + k_d (r' - z2) + r'' - z3) / b0,   k_p = w_c^2, k_d = 2 w_c
 
 As a quadrotor cascade (a common arrangement, not Gao's own): three position channels command
-the acceleration ``a`` (``b0 = 1``); the thrust vector ``F = m (a + g e3)`` within a 45 deg tilt
-and the thrust limit gives ``u1 = |F|`` and the desired roll and pitch (as PX4 and the geometric
-law derive them from ``F`` and ``psi_d``); three attitude channels (Euler angles) command
+the acceleration ``a`` (``b0 = 1``); the thrust vector ``F = m (a + g e3)`` within a 40 deg tilt
+and the thrust limit gives the desired roll and pitch (as PX4 and the geometric law derive them
+from ``F`` and ``psi_d``) and ``u1 = F_z / b3_z``, ``b3_z`` the vertical part of the measured body
+z-axis, so that the vertical force is ``F_z`` whatever the attitude (the tilt-compensated
+collective thrust of most quadrotor altitude loops; option ``thrust``, ``"norm"`` gives PX4's
+and the geometric law's ``u1 = |F|``); three attitude channels (Euler angles) command
 ``u2, u3, u4`` with ``b0 = l / J1, l / J2, c_d / J3``; their references' derivatives are taken as
 zero (Gao's setpoint form), the position references' from the trajectory.
 
@@ -78,7 +81,10 @@ D_WO = 6  # observer bandwidths, same order (6)
 D_TILT_TAN = 12
 D_TAU = 13  # nominal motor time constant of the LESOs' input model [s]
 D_DELAY = 14  # nominal delay of each channel's measurement behind its LESO's input [s] (6)
-D_SIZE = 20
+D_VERTICAL = 20  # 1: u1 = m s_z / b3_z of the measured attitude, 0: u1 = m |s|
+D_SIZE = 21
+#: thrust = "vertical" divides by at least cos 60 deg (at most twice the vertical demand).
+VERTICAL_MIN_COS = 0.5
 
 # State: six LESOs (z1, z2, z3 each), past RAS-BSC's diagnostic slots; started flag.
 CS_Z = 25  # channel c at CS_Z + 3 c (18)
@@ -105,7 +111,10 @@ class ADRCGains:
     wo : tuple of 6 floats
         Observer bandwidths ``w_o``, same order [rad/s].
     tilt_max_deg : float
-        Largest tilt of the thrust vector [deg].
+        Largest tilt of the thrust vector [deg]. 40 rather than PX4's 45 (``MPC_TILTMAX_AIR``):
+        with ``thrust = "vertical"`` holding the weight at the limit takes ``m g / cos(tilt)``,
+        and the F450, 10 % heavier than its controller believes, needs 30.5 N of its 30 at 45
+        deg (28.2 N at 40): on ``f450-realistic`` it stays on the ground, tilted, from the start.
     tau_m : float
         Nominal motor time constant of the LESOs' input model [s]: the LESOs are driven by the
         applied input through ``1 / (tau_m s + 1)``, what nominal rotors deliver. 0 drives them
@@ -116,15 +125,23 @@ class ADRCGains:
         each). 0 (the default) is Gao's LESO. The F450's sensors would give ``(0.143, 0.143,
         0.03, 0.007, 0.007, 0.007)``: latency plus half the sample interval, the GPS's 0.15 s
         less the INS's 0.007 s that the x, y input already has, the barometer's, the INS's.
+    thrust : {"norm", "vertical"}
+        ``u1`` from the limited thrust vector ``s``: ``m |s|`` (PX4's, the geometric
+        controller's), or ``m s_z / b3_z`` with ``b3_z`` the vertical part of the measured body
+        z-axis (at least 0.5), so that the vertical force is ``m s_z`` whatever the attitude:
+        with ``m |s|`` an attitude lagging a noisy horizontal demand is less tilted than the
+        demand, on average, and climbs, an input the z LESO is told of and so does not reject
+        (``f450-realistic``: 0.85 m above the reference against 0.006 m with ``"vertical"``).
     """
 
     wc: tuple[float, ...] = (math.sqrt(0.8 * 0.38), math.sqrt(0.8 * 0.38),
                              math.sqrt(0.27 * 0.38), math.sqrt(32.0), math.sqrt(32.0),
                              math.sqrt(8.0))
     wo: tuple[float, ...] = (5.0, 5.0, 5.0, 35.0, 35.0, 35.0)
-    tilt_max_deg: float = 45.0
+    tilt_max_deg: float = 40.0
     tau_m: float = 0.04
     delay_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    thrust: str = "vertical"
 
     def __post_init__(self) -> None:
         for name in ("wc", "wo"):
@@ -135,6 +152,7 @@ class ADRCGains:
         object.__setattr__(self, "tilt_max_deg", t)
         object.__setattr__(self, "tau_m", v.nonnegative("tau_m", self.tau_m))
         object.__setattr__(self, "delay_s", v.vector("delay_s", self.delay_s, 6, v.nonnegative))
+        v.choice("thrust", self.thrust, ("norm", "vertical"))
 
     def replace(self, **changes) -> ADRCGains:
         """Copy with some gains changed (validated again)."""
@@ -143,7 +161,7 @@ class ADRCGains:
     def pack(self) -> np.ndarray:
         """Flat float64 array read by the kernels (layout ``D_*``)."""
         return np.array([*self.wc, *self.wo, math.tan(math.radians(self.tilt_max_deg)),
-                         self.tau_m, *self.delay_s])
+                         self.tau_m, *self.delay_s, 1.0 if self.thrust == "vertical" else 0.0])
 
 
 @kernel
@@ -178,7 +196,12 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
             az = a
     # thrust vector with tilt (vertical kept) and thrust limits
     s0, s1, s2, n = limit_thrust_vector(ax, ay, az, g, gp[D_TILT_TAN], umax[0] / m)
-    aux[AUX_U] = m * n
+    if gp[D_VERTICAL] != 0.0:
+        # the vertical part of the thrust is m s_z whatever the attitude: u1 = m s_z / b3_z
+        thrust_direction_into(y[3], y[4], y[5], False, aux, A_B3)
+        aux[AUX_U] = m * max(0.0, s2) / max(aux[A_B3 + 2], VERTICAL_MIN_COS)
+    else:
+        aux[AUX_U] = m * n
     # desired roll and pitch from b3 = F/|F| and psi_d (ZYX)
     psi_d = ref[REF_PSI]
     sp, cp = math.sin(psi_d), math.cos(psi_d)
@@ -262,4 +285,4 @@ SEARCH_SPACE: tuple[Dim, ...] = tuple(
     for k in ("wc", "wo")
     for axes, comp in (("xy", (0, 1)), ("z", (2,)), ("rp", (3, 4)), ("yaw", (5,)))
 )
-SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "tau_m", "delay_s")  # limits and models
+SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "tau_m", "delay_s", "thrust")  # limits and models

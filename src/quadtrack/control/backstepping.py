@@ -52,6 +52,7 @@ from quadtrack.control.gains import (
     G_TAU5,
     G_THRUST_PROJECTED,
     G_TILT_TAN,
+    THRUST_VERTICAL,
 )
 from quadtrack.control.options import (
     ATT_RATE_DIFFERENCE,
@@ -103,6 +104,8 @@ AUX_WNORM = 31  # |F + g e3| of the commanded thrust vector (after the tilt limi
 AUX_SIZE = 32
 
 _TINY = 1e-12
+#: thrust = "vertical" divides by at least cos 60 deg (at most twice the vertical demand).
+_VERTICAL_MIN_COS = 0.5
 
 
 @kernel(inline=True)
@@ -283,8 +286,12 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
         att1 = y[4] if bsc else xh[H_X4 + 1]
         att2 = y[5] if bsc else xh[H_X4 + 2]
         thrust_direction_into(att0, att1, att2, opts[O_B1_PRINTED] != 0, aux, AUX_B1_MEASURED)
-        u1 = m * max(0.0, w0 * aux[AUX_B1_MEASURED] + w1 * aux[AUX_B1_MEASURED + 1]
-                     + w2 * aux[AUX_B1_MEASURED + 2])
+        if gp[G_THRUST_PROJECTED] == THRUST_VERTICAL:
+            # the vertical part of the thrust is m w_z: u1 = m w_z / (B1(Theta) . e3)
+            u1 = m * max(0.0, w2) / max(aux[AUX_B1_MEASURED + 2], _VERTICAL_MIN_COS)
+        else:
+            u1 = m * max(0.0, w0 * aux[AUX_B1_MEASURED] + w1 * aux[AUX_B1_MEASURED + 1]
+                         + w2 * aux[AUX_B1_MEASURED + 2])
     psi_d = ref[REF_PSI]
     sp = math.sin(psi_d)
     cp = math.cos(psi_d)

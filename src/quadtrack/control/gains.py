@@ -23,7 +23,8 @@ G_TAU4 = 19
 G_TAU5 = 20
 G_TILT_TAN = 21  # tan(max tilt) of the desired thrust direction, < 0: unlimited
 G_POS_ESTIMATE = 22  # 1: position feedback of (23)-(25) from the ESO estimate
-G_THRUST_PROJECTED = 23  # 1: u1 = m w . B1(Theta) instead of m |w|
+G_THRUST_PROJECTED = 23  # 0: u1 = m |w|; 1: m w . B1(Theta); THRUST_VERTICAL: m w_z / b3_z
+THRUST_VERTICAL = 2.0
 G_SIZE = 24
 
 
@@ -93,7 +94,8 @@ class BacksteppingGains:
         a[G_TAU2], a[G_TAU4], a[G_TAU5] = self.tau2, self.tau4, self.tau5
         a[G_TILT_TAN] = -1.0 if max_tilt_deg is None else math.tan(math.radians(max_tilt_deg))
         a[G_POS_ESTIMATE] = 1.0 if control.position_feedback == "estimate" else 0.0
-        a[G_THRUST_PROJECTED] = 1.0 if control.thrust == "projected" else 0.0
+        a[G_THRUST_PROJECTED] = {"norm": 0.0, "projected": 1.0,
+                                 "vertical": THRUST_VERTICAL}[control.thrust]
         return a
 
 
@@ -135,10 +137,15 @@ class ControlSettings:
         The position in (23)-(25): the measurement ``X1`` as printed, or the ESO's ``X1_hat``
         (ESO-based controllers only). With a GPS held at 10 Hz the measured position makes the
         dynamic-surface filter (26) differentiate every step of the held signal.
-    thrust : {"norm", "projected"}
-        ``u1`` of (35): ``m |F + g e3|`` as printed, or its projection on the body z-axis the
-        vehicle has now, ``m (F + g e3) . B1(Theta)`` (so a lagging attitude does not turn a
-        noisy horizontal demand into a net climb).
+    thrust : {"norm", "projected", "vertical"}
+        ``u1`` of (35): ``m |F + g e3|`` as printed; its projection on the body z-axis the
+        vehicle has now, ``m (F + g e3) . B1(Theta)``; or the vertical demand over that axis's
+        vertical part, ``m (F_z + g) / (B1(Theta) . e3)`` (at least 0.5), so that the vertical
+        force is what the law asks for whatever the attitude. While the attitude lags a noisy
+        demand, ``"norm"`` is a net climb and ``"projected"`` a net sink (both of second order
+        in the lag); the ESO, told the thrust along ``B1(X4_hat)``, books neither as disturbance,
+        so the z loop settles off by the bias over ``k1 k2``. ``Theta`` is the ESO's attitude
+        (the measured one for BSC).
     """
 
     max_tilt_deg: float | None = None
@@ -153,7 +160,7 @@ class ControlSettings:
                                  "(33) is solved by a contraction only up to 54.7 deg)")
             object.__setattr__(self, "max_tilt_deg", t)
         v.choice("position_feedback", self.position_feedback, ("measured", "estimate"))
-        v.choice("thrust", self.thrust, ("norm", "projected"))
+        v.choice("thrust", self.thrust, ("norm", "projected", "vertical"))
 
 
 #: Table 2 gains.
