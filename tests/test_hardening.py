@@ -395,7 +395,9 @@ def test_the_realistic_f450_cannot_fly_through_the_ground():
     assert sc.plant.ground == 0.0
     ok = q.simulate(sc.with_overrides({"simulation.duration": 20.0}), "RAS-BSC")
     assert ok.ok and ok["z"].min() >= 0.0  # it starts resting on the ground
-    r = q.simulate(sc, "BSC")  # BSC sinks (measured: impact at 129.8 s)
+    # BSC sinks; with the thrust projected on its body axis it takes off first and hits the
+    # ground later (measured: impact at 129.8 s; with "vertical" it never lifts off)
+    r = q.simulate(sc.with_overrides({"control.thrust": "projected"}), "BSC")
     assert r.status == "crashed" and "ground" in r.message
     assert r["z"].min() >= 0.0 and np.all(np.isfinite(r.data))
 
