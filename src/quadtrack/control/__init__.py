@@ -1,6 +1,12 @@
 """Controllers: gains, the paper's options, and the backstepping laws."""
 
-from quadtrack.control.gains import PAPER_ESO, PAPER_GAINS, BacksteppingGains, ESOParams
+from quadtrack.control.gains import (
+    PAPER_ESO,
+    PAPER_GAINS,
+    BacksteppingGains,
+    ControlSettings,
+    ESOParams,
+)
 from quadtrack.control.options import OPTION_CHOICES, PRESETS, PaperOptions, preset
 from quadtrack.control.registry import CONTROLLER_NAMES, CONTROLLERS, ControllerSpec
 
@@ -12,6 +18,7 @@ __all__ = [
     "PAPER_GAINS",
     "PRESETS",
     "BacksteppingGains",
+    "ControlSettings",
     "ControllerSpec",
     "ESOParams",
     "PaperOptions",
