@@ -19,6 +19,8 @@ from quadtrack.control.backstepping import (
     AUX_F,
     AUX_SIZE,
     AUX_U,
+    AUX_X4BAR,
+    AUX_X4BARDOT,
     CS_SIZE,
     KIND_RA_BSC,
     KIND_RAS_BSC,
@@ -26,7 +28,15 @@ from quadtrack.control.backstepping import (
 )
 from quadtrack.disturbance import SinusoidalDisturbance
 from quadtrack.reference.library import circle
-from quadtrack.reference.trajectory import REF_P, REF_SIZE
+from quadtrack.reference.trajectory import (
+    REF_A,
+    REF_J,
+    REF_P,
+    REF_PSI,
+    REF_PSIDOT,
+    REF_SIZE,
+    REF_V,
+)
 from quadtrack.study.options_study import drops_printed_term
 
 CALM = SinusoidalDisturbance(onset=1e9)
@@ -119,3 +129,45 @@ def test_unused_reference_derivatives_are_not_silently_ignored():
            "acceleration": [0.1, 0, 0]}
     with pytest.warns(UserWarning, match="feedforward"):
         fc.step(0.0, [0, 0, 0], [0, 0, 0], ref)
+
+
+def _helix_reference(t):
+    """A helix with a heading oscillation, its derivatives analytic (REF_* layout)."""
+    ref = np.zeros(REF_SIZE)
+    w1, w2 = 0.7, 0.5
+    ref[REF_P:REF_P + 3] = (3 * math.sin(w1 * t), 2 * math.cos(w2 * t), 0.3 * t)
+    ref[REF_V:REF_V + 3] = (3 * w1 * math.cos(w1 * t), -2 * w2 * math.sin(w2 * t), 0.3)
+    ref[REF_A:REF_A + 3] = (-3 * w1**2 * math.sin(w1 * t), -2 * w2**2 * math.cos(w2 * t), 0.0)
+    ref[REF_J:REF_J + 3] = (-3 * w1**3 * math.cos(w1 * t), 2 * w2**3 * math.sin(w2 * t), 0.0)
+    ref[REF_PSI] = 0.4 * math.sin(0.3 * t)
+    ref[REF_PSIDOT] = 0.12 * math.cos(0.3 * t)
+    return ref
+
+
+@pytest.mark.parametrize("theta_d", ["atan2", "arctan"])
+def test_reference_attitude_rate_is_the_derivative_of_35_along_the_reference(theta_d):
+    """With the estimate on the reference and no drag, F + g e3 = P_d'' + g e3, so (35) gives
+    phi_d(t), theta_d(t) of the reference alone: ``attitude_rate = "reference"`` must be their
+    time derivative (central difference, h = 1e-4 s)."""
+    opts = q.PaperOptions(feedforward="reference", attitude_rate="reference", theta_d=theta_d)
+    V = q.VehicleParams(translational_damping=(0.0, 0.0, 0.0))
+
+    def desired(t):
+        ref = _helix_reference(t)
+        xh = np.zeros(18)
+        xh[0:3] = ref[REF_P:REF_P + 3]
+        xh[3:6] = ref[REF_V:REF_V + 3]
+        y = np.zeros(6)
+        y[0:3] = ref[REF_P:REF_P + 3]  # measured on the reference
+        aux = np.zeros(AUX_SIZE)
+        controller_compute(KIND_RA_BSC, y, np.zeros(6), xh, ref, np.zeros(CS_SIZE),
+                           q.BacksteppingGains().pack(), V.pack(), input_limits(V, opts),
+                           opts.pack(), 0.0025, aux)
+        return aux[AUX_X4BAR:AUX_X4BAR + 3].copy(), aux[AUX_X4BARDOT:AUX_X4BARDOT + 3].copy()
+
+    h = 1e-4
+    for t in (0.3, 2.1, 7.7, 12.4):
+        _, rate = desired(t)
+        numeric = (desired(t + h)[0] - desired(t - h)[0]) / (2 * h)
+        assert np.any(np.abs(rate[:2]) > 1e-3)  # the helix tilts and turns the demand
+        np.testing.assert_allclose(rate, numeric, rtol=1e-6, atol=1e-9)

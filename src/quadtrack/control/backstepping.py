@@ -57,6 +57,7 @@ from quadtrack.control.gains import (
 from quadtrack.control.options import (
     ATT_RATE_DIFFERENCE,
     ATT_RATE_FILTER,
+    ATT_RATE_REFERENCE,
     LOOP_DELAY,
     LOOP_EXCLUDE,
     O_ATAN2,
@@ -70,7 +71,7 @@ from quadtrack.control.options import (
 )
 from quadtrack.observer.eso import H_X1, H_X2, H_X3, H_X4, H_X5, H_X6
 from quadtrack.plant.thrust import thrust_direction_into
-from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_PSIDOT, REF_V
+from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_LAMBDA1, V_LAMBDA2, V_MASS
 
 KIND_BSC = 0  # kinds of the registry (control/registry.py), which names them
@@ -320,24 +321,48 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     # Derivative of the desired attitude for (38); psi_d' from the reference with
     # feedforward = "reference".
     mode = opts[O_ATT_RATE]
-    for i in range(3):
-        xb = aux[AUX_X4BAR + i]
-        if i == 2 and ff_ref:
-            aux[AUX_X4BARDOT + i] = ref[REF_PSIDOT]
-        elif mode == ATT_RATE_FILTER:
-            xf = cs[CS_X4F + i]
-            if not started:
-                xf = xb if init_measured else 0.0
-            diff = xb - xf
-            aux[AUX_X4BARDOT + i] = (wrap_angle(diff) if i == 2 else diff) / gp[G_TAU4]
-        elif mode == ATT_RATE_DIFFERENCE:
-            prev = cs[CS_X4BAR_PREV + i]
-            if not started:
-                prev = xb if init_measured else 0.0
-            diff = xb - prev
-            aux[AUX_X4BARDOT + i] = (wrap_angle(diff) if i == 2 else diff) / dt
-        else:
-            aux[AUX_X4BARDOT + i] = 0.0
+    if mode == ATT_RATE_REFERENCE:
+        # (35) differentiated along the reference, F' = P_d''' (the feedback part held):
+        # phi_d = asin(a), a = (w0 s - w1 c) / |w|;  theta_d = atan2(w0 c + w1 s, w2)
+        j0 = ref[REF_J]
+        j1 = ref[REF_J + 1]
+        j2 = ref[REF_J + 2]
+        dpsi = ref[REF_PSIDOT]
+        dphi = 0.0
+        dtheta = 0.0
+        if nw > _TINY:
+            a = (w0 * sp - w1 * cp) / nw
+            dn = (w0 * j0 + w1 * j1 + w2 * j2) / nw
+            da = (j0 * sp + w0 * cp * dpsi - j1 * cp + w1 * sp * dpsi - a * dn) / nw
+            ca = 1.0 - a * a
+            if ca > _TINY:
+                dphi = da / math.sqrt(ca)
+        pn = w0 * cp + w1 * sp
+        den = pn * pn + w2 * w2
+        if den > _TINY:
+            dtheta = ((j0 * cp - w0 * sp * dpsi + j1 * sp + w1 * cp * dpsi) * w2 - pn * j2) / den
+        aux[AUX_X4BARDOT] = dphi
+        aux[AUX_X4BARDOT + 1] = dtheta
+        aux[AUX_X4BARDOT + 2] = dpsi
+    else:
+        for i in range(3):
+            xb = aux[AUX_X4BAR + i]
+            if i == 2 and ff_ref:
+                aux[AUX_X4BARDOT + i] = ref[REF_PSIDOT]
+            elif mode == ATT_RATE_FILTER:
+                xf = cs[CS_X4F + i]
+                if not started:
+                    xf = xb if init_measured else 0.0
+                diff = xb - xf
+                aux[AUX_X4BARDOT + i] = (wrap_angle(diff) if i == 2 else diff) / gp[G_TAU4]
+            elif mode == ATT_RATE_DIFFERENCE:
+                prev = cs[CS_X4BAR_PREV + i]
+                if not started:
+                    prev = xb if init_measured else 0.0
+                diff = xb - prev
+                aux[AUX_X4BARDOT + i] = (wrap_angle(diff) if i == 2 else diff) / dt
+            else:
+                aux[AUX_X4BARDOT + i] = 0.0
 
     # (36)-(40): virtual angular rate and its filtered derivative.
     for i in range(3):

@@ -359,6 +359,8 @@ class FlightController:
         # the paper's law reads the reference's derivatives only with feedforward = "reference"
         self._ff_reference = (self.options.feedforward == "reference"
                               or not isinstance(self.gains, BacksteppingGains))
+        # the heading rate (and the jerk) also with attitude_rate = "reference"
+        self._rate_reference = self._ff_reference or self.options.attitude_rate == "reference"
         self._warned_unused = False
         self._input_bound = 100.0 * np.maximum(self._limits, 1.0)
         self._names = {B_MEAS + i: f"position[{i}]" if i < 3 else f"attitude[{i - 3}]"
@@ -426,9 +428,10 @@ class FlightController:
         reference : mapping
             ``position`` (3) [m], ``velocity`` (3) [m/s], ``heading`` [rad]; ``acceleration``
             (3) [m/s^2] and ``heading_rate`` [rad/s] are used with ``options.feedforward =
-            "reference"`` (a warning says so once if given otherwise); ``jerk`` (3) [m/s^3]
-            feeds INDI's rate feed-forward (missing: zero). A trajectory's ``__call__(t)``
-            output fits.
+            "reference"`` (a warning says so once if given otherwise; ``heading_rate`` also with
+            ``options.attitude_rate = "reference"``); ``jerk`` (3) [m/s^3] feeds INDI's rate
+            feed-forward and ``attitude_rate = "reference"`` (missing: zero). A trajectory's
+            ``__call__(t)`` output fits.
         velocity, angular_rate : array_like (3,), optional
             Measured ``P'`` and ``Theta'`` (Euler-angle rates); required by the controllers
             that measure them (BSC, SE3, PID, INDI: ``quadtrack controllers``), ignored by the
@@ -570,8 +573,9 @@ class FlightController:
             buf[B_REF + REF_PSIDOT] = 0.0 if rate is None else rate
         except (TypeError, ValueError):
             raise InputError("reference.heading_rate", rate, "must be a number") from None
-        if not self._ff_reference and not self._warned_unused and (
-                rate is not None or (acc is not None and np.any(np.asarray(acc) != 0))):
+        if not self._warned_unused and (
+                (rate is not None and not self._rate_reference)
+                or (acc is not None and np.any(np.asarray(acc) != 0) and not self._ff_reference)):
             self._warned_unused = True
             warnings.warn("reference acceleration / heading_rate are not used with "
                           "options.feedforward = 'filter' (the paper's filters (26), (38)); "

@@ -34,7 +34,7 @@ OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "algebraic_loop": ("solve", "delay", "exclude"),
     "delta_f": ("realized", "thrust"),
     "delta_u2_units": ("input", "rate"),
-    "attitude_rate": ("filter", "difference", "zero"),
+    "attitude_rate": ("filter", "difference", "zero", "reference"),
     "eso_init": ("zero", "measured"),
     "filter_init": ("zero", "measured"),
     "d2": ("torque", "angular_acceleration"),
@@ -58,7 +58,7 @@ from quadtrack.plant.options import O_B1_PRINTED, O_D2_ACCEL, PLANT_FLAGS  # noq
 O_LOOP = 1  # 0 solve, 1 delay, 2 exclude
 O_DF_THRUST = 2
 O_DU2_RATE = 3
-O_ATT_RATE = 4  # 0 filter, 1 difference, 2 zero
+O_ATT_RATE = 4  # 0 filter, 1 difference, 2 zero, 3 reference
 O_FILTER_INIT_MEASURED = 6
 O_ATAN2 = 8
 O_UMAX_MOMENT = 9
@@ -75,6 +75,7 @@ LOOP_EXCLUDE = 2
 ATT_RATE_FILTER = 0
 ATT_RATE_DIFFERENCE = 1
 ATT_RATE_ZERO = 2
+ATT_RATE_REFERENCE = 3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,9 +107,12 @@ class PaperOptions:
     delta_u2_units : {"input", "rate"}
         In (46) ``zeta2_dot = -k6 zeta2 + dU2`` adds an input (N) to a rate error (rad/s); (50)
         needs ``B5 dU2``. ``input``: as printed; ``rate``: ``zeta2_dot = -k6 zeta2 + B5 dU2``.
-    attitude_rate : {"filter", "difference", "zero"}
+    attitude_rate : {"filter", "difference", "zero", "reference"}
         How the derivative of the desired attitude in (38) is obtained: a first-order filter like
-        (26)/(40) with constant ``tau4``; a backward difference over one period; or zero.
+        (26)/(40) with constant ``tau4``; a backward difference over one period; zero; or, an
+        extension of the paper, along the reference: (35) differentiated with ``F' = P_d'''``
+        (the reference's jerk; the feedback part of ``F`` held) and ``psi_d'`` the reference's
+        heading rate, a feed-forward that differentiates no measurement.
     eso_init : {"zero", "measured"}
         ESO initial state: all zero, or position and attitude estimates set to the first
         measurement (the rest zero).

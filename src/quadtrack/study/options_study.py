@@ -44,6 +44,8 @@ _FIXED = {"b1": "standard", "eso_integration": "rk4", "eso_input": "applied",
           "eso_init": "zero", "filter_init": "zero", "feedforward": "filter"}
 #: Readings that drop a term the paper prints: never part of ``matched``.
 DROPS_PRINTED_TERM: dict[str, tuple[str, ...]] = {"attitude_rate": ("zero",)}
+#: Extensions of the law, not readings of the paper: never searched.
+EXTENSIONS: dict[str, tuple[str, ...]] = {"attitude_rate": ("reference",)}
 #: The options each controller's trajectory depends on (others cannot change its result).
 DEPENDS: dict[str, tuple[str, ...]] = {
     "BSC": ("b1", "attitude_rate", "filter_init", "d2", "theta_d", "u_max_units", "feedforward"),
@@ -158,7 +160,9 @@ def search(names: Iterable[str], base_options: PaperOptions | None = None,
     base_options = base_options or preset("matched")
     names = list(names)
     sets = [base_options.replace(**dict(zip(names, combo, strict=True)))
-            for combo in itertools.product(*(OPTION_CHOICES[n] for n in names))]
+            for combo in itertools.product(*(
+                tuple(c for c in OPTION_CHOICES[n] if c not in EXTENSIONS.get(n, ()))
+                for n in names))]
     if admissible_only:
         sets = [o for o in sets if not drops_printed_term(o)]
     return sorted(evaluate_many(sets, base, workers), key=lambda s: s.score)
