@@ -17,8 +17,12 @@ from ``F`` and ``psi_d``) and ``u1 = F_z / b3_z``, ``b3_z`` the vertical part of
 z-axis, so that the vertical force is ``F_z`` whatever the attitude (the tilt-compensated
 collective thrust of most quadrotor altitude loops; option ``thrust``, ``"norm"`` gives PX4's
 and the geometric law's ``u1 = |F|``); three attitude channels (Euler angles) command
-``u2, u3, u4`` with ``b0 = l / J1, l / J2, c_d / J3``; their references' derivatives are taken as
-zero (Gao's setpoint form), the position references' from the trajectory.
+``u2, u3, u4`` with ``b0 = l / J1, l / J2, c_d / J3``. The PD's reference rate ``r'`` of the
+attitude channels is the rate of the desired attitude along the reference: ``phi_d``,
+``theta_d`` differentiated with ``F' = m P_d'''`` (the reference's jerk, the feedback part of
+``F`` held) and ``psi_d'`` the reference's heading rate (option ``attitude_rate``; ``"zero"``
+is Gao's setpoint form, ``r' = 0``, which lags every turning demand: 17 cm on a 2 m circle at
+0.5 rad/s). The position channels take their references' derivatives from the trajectory.
 
 It measures position and attitude only, like RAS-BSC: every rate comes from its own LESOs.
 
@@ -67,10 +71,10 @@ from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
-from quadtrack.control.setpoints import limit_thrust_vector
+from quadtrack.control.setpoints import attitude_rates_along_reference, limit_thrust_vector
 from quadtrack.errors import InputError
 from quadtrack.plant.thrust import thrust_direction_into
-from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
+from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
 
 __all__ = ["ADRCGains"]
@@ -82,7 +86,8 @@ D_TILT_TAN = 12
 D_TAU = 13  # nominal motor time constant of the LESOs' input model [s]
 D_DELAY = 14  # nominal delay of each channel's measurement behind its LESO's input [s] (6)
 D_VERTICAL = 20  # 1: u1 = m s_z / b3_z of the measured attitude, 0: u1 = m |s|
-D_SIZE = 21
+D_ATT_RATE = 21  # 1: the attitude references' rates along the reference, 0: zero (Gao's form)
+D_SIZE = 22
 #: thrust = "vertical" divides by at least cos 60 deg (at most twice the vertical demand).
 VERTICAL_MIN_COS = 0.5
 
@@ -132,6 +137,9 @@ class ADRCGains:
         with ``m |s|`` an attitude lagging a noisy horizontal demand is less tilted than the
         demand, on average, and climbs, an input the z LESO is told of and so does not reject
         (``f450-realistic``: 0.85 m above the reference against 0.006 m with ``"vertical"``).
+    attitude_rate : {"zero", "reference"}
+        ``r'`` of the attitude channels' PD: zero (Gao's setpoint form) or the desired
+        attitude's rate along the reference (module docstring).
     """
 
     wc: tuple[float, ...] = (math.sqrt(0.8 * 0.38), math.sqrt(0.8 * 0.38),
@@ -142,6 +150,7 @@ class ADRCGains:
     tau_m: float = 0.04
     delay_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     thrust: str = "vertical"
+    attitude_rate: str = "reference"
 
     def __post_init__(self) -> None:
         for name in ("wc", "wo"):
@@ -153,6 +162,7 @@ class ADRCGains:
         object.__setattr__(self, "tau_m", v.nonnegative("tau_m", self.tau_m))
         object.__setattr__(self, "delay_s", v.vector("delay_s", self.delay_s, 6, v.nonnegative))
         v.choice("thrust", self.thrust, ("norm", "vertical"))
+        v.choice("attitude_rate", self.attitude_rate, ("zero", "reference"))
 
     def replace(self, **changes) -> ADRCGains:
         """Copy with some gains changed (validated again)."""
@@ -161,7 +171,8 @@ class ADRCGains:
     def pack(self) -> np.ndarray:
         """Flat float64 array read by the kernels (layout ``D_*``)."""
         return np.array([*self.wc, *self.wo, math.tan(math.radians(self.tilt_max_deg)),
-                         self.tau_m, *self.delay_s, 1.0 if self.thrust == "vertical" else 0.0])
+                         self.tau_m, *self.delay_s, 1.0 if self.thrust == "vertical" else 0.0,
+                         1.0 if self.attitude_rate == "reference" else 0.0])
 
 
 @kernel
@@ -214,7 +225,14 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
     aux[AUX_X4BAR] = phi_d
     aux[AUX_X4BAR + 1] = theta_d
     aux[AUX_X4BAR + 2] = psi_d
-    # attitude channels: b0 = l / J (roll, pitch), c_d / J3 (yaw); reference derivatives zero
+    # the attitude references' rates: along the reference (s' = the reference's jerk, the
+    # feedback part held), or zero (Gao's setpoint form)
+    r0 = r1 = r2 = 0.0
+    if gp[D_ATT_RATE] != 0.0:
+        r2 = ref[REF_PSIDOT]
+        r0, r1 = attitude_rates_along_reference(s0, s1, s2, sp, cp, ref[REF_J], ref[REF_J + 1],
+                                                ref[REF_J + 2], r2)
+    # attitude channels: b0 = l / J (roll, pitch), c_d / J3 (yaw)
     for j in range(3):
         c = 3 + j
         wc = gp[D_WC + c]
@@ -223,7 +241,8 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
         if j == 2:
             err = wrap_angle(err)
         b0j = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j]
-        aux[AUX_U + 1 + j] = (wc * wc * err - 2.0 * wc * z2 - z3) / b0j
+        rdot = r0 if j == 0 else (r1 if j == 1 else r2)
+        aux[AUX_U + 1 + j] = (wc * wc * err + 2.0 * wc * (rdot - z2) - z3) / b0j
 
 
 @kernel(inline=True)
@@ -285,4 +304,5 @@ SEARCH_SPACE: tuple[Dim, ...] = tuple(
     for k in ("wc", "wo")
     for axes, comp in (("xy", (0, 1)), ("z", (2,)), ("rp", (3, 4)), ("yaw", (5,)))
 )
-SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "tau_m", "delay_s", "thrust")  # limits and models
+SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "tau_m", "delay_s", "thrust",
+                                 "attitude_rate")  # limits and models

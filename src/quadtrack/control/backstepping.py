@@ -69,6 +69,7 @@ from quadtrack.control.options import (
     O_FILTER_INIT_MEASURED,
     O_LOOP,
 )
+from quadtrack.control.setpoints import attitude_rates_along_reference
 from quadtrack.observer.eso import H_X1, H_X2, H_X3, H_X4, H_X5, H_X6
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
@@ -322,25 +323,10 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     # feedforward = "reference".
     mode = opts[O_ATT_RATE]
     if mode == ATT_RATE_REFERENCE:
-        # (35) differentiated along the reference, F' = P_d''' (the feedback part held):
-        # phi_d = asin(a), a = (w0 s - w1 c) / |w|;  theta_d = atan2(w0 c + w1 s, w2)
-        j0 = ref[REF_J]
-        j1 = ref[REF_J + 1]
-        j2 = ref[REF_J + 2]
+        # (35) differentiated along the reference, F' = P_d''' (the feedback part held)
         dpsi = ref[REF_PSIDOT]
-        dphi = 0.0
-        dtheta = 0.0
-        if nw > _TINY:
-            a = (w0 * sp - w1 * cp) / nw
-            dn = (w0 * j0 + w1 * j1 + w2 * j2) / nw
-            da = (j0 * sp + w0 * cp * dpsi - j1 * cp + w1 * sp * dpsi - a * dn) / nw
-            ca = 1.0 - a * a
-            if ca > _TINY:
-                dphi = da / math.sqrt(ca)
-        pn = w0 * cp + w1 * sp
-        den = pn * pn + w2 * w2
-        if den > _TINY:
-            dtheta = ((j0 * cp - w0 * sp * dpsi + j1 * sp + w1 * cp * dpsi) * w2 - pn * j2) / den
+        dphi, dtheta = attitude_rates_along_reference(
+            w0, w1, w2, sp, cp, ref[REF_J], ref[REF_J + 1], ref[REF_J + 2], dpsi)
         aux[AUX_X4BARDOT] = dphi
         aux[AUX_X4BARDOT + 1] = dtheta
         aux[AUX_X4BARDOT + 2] = dpsi

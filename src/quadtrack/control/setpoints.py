@@ -1,7 +1,8 @@
 """Shared setpoint kernels of the baselines: the thrust vector within its tilt and thrust limits,
 as PX4's position controller applies them (``ControlMath::limitTilt``, then the thrust
-magnitude), and the desired body axes from a thrust direction and a heading (PX4's
-``bodyzToAttitude``, the geometric law's ``R_d``)."""
+magnitude), the desired body axes from a thrust direction and a heading (PX4's
+``bodyzToAttitude``, the geometric law's ``R_d``), and the rates of the desired roll and pitch
+along the reference."""
 
 from __future__ import annotations
 
@@ -50,3 +51,26 @@ def desired_axes(b30, b31, b32, psi, f0, f1, f2):
     b20, b21, b22 = a0 / na, a1 / na, a2 / na
     return (b21 * b32 - b22 * b31, b22 * b30 - b20 * b32, b20 * b31 - b21 * b30, b20, b21, b22)
 
+
+
+@kernel(inline=True)
+def attitude_rates_along_reference(w0, w1, w2, sp, cp, j0, j1, j2, dpsi):
+    """Time derivatives of ``phi_d = asin((w0 s - w1 c) / |w|)`` and ``theta_d = atan2(w0 c + w1 s,
+    w2)`` (ZYX, ``s, c`` the sine and cosine of ``psi_d``) with ``w' = (j0, j1, j2)`` (the
+    reference's jerk: the feedback part of ``w`` held) and ``psi_d' = dpsi``; returns
+    ``(phi_d', theta_d')``, zero where the map is singular."""
+    dphi = 0.0
+    dtheta = 0.0
+    nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    if nw > 1e-12:
+        a = (w0 * sp - w1 * cp) / nw
+        dn = (w0 * j0 + w1 * j1 + w2 * j2) / nw
+        da = (j0 * sp + w0 * cp * dpsi - j1 * cp + w1 * sp * dpsi - a * dn) / nw
+        ca = 1.0 - a * a
+        if ca > 1e-12:
+            dphi = da / math.sqrt(ca)
+    pn = w0 * cp + w1 * sp
+    den = pn * pn + w2 * w2
+    if den > 1e-12:
+        dtheta = ((j0 * cp - w0 * sp * dpsi + j1 * sp + w1 * cp * dpsi) * w2 - pn * j2) / den
+    return dphi, dtheta
