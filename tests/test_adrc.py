@@ -13,11 +13,7 @@ from quadtrack.control.adrc import ADRCGains, adrc_commit, adrc_compute
 from quadtrack.errors import InputError
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import (
-    REF_A,
-    REF_J,
     REF_P,
-    REF_PSI,
-    REF_PSIDOT,
     REF_SIZE,
     REF_V,
 )
@@ -186,22 +182,9 @@ def test_thrust_mode_is_validated():
     assert ADRCGains().thrust == "vertical"
 
 
-def _helix(t):
-    """A helix with a turning heading, derivatives analytic (REF_* layout)."""
-    ref = np.zeros(REF_SIZE)
-    w1, w2 = 0.7, 0.5
-    ref[REF_P:REF_P + 3] = (3 * np.sin(w1 * t), 2 * np.cos(w2 * t), 0.3 * t)
-    ref[REF_V:REF_V + 3] = (3 * w1 * np.cos(w1 * t), -2 * w2 * np.sin(w2 * t), 0.3)
-    ref[REF_A:REF_A + 3] = (-3 * w1**2 * np.sin(w1 * t), -2 * w2**2 * np.cos(w2 * t), 0.0)
-    ref[REF_J:REF_J + 3] = (-3 * w1**3 * np.cos(w1 * t), 2 * w2**3 * np.sin(w2 * t), 0.0)
-    ref[REF_PSI] = 0.4 * np.sin(0.3 * t)
-    ref[REF_PSIDOT] = 0.12 * np.cos(0.3 * t)
-    return ref
-
-
-def _adrc_on_reference(t, mode):
+def _adrc_on_reference(helix, t, mode):
     """adrc_compute with the position LESOs on the reference (no feedback), attitude LESOs at 0."""
-    ref = _helix(t)
+    ref = helix(t)
     cs = np.zeros(adrc.CS_SIZE)
     cs[adrc.CS_STARTED] = 1.0
     for i in range(3):
@@ -213,16 +196,17 @@ def _adrc_on_reference(t, mode):
     return aux[adrc.AUX_X4BAR:adrc.AUX_X4BAR + 3].copy(), aux[adrc.AUX_U + 1:adrc.AUX_U + 4].copy()
 
 
-def test_the_attitude_pd_takes_the_desired_attitudes_rate_along_the_reference():
+def test_the_attitude_pd_takes_the_desired_attitudes_rate_along_the_reference(helix_reference):
     """With r' along the reference the attitude commands gain 2 w_c r' / b0 over Gao's setpoint
     form, and r' is the time derivative of the desired attitude (central difference)."""
     g = ADRCGains()
     b0 = np.array([VP[V_ARM] / VP[V_J], VP[V_ARM] / VP[V_J + 1], VP[V_CD] / VP[V_J + 2]])
     h = 1e-4
     for t in (0.4, 3.3, 9.1):
-        _, u_zero = _adrc_on_reference(t, "zero")
-        _, u_ref = _adrc_on_reference(t, "reference")
-        ahead, behind = _adrc_on_reference(t + h, "zero")[0], _adrc_on_reference(t - h, "zero")[0]
+        _, u_zero = _adrc_on_reference(helix_reference, t, "zero")
+        _, u_ref = _adrc_on_reference(helix_reference, t, "reference")
+        ahead = _adrc_on_reference(helix_reference, t + h, "zero")[0]
+        behind = _adrc_on_reference(helix_reference, t - h, "zero")[0]
         rate = (ahead - behind) / (2 * h)
         assert np.abs(rate[:2]).max() > 1e-3
         wc = np.asarray(g.wc[3:6])

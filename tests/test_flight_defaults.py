@@ -29,11 +29,7 @@ from quadtrack.control.backstepping import (
 from quadtrack.disturbance import SinusoidalDisturbance
 from quadtrack.reference.library import circle
 from quadtrack.reference.trajectory import (
-    REF_A,
-    REF_J,
     REF_P,
-    REF_PSI,
-    REF_PSIDOT,
     REF_SIZE,
     REF_V,
 )
@@ -131,21 +127,9 @@ def test_unused_reference_derivatives_are_not_silently_ignored():
         fc.step(0.0, [0, 0, 0], [0, 0, 0], ref)
 
 
-def _helix_reference(t):
-    """A helix with a heading oscillation, its derivatives analytic (REF_* layout)."""
-    ref = np.zeros(REF_SIZE)
-    w1, w2 = 0.7, 0.5
-    ref[REF_P:REF_P + 3] = (3 * math.sin(w1 * t), 2 * math.cos(w2 * t), 0.3 * t)
-    ref[REF_V:REF_V + 3] = (3 * w1 * math.cos(w1 * t), -2 * w2 * math.sin(w2 * t), 0.3)
-    ref[REF_A:REF_A + 3] = (-3 * w1**2 * math.sin(w1 * t), -2 * w2**2 * math.cos(w2 * t), 0.0)
-    ref[REF_J:REF_J + 3] = (-3 * w1**3 * math.cos(w1 * t), 2 * w2**3 * math.sin(w2 * t), 0.0)
-    ref[REF_PSI] = 0.4 * math.sin(0.3 * t)
-    ref[REF_PSIDOT] = 0.12 * math.cos(0.3 * t)
-    return ref
-
-
 @pytest.mark.parametrize("theta_d", ["atan2", "arctan"])
-def test_reference_attitude_rate_is_the_derivative_of_35_along_the_reference(theta_d):
+def test_reference_attitude_rate_is_the_derivative_of_35_along_the_reference(theta_d,
+                                                                          helix_reference):
     """With the estimate on the reference and no drag, F + g e3 = P_d'' + g e3, so (35) gives
     phi_d(t), theta_d(t) of the reference alone: ``attitude_rate = "reference"`` must be their
     time derivative (central difference, h = 1e-4 s)."""
@@ -153,7 +137,7 @@ def test_reference_attitude_rate_is_the_derivative_of_35_along_the_reference(the
     V = q.VehicleParams(translational_damping=(0.0, 0.0, 0.0))
 
     def desired(t):
-        ref = _helix_reference(t)
+        ref = helix_reference(t)
         xh = np.zeros(18)
         xh[0:3] = ref[REF_P:REF_P + 3]
         xh[3:6] = ref[REF_V:REF_V + 3]

@@ -71,7 +71,11 @@ from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
-from quadtrack.control.setpoints import attitude_rates_along_reference, limit_thrust_vector
+from quadtrack.control.setpoints import (
+    attitude_rates_along_reference,
+    limit_thrust_vector,
+    vertical_thrust,
+)
 from quadtrack.errors import InputError
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
@@ -88,8 +92,6 @@ D_DELAY = 14  # nominal delay of each channel's measurement behind its LESO's in
 D_VERTICAL = 20  # 1: u1 = m s_z / b3_z of the measured attitude, 0: u1 = m |s|
 D_ATT_RATE = 21  # 1: the attitude references' rates along the reference, 0: zero (Gao's form)
 D_SIZE = 22
-#: thrust = "vertical" divides by at least cos 60 deg (at most twice the vertical demand).
-VERTICAL_MIN_COS = 0.5
 
 # State: six LESOs (z1, z2, z3 each), past RAS-BSC's diagnostic slots; started flag.
 CS_Z = 25  # channel c at CS_Z + 3 c (18)
@@ -210,7 +212,7 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
     if gp[D_VERTICAL] != 0.0:
         # the vertical part of the thrust is m s_z whatever the attitude: u1 = m s_z / b3_z
         thrust_direction_into(y[3], y[4], y[5], False, aux, A_B3)
-        aux[AUX_U] = m * max(0.0, s2) / max(aux[A_B3 + 2], VERTICAL_MIN_COS)
+        aux[AUX_U] = vertical_thrust(m, s2, aux[A_B3 + 2])
     else:
         aux[AUX_U] = m * n
     # desired roll and pitch from b3 = F/|F| and psi_d (ZYX)

@@ -50,8 +50,9 @@ from quadtrack.control.gains import (
     G_TAU2,
     G_TAU4,
     G_TAU5,
-    G_THRUST_PROJECTED,
+    G_THRUST,
     G_TILT_TAN,
+    THRUST_NORM,
     THRUST_VERTICAL,
 )
 from quadtrack.control.options import (
@@ -69,7 +70,7 @@ from quadtrack.control.options import (
     O_FILTER_INIT_MEASURED,
     O_LOOP,
 )
-from quadtrack.control.setpoints import attitude_rates_along_reference
+from quadtrack.control.setpoints import attitude_rates_along_reference, vertical_thrust
 from quadtrack.observer.eso import H_X1, H_X2, H_X3, H_X4, H_X5, H_X6
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
@@ -106,8 +107,6 @@ AUX_WNORM = 31  # |F + g e3| of the commanded thrust vector (after the tilt limi
 AUX_SIZE = 32
 
 _TINY = 1e-12
-#: thrust = "vertical" divides by at least cos 60 deg (at most twice the vertical demand).
-_VERTICAL_MIN_COS = 0.5
 
 
 @kernel(inline=True)
@@ -282,15 +281,15 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     aux[AUX_WNORM] = nw
     u1 = m * nw
-    if gp[G_THRUST_PROJECTED] != 0.0:
+    if gp[G_THRUST] != THRUST_NORM:
         # thrust along the body z-axis the vehicle has now: u1 = m w . B1(Theta)
         att0 = y[3] if bsc else xh[H_X4]
         att1 = y[4] if bsc else xh[H_X4 + 1]
         att2 = y[5] if bsc else xh[H_X4 + 2]
         thrust_direction_into(att0, att1, att2, opts[O_B1_PRINTED] != 0, aux, AUX_B1_MEASURED)
-        if gp[G_THRUST_PROJECTED] == THRUST_VERTICAL:
+        if gp[G_THRUST] == THRUST_VERTICAL:
             # the vertical part of the thrust is m w_z: u1 = m w_z / (B1(Theta) . e3)
-            u1 = m * max(0.0, w2) / max(aux[AUX_B1_MEASURED + 2], _VERTICAL_MIN_COS)
+            u1 = vertical_thrust(m, w2, aux[AUX_B1_MEASURED + 2])
         else:
             u1 = m * max(0.0, w0 * aux[AUX_B1_MEASURED] + w1 * aux[AUX_B1_MEASURED + 1]
                          + w2 * aux[AUX_B1_MEASURED + 2])

@@ -23,8 +23,10 @@ G_TAU4 = 19
 G_TAU5 = 20
 G_TILT_TAN = 21  # tan(max tilt) of the desired thrust direction, < 0: unlimited
 G_POS_ESTIMATE = 22  # 1: position feedback of (23)-(25) from the ESO estimate
-G_THRUST_PROJECTED = 23  # 0: u1 = m |w|; 1: m w . B1(Theta); THRUST_VERTICAL: m w_z / b3_z
-THRUST_VERTICAL = 2.0
+G_THRUST = 23  # u1 of (35), one of THRUST_*
+THRUST_NORM = 0.0  # m |w|
+THRUST_PROJECTED = 1.0  # m w . B1(Theta)
+THRUST_VERTICAL = 2.0  # m w_z / (B1(Theta) . e3)
 G_SIZE = 24
 
 
@@ -94,8 +96,8 @@ class BacksteppingGains:
         a[G_TAU2], a[G_TAU4], a[G_TAU5] = self.tau2, self.tau4, self.tau5
         a[G_TILT_TAN] = -1.0 if max_tilt_deg is None else math.tan(math.radians(max_tilt_deg))
         a[G_POS_ESTIMATE] = 1.0 if control.position_feedback == "estimate" else 0.0
-        a[G_THRUST_PROJECTED] = {"norm": 0.0, "projected": 1.0,
-                                 "vertical": THRUST_VERTICAL}[control.thrust]
+        a[G_THRUST] = {"norm": THRUST_NORM, "projected": THRUST_PROJECTED,
+                       "vertical": THRUST_VERTICAL}[control.thrust]
         return a
 
 

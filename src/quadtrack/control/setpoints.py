@@ -1,8 +1,8 @@
 """Shared setpoint kernels of the baselines: the thrust vector within its tilt and thrust limits,
 as PX4's position controller applies them (``ControlMath::limitTilt``, then the thrust
 magnitude), the desired body axes from a thrust direction and a heading (PX4's
-``bodyzToAttitude``, the geometric law's ``R_d``), and the rates of the desired roll and pitch
-along the reference."""
+``bodyzToAttitude``, the geometric law's ``R_d``), the collective thrust that holds a vertical
+force, and the rates of the desired roll and pitch along the reference."""
 
 from __future__ import annotations
 
@@ -11,6 +11,9 @@ import math
 from quadtrack._jit import kernel
 
 __all__: list[str] = []
+
+#: The vertical-force thrust divides by at least cos 60 deg (at most twice the vertical demand).
+VERTICAL_MIN_COS = 0.5
 
 
 @kernel(inline=True)
@@ -74,3 +77,10 @@ def attitude_rates_along_reference(w0, w1, w2, sp, cp, j0, j1, j2, dpsi):
     if den > 1e-12:
         dtheta = ((j0 * cp - w0 * sp * dpsi + j1 * sp + w1 * cp * dpsi) * w2 - pn * j2) / den
     return dphi, dtheta
+
+
+@kernel(inline=True)
+def vertical_thrust(m, fz, b3z):
+    """Collective thrust whose vertical part is ``m fz`` along a body z-axis whose vertical
+    component is ``b3z``: ``m max(fz, 0) / max(b3z, VERTICAL_MIN_COS)``."""
+    return m * max(0.0, fz) / max(b3z, VERTICAL_MIN_COS)
