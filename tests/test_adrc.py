@@ -48,8 +48,11 @@ def _gao_commit(u_app, cs, gp, cvp, aux, dt):
 
 
 def _aux(rng):
+    """What adrc_compute leaves for the commit: a measurement and its body z-axis."""
     aux = np.zeros(adrc.AUX_SIZE)
     aux[adrc.A_Y:adrc.A_Y + 6] = rng.normal(0, 0.3, 6)
+    thrust_direction_into(aux[adrc.A_Y + 3], aux[adrc.A_Y + 4], aux[adrc.A_Y + 5], False, aux,
+                          adrc.A_B3)
     return aux
 
 
@@ -79,6 +82,7 @@ def _leso_inputs(gains, u_series):
     o = adrc.CS_Z + 3 * 3
     for u2 in u_series:
         aux = np.zeros(adrc.AUX_SIZE)  # level, every measurement 0: the LESO's error stays 0
+        aux[adrc.A_B3 + 2] = 1.0  # the level body z-axis adrc_compute leaves
         cs[o:o + 3] = 0.0
         adrc_commit(np.array([10.0, u2, 0.0, 0.0]), cs, gp, VP, aux, DT)
         out.append(cs[o + 1] / DT / b0)

@@ -102,7 +102,7 @@ CS_FIRST_INPUT = 66  # 1 until the nominal rotors and the delay chains start at 
 CS_SIZE = 67
 # Per-period outputs besides AUX_U and AUX_X4BAR.
 A_Y = 0  # the measured outputs the LESOs are corrected with (6)
-A_B3 = 6  # R e3 of the measured attitude (3), scratch of the commit
+A_B3 = 6  # R e3 of the measured attitude (3), from the compute for the commit
 A_UM = 12  # what the nominal rotors deliver this period, u1..u4 (4), scratch of the commit
 AUX_SIZE = 25
 
@@ -192,6 +192,9 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
         cs[CS_STARTED] = 1.0
     for c in range(6):
         aux[A_Y + c] = y[c]
+    # R e3 of the measured attitude (the thrust direction B1 of eq. (2)), for the vertical
+    # thrust here and the position LESOs' input in the commit
+    thrust_direction_into(y[3], y[4], y[5], False, aux, A_B3)
     # position channels: commanded acceleration, b0 = 1
     ax = 0.0
     ay = 0.0
@@ -211,7 +214,6 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
     s0, s1, s2, n = limit_thrust_vector(ax, ay, az, g, gp[D_TILT_TAN], umax[0] / m)
     if gp[D_VERTICAL] != 0.0:
         # the vertical part of the thrust is m s_z whatever the attitude: u1 = m s_z / b3_z
-        thrust_direction_into(y[3], y[4], y[5], False, aux, A_B3)
         aux[AUX_U] = vertical_thrust(m, s2, aux[A_B3 + 2])
     else:
         aux[AUX_U] = m * n
@@ -257,11 +259,10 @@ def _lag(x, u, r):
 @kernel
 def adrc_commit(u_app, cs, gp, cvp, aux, dt):
     """Advance the nominal rotors and the delay chains with what was applied (backward Euler),
-    and the six LESOs with what they deliver (forward Euler)."""
+    and the six LESOs with what they deliver (forward Euler). Reads what this period's
+    ``adrc_compute`` left in ``aux``: the measurement (``A_Y``) and its body z-axis (``A_B3``)."""
     m = cvp[V_MASS]
     g = cvp[V_G]
-    # R e3 of the measured attitude (the thrust direction B1 of eq. (2)) into scratch
-    thrust_direction_into(aux[A_Y + 3], aux[A_Y + 4], aux[A_Y + 5], False, aux, A_B3)
     # nominal rotors 1 / (tau s + 1); tau = 0: the applied input itself
     first = cs[CS_FIRST_INPUT]
     cs[CS_FIRST_INPUT] = 0.0
