@@ -323,6 +323,20 @@ def test_tune_command_and_its_bad_input(suite, tmp_path, capsys):
     assert "controller" in capsys.readouterr().err
 
 
+def test_the_default_training_set_is_one_rung_of_most_families(capsys):
+    """The default training set holds a rung of every quick family but the circles and the
+    rotor fault (the held-out rungs test what tuning never saw), and ``--help`` names it."""
+    from quadtrack.bench.suite import load_suite
+    from quadtrack.tune.tuner import DEFAULT_TRAINING
+
+    families = {r.key.rsplit("-", 1)[0] for r in load_suite("quick").rungs}
+    trained = [k.rsplit("-", 1)[0] for k in DEFAULT_TRAINING]
+    assert len(trained) == len(set(trained))
+    assert families - set(trained) == {"circle", "rotor"}
+    assert main(["tune", "--help"]) == 0
+    assert ",".join(DEFAULT_TRAINING) in "".join(capsys.readouterr().out.split())
+
+
 def test_campaign_and_bench_fly_a_gains_file(suite, tmp_path):
     import tomllib
 
@@ -407,3 +421,27 @@ def test_tuning_writes_each_trials_results_once(suite, tmp_path):
         assert set(t.user_attrs) <= {"hand", RESULT_ATTR}
         assert "certified" in t.user_attrs[RESULT_ATTR]
     assert len(r.trials) == 4 and "feasible" in r.trials
+
+
+def test_a_trials_failed_runs_are_counted_per_rung():
+    """The objective counts a trial's failed runs per rung, so that a summary names every rung
+    a returned trial fails, also one where only some of its runs fail (its mean ratio then
+    stays below a failure's)."""
+    from quadtrack.tune.tuner import FAIL, TrainingSet, objectives, reference
+
+    training = TrainingSet("s", ("a", "b"), 3, 0, 3.0,
+                           tuple((k, i, None) for k in ("a", "b") for i in range(3)))
+
+    def run(rmse, max_err, status="ok"):
+        return {"status": status, "rmse": rmse, "max_err": max_err, "head": 0.2, "smooth": 1.0}
+
+    hand = [run(0.2, 0.5)] * 6
+    ref = reference(hand, training)
+    trial = [run(0.2, 0.5), run(0.1, 0.3), run(2.0, 4.0),  # a: one lost track
+             run(0.2, 0.5), run(math.nan, math.nan, "crashed"), run(0.4, 3.5)]  # b: two
+    _, fails, _, per, failed = objectives(trial, training, ref, 1.0, False)
+    assert fails == 3 and failed == {"a": 1, "b": 2}
+    # a failed run counts FAIL plus its capped ratio: b's are 10 + 10 (no RMSE) and 10 + 2
+    assert per["b"] == pytest.approx((1.0 + 2 * FAIL + FAIL + 2.0) / 3)
+    assert per["a"] < FAIL  # the mean ratio alone would not name rung a
+    assert objectives(hand, training, ref, 1.0, False)[4] == {}

@@ -363,8 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="bench suite the training and validation rungs come from (default "
                          "quick)")
     tp.add_argument("--train", default=None, metavar="KEYS",
-                    help="comma-separated training rungs FAMILY-INDEX (default: "
-                         "paper-0,wind-1,mismatch-0,motor-1,gates-0)")
+                    help="comma-separated training rungs FAMILY-INDEX (default: paper-0,"
+                         "steps-1,gates-0,wind-1,gust-0,mismatch-0,motor-1,sensors-1)")
     tp.add_argument("--train-seeds", type=int, default=3, metavar="N",
                     help="draws per training rung (default 3)")
     tp.add_argument("--trials", type=int, default=200, help="trials in all (default 200)")

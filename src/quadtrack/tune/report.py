@@ -127,7 +127,10 @@ def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, val
             "quadtrack": quadtrack.__version__})
         gains_file = write_gains_file(out_dir / f"tuned-{controller}.toml", tg)
         if not best["feasible"]:
-            failing = ", ".join(k for k, r in best["per_rung"].items() if r >= 10)
+            if best.get("failed_rungs") is not None:
+                failing = ", ".join(f"{k} ({n})" for k, n in best["failed_rungs"].items())
+            else:  # a study of an earlier version: the rungs whose mean ratio is a failure's
+                failing = ", ".join(k for k, r in best["per_rung"].items() if r >= 10)
             note = (f"No trial meets every constraint: the returned trial passes its "
                     f"certificate but fails {best['failures']} of {len(training.runs)} "
                     f"training runs (on {failing}); the hand gains fail "

@@ -1,7 +1,8 @@
 """``quadtrack tune``: robust gain tuning on Optuna, every trial certified before it flies.
 
-**Training set.** Rungs of a bench suite (by default five of ``quick``: the paper study, 8.5 m/s
-wind with turbulence, mass +30 %, a 0.15 s motor, the 1.5 m/s minimum-snap gates) flown over
+**Training set.** Rungs of a bench suite (by default eight of ``quick``: the paper study, the
+10 m set-point step, the 1.5 m/s minimum-snap gates, 8.5 m/s wind with turbulence, the 4 m/s
+crosswind gust, mass +30 %, a 0.15 s motor, the 5 s GPS dropout) flown over
 ``train_seeds`` draws of their random parameters from a master seed of the tuning's own, so the
 bench's seeds stay unseen (held-out validation flies them).
 
@@ -66,7 +67,8 @@ from quadtrack.tune.constraints import TUNABLE, certify_all, configurations
 __all__ = ["DEFAULT_TRAINING", "TrainingSet", "TuneResult", "run_tune"]
 
 #: Rungs of the ``quick`` suite tuned on by default.
-DEFAULT_TRAINING = ("paper-0", "wind-1", "mismatch-0", "motor-1", "gates-0")
+DEFAULT_TRAINING = ("paper-0", "steps-1", "gates-0", "wind-1", "gust-0", "mismatch-0",
+                    "motor-1", "sensors-1")
 #: What a failed run (or an unflown, infeasible trial) counts, in hand-gain RMSEs.
 FAIL = 10.0
 SAMPLERS = ("tpe", "cmaes")
@@ -283,17 +285,19 @@ def _failed(r: dict, lost: float) -> bool:
 
 
 def objectives(results: Sequence[dict], training: TrainingSet, ref: dict[str, dict[str, float]],
-               alpha: float, pareto: bool) -> tuple[list[float], int, float, dict[str, float]]:
+               alpha: float, pareto: bool
+               ) -> tuple[list[float], int, float, dict[str, float], dict[str, int]]:
     """The trial's objective values, its number of failed runs, their severity (per failed run
-    its largest stage-2 error over ``lost_track_m``, at most 10; 10 for a run that stopped)
-    and its per-rung mean ratio."""
-    ratios, effort, per = [], [], {}
+    its largest stage-2 error over ``lost_track_m``, at most 10; 10 for a run that stopped),
+    its per-rung mean ratio and its failed runs per rung (the rungs with any)."""
+    ratios, effort, per, failed = [], [], {}, {}
     fails = 0
     severity = 0.0
     for (key, _, _), r in zip(training.runs, results, strict=True):
         if _failed(r, training.lost_track_m):
             # FAIL plus how far off it was, so that failing trials still rank
             fails += 1
+            failed[key] = failed.get(key, 0) + 1
             lost = r["max_err"] / training.lost_track_m
             severity += (min(FAIL, lost) if r["status"] == "ok" and math.isfinite(lost)
                          else FAIL)
@@ -307,7 +311,7 @@ def objectives(results: Sequence[dict], training: TrainingSet, ref: dict[str, di
     vals = [cvar(ratios, alpha)]
     if pareto:
         vals.append(float(np.mean(effort)))
-    return vals, fails, severity, {k: float(np.mean(v)) for k, v in per.items()}
+    return vals, fails, severity, {k: float(np.mean(v)) for k, v in per.items()}, failed
 
 
 #: Heading RMSE below which heading errors are not told apart [deg] (the floor of its
@@ -590,9 +594,10 @@ def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: T
                                  "violated": list(verdict.violated),
                                  **{f"cert_{k}": v for k, v in verdict.figures.items()}}
         if number in results:
-            vals, fails, severity, per = objectives(results[number], training, ref, alpha,
-                                                    pareto)
-            attrs |= {"flown": True, "failures": fails, "severity": severity, "per_rung": per}
+            vals, fails, severity, per, failed = objectives(results[number], training, ref,
+                                                            alpha, pareto)
+            attrs |= {"flown": True, "failures": fails, "severity": severity, "per_rung": per,
+                      "failed_rungs": failed}
             if fails:
                 attrs["violated"].append(f"{fails} of {len(training.runs)} training runs "
                                          "failed")
@@ -651,4 +656,5 @@ def _best(study, pareto: bool) -> dict | None:
             "certificate": u.get("certificate", ""),
             "feasible": bool(u.get("feasible")),
             "failures": int(u.get("failures", 0)),
-            "per_rung": dict(u.get("per_rung") or {})}
+            "per_rung": dict(u.get("per_rung") or {}),
+            "failed_rungs": u.get("failed_rungs")}
