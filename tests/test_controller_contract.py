@@ -128,13 +128,19 @@ def test_controllers_command_lists_every_registered_controller(capsys):
         assert c.name in out and c.source in out
 
 
+#: Gains that switch on what a controller's defaults leave off (SE3's integrals: Lee et al.'s law
+#: has none), so that the step moves its diagnostics.
+DIAGNOSTICS_ON = {"SE3": {"controller_gains.SE3.ki": [0.05, 0.05, 0.05],
+                          "controller_gains.SE3.kI": [4.8, 4.8, 1.2]}}
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_declared_diagnostics_are_the_recorded_columns(name):
     spec = controller_spec(name)
     sc = q.Scenario(disturbance=CALM, trajectory=_hold((1.0, 0.0, 2.0)),
                     initial=q.InitialState(position=(0.0, 0.0, 2.0), attitude=(0, 0, 0)),
                     simulation=q.SimulationSettings(duration=2.0))
-    r = q.simulate(sc, name)
+    r = q.simulate(sc.with_overrides(DIAGNOSTICS_ON.get(name, {})), name)
     df = r.to_pandas()
     for col, unit in spec.diagnostics:
         assert col in df.columns and df.attrs["units"][col] == unit

@@ -265,7 +265,7 @@ def test_runs_with_their_own_disturbance_phases_share_a_block():
 
 def _mass_sweep(sc, controller: str, n: int):
     """``n`` packed runs of ``sc`` with the plant's mass at 0.9, 0.95, ... of its value."""
-    base = pack(sc, "RAS-BSC")
+    base = pack(sc, controller)
     runs = []
     for k in range(n):
         v = base.vehicle.copy()
@@ -304,6 +304,31 @@ def test_lane_engine_agrees_on_the_realistic_f450():
     cont[sat] = False
     np.testing.assert_allclose(acc[:, cont], acc2[:, cont], rtol=1e-9, atol=1e-10)
     assert np.abs(acc[:, sat] - acc2[:, sat]).max() <= 0.005 * per.max()
+
+
+def test_se3s_integrals_fly_in_lanes():
+    """SE3 with its integrals on (they are off by default; a tuning searches them): lanes agree
+    with the scalar engine on the F450, 0.9 to 1.05 of its model's mass, where the integrals
+    carry the weight the model lacks or has too much (measured: final states 3.5e-13 relative).
+    Where rotors saturate, the conditional integration switches on rounding, as every loop that
+    switches does (docs/lanes.md; measured with a mass 1.2-1.4 of the model's: 3e-11 with
+    k_i = 0.05, tens of per cent after 3 s with k_i = 2); its logic is tested in test_se3.py."""
+    over = {"simulation.duration": 3.0, "controller_gains.SE3.ki": [0.4, 0.4, 2.0],
+            "controller_gains.SE3.kI": [4.8, 4.8, 1.2]}
+    sc = load_scenario("f450-bench").with_overrides(over)
+    runs = _mass_sweep(sc, "SE3", 4)
+    (st, per, acc, fl), (st2, per2, acc2, fs), rep = _both_engines(runs)
+    assert rep["lanes"] == 4 and not rep.get("fallback")
+    np.testing.assert_array_equal(st, st2)
+    np.testing.assert_array_equal(per, per2)
+    for a, b in zip(fl, fs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(acc, acc2, rtol=1e-9, atol=1e-10)
+    off = load_scenario("f450-bench").with_overrides({"simulation.duration": 3.0})
+    plain = [dataclasses.replace(r, gains=pack(off, "SE3").gains) for r in runs]
+    fo: list = []
+    fly_batch(plain, fo, engine="scalar")
+    assert all(abs(a[2] - b[2]) > 1e-3 for a, b in zip(fl, fo, strict=True))  # z: they act
 
 
 def test_lane_campaign_local_and_on_dask_are_bit_identical(tmp_path):

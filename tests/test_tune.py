@@ -252,15 +252,31 @@ def test_auto_counts_the_tunings_periods_and_a_resume_keeps_its_engine(suite, tm
 
 def test_hover_margins_of_a_pd_loop_match_the_closed_form():
     # SE3's attitude loop without motor or delay is (kR + kW s) / s^2: at the crossover
-    # w^2 = |kR + i kW w|, the phase margin is atan(kW w / kR)
+    # w^2 = |kR + i kW w|, the phase margin is atan(kW w / kR); with the integral, (kR + kW
+    # s)(1 + kI / (kW s)) / s^2 loses atan(kI / (kW w)) of it at its own crossover
+    from scipy.optimize import brentq
+
     sc = load_scenario("paper")  # per-channel actuation, perfect sensors
     sc = sc.with_overrides({"simulation.dt": 1e-7})
-    g = sc.controller_gains.SE3
+    g = sc.controller_gains.SE3.replace(kI=(0.0, 0.0, 0.0))
     kR, kW = g.kR[0], g.kW[0]
     w2 = (kW**2 + math.sqrt(kW**4 + 4 * kR**2)) / 2
     wc = math.sqrt(w2)
     pm = math.degrees(math.atan2(kW * wc, kR))
     att = next(m for m in hover_margins("SE3", g, sc).loops if m.loop == "att.rp")
+    assert att.wc == pytest.approx(wc, rel=1e-4)
+    assert att.pm_deg == pytest.approx(pm, abs=0.05)
+    assert att.stable
+    kI = 4.8  # PID's rule for these poles (SE3's integrals are off by default)
+    sc = sc.with_overrides({"controller_gains.SE3.kI": [kI, kI, 1.2]})
+
+    def gain(w):
+        return abs(complex(kR, kW * w) * complex(1.0, -kI / (kW * w))) / w**2 - 1.0
+
+    wc = brentq(gain, 0.5, 100.0)
+    pm = math.degrees(math.atan2(kW * wc, kR) - math.atan(kI / (kW * wc)))
+    att = next(m for m in hover_margins("SE3", sc.controller_gains.SE3, sc).loops
+               if m.loop == "att.rp")
     assert att.wc == pytest.approx(wc, rel=1e-4)
     assert att.pm_deg == pytest.approx(pm, abs=0.05)
     assert att.stable

@@ -23,8 +23,9 @@ ADRC (:mod:`quadtrack.control.adrc`)
     C_y)``: broken at ``a_c``, ``L = K (Z_u C_d + Z_y D_pos / s^2) T_att``. ADRC's loops read
     the INS, the GPS position and the barometer only (no rates).
 SE3 (:mod:`quadtrack.control.geometric`)
-    attitude ``L_R = (k_R + k_W s) A D_att / s^2``; position ``L_x = (k_x + k_v s) T_R D_pos /
-    s^2`` (z: ``A`` for ``T_R``).
+    attitude ``L_R = (k_R + k_W s) (1 + k_I / (k_W s)) A D_att / s^2``; position ``L_x = (k_x +
+    k_v s) (1 + k_i / (k_v s)) T_R D_pos / s^2`` (z: ``A`` for ``T_R``): the integrals of
+    Goodarzi et al.'s form, their bounds and conditional integration inactive at hover.
 INDI (:mod:`quadtrack.control.indi`)
     with the model exact the increment cancels the filtered terms, so the commanded moment is
     ``J nu``: rate ``L_w = k_w A D_att / s``, attitude ``L_a = k_a T_w / s``, position ``L_x =
@@ -188,13 +189,15 @@ def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
             loops[f"pos.{ax}"] = gains.kp[i] * closed(Lv) / s
     elif controller == "SE3":
         for ax, i in (("rp", 0), ("yaw", 2)):
-            LR = (gains.kR[i] + gains.kW[i] * s) * A * d_att / s**2
+            LR = ((gains.kR[i] + gains.kW[i] * s) * (1 + gains.kI[i] / (gains.kW[i] * s))
+                  * A * d_att / s**2)
             loops[f"att.{ax}"] = LR
             if i == 0:
                 TR = closed(LR)
         for ax, i in (("xy", 0), ("z", 2)):
             inner = TR if i == 0 else A
-            loops[f"pos.{ax}"] = ((gains.kx[i] + gains.kv[i] * s) * inner
+            loops[f"pos.{ax}"] = ((gains.kx[i] + gains.kv[i] * s)
+                                  * (1 + gains.ki[i] / (gains.kv[i] * s)) * inner
                                   * (d_hor if i == 0 else d_ver) / s**2)
     elif controller == "INDI":
         for ax, i in (("rp", 0), ("yaw", 2)):

@@ -15,6 +15,23 @@ world z-up frame of quadtrack (the paper's e3 points down; every sign below is t
 The inputs of eq. (1) follow from ``f`` and ``M = B2 (u2, u3, u4)``: ``u1 = f``,
 ``u2 = M1 / l``, ``u3 = M2 / l``, ``u4 = M3 / c_d``.
 
+Integral action (F. Goodarzi, D. Lee, T. Lee, "Geometric nonlinear PID control of a quadrotor
+UAV on SE(3)", European Control Conference 2013, pp. 3845-3850): Lee et al.'s law has none, so a
+constant force or moment it does not model (a heavier vehicle, a steady wind, a weaker rotor)
+leaves a steady error of that force over ``k_x``. Goodarzi et al. add bounded integral terms::
+
+    F_d = ... - k_i sat(e_i),   e_i = int (e_v + c_1 e_x) dt         (position integral)
+    M   = ... - k_I sat(e_I),   e_I = int (e_W + c_2 e_R) dt         (attitude integral)
+
+bounded so that ``|k_i e_i| <= i_max`` and ``|k_I e_I| <= I_max`` per axis. Departures:
+Goodarzi et al. leave ``c_1``, ``c_2`` free (small, for their proof); here ``c_1 = k_x / k_v``
+and ``c_2 = k_R / k_W``, the PD's own corners, so that the integrand is the PD's feedback over
+``k_v`` (``k_W``): it stays near zero along the loop's own exponential transient (a 1 m step
+winds nothing up), and at hover the position integral is PX4's velocity-loop integral (its
+``MPC_*_VEL_I_ACC`` is ``k_i``, its ``MPC_*_P`` is ``c_1``). The integrals do not grow while the
+actuation delivers less than the command (the thrust for ``e_i``, each moment for its ``e_I``:
+conditional integration on the actuation's report, as PID's rate integral).
+
 Departures from the source, and why:
 
 - ``W_d`` (the desired angular velocity) is the backward difference of ``R_d`` over one control
@@ -34,7 +51,14 @@ position loop under Table 2 (``-k1``, ``-k2``): ``k_x/m = k1 k2``, ``k_v/m = k1 
 attitude loop gets poles ``-4, -8`` (roll, pitch) and ``-2, -4`` (yaw) rad/s, five and ten times
 the fastest position pole, as a cascade needs (with RAS-BSC's attitude poles, -2 and -1, the
 circle lags by 20 cm): ``k_R/J = a b``, ``k_W/J = a + b``. The position loops have equal
-bandwidth, so the comparison is one of structure, not of gain.
+bandwidth, so the comparison is one of structure, not of gain. The integrals are off by
+default (``ki = kI = 0``: Lee et al.'s law). PID's rule for them, a pole ten times below the
+slower pole of its loop (``k_i = 0.1 min(a, b)(a + b)``: 0.045 in x and y, 0.018 in z; ``k_I``
+4.8 and 1.2), was measured and not kept: it takes the ``f450-realistic`` flight's altitude
+offset (the F450 is 10 % heavier than its controller believes) from 9.8 m to 1.0 m over its
+last 50 s, but so slow an integrator unwinds the start's transient for tens of seconds: the
+paper study's error at the end of stage 1 grows from 5 to 63 mm, and the standard bench's
+score from 1.27 to 1.32. A tuning searches both integrals from zero (``SEARCH_SPACE``).
 """
 
 from __future__ import annotations
@@ -60,23 +84,38 @@ S_KX = 0  # k_x / m per axis [1/s^2] (3)
 S_KV = 3  # k_v / m per axis [1/s] (3)
 S_KR = 6  # k_R / J per axis [1/s^2] (3)
 S_KW = 9  # k_W / J per axis [1/s] (3)
-S_SIZE = 12
+S_KI = 12  # k_i per axis [1/s^2] (3)
+S_KIR = 15  # k_I per axis [1/s^2] (3)
+S_IMAX = 18  # bound of |k_i e_i| per axis [m/s^2] (3)
+S_IRMAX = 21  # bound of |k_I e_I| per axis [rad/s^2] (3)
+S_SIZE = 24
 
 # Controller state: the previous desired attitude (row-major 3x3) and whether there is one.
 # Offsets start past every slot the engine's recorder reads for RAS-BSC diagnostics, which stay 0.
 CS_RD_PREV = 25
 CS_HAVE_RD = 34
-CS_SIZE = 35
+CS_EI = 35  # position integral e_i [m] (3)
+CS_EIR = 38  # attitude integral e_I [rad] (3)
+CS_SIZE = 41
 # Per-period outputs and scratch. The engine reads every controller's command at AUX_U and its
 # desired attitude at AUX_X4BAR (the offsets RAS-BSC's layout defines); the rest is scratch.
 A_R = 0  # measured attitude, row-major (9)
 A_RD = 27  # desired attitude R_d (9)
 A_E = 36  # R_d' R (9)
-AUX_SIZE = 45
+A_EX = 45  # the position integrand e_v + c_1 e_x (3)
+A_ER = 48  # the attitude integrand e_W + c_2 e_R (3)
+AUX_SIZE = 51
 
 
 def _diag(name, value):
     return v.vector(name, value, 3, v.positive)
+
+
+def _integral(a: float, b: float) -> float:
+    """``k_i = 0.1 min(a, b) (a + b)`` for the loop poles ``-a, -b``: an integrator pole ten
+    times below the slower one (PID's rule, ``docs/controllers.md``; the integrals' search
+    space reaches five times it)."""
+    return 0.1 * min(a, b) * (a + b)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,29 +132,51 @@ class SE3Gains:
         ``k_R / J_i`` per body axis [1/s^2].
     kW : tuple of 3 floats
         ``k_W / J_i`` per body axis [1/s].
+    ki : tuple of 3 floats
+        Gain of the position integral ``e_i = int (e_v + c_1 e_x)`` per world axis [1/s^2]
+        (Goodarzi et al. 2013, ``c_1 = k_x / k_v``); 0 switches it off (Lee et al.'s law).
+    kI : tuple of 3 floats
+        Gain of the attitude integral ``e_I = int (e_W + c_2 e_R)`` per body axis [1/s^2]
+        (``c_2 = k_R / k_W``); 0 switches it off.
+    i_max : tuple of 3 floats
+        Bound of the position integral's term ``|k_i e_i|`` per world axis [m/s^2].
+    I_max : tuple of 3 floats
+        Bound of the attitude integral's term ``|k_I e_I|`` per body axis [rad/s^2].
 
     The defaults place the position poles of RAS-BSC's Table 2 (``kx = k1 k2``, ``kv = k1 +
-    k2``) and attitude poles at -4, -8 (roll, pitch), -2, -4 rad/s (yaw) (module docstring).
+    k2``) and attitude poles at -4, -8 (roll, pitch), -2, -4 rad/s (yaw), with the integrals
+    off (module docstring). The bounds: 3 m/s^2
+    horizontally (the drag of a 10 m/s wind on the F450 is 2), 5 m/s^2 vertically (a vehicle
+    half again as heavy as its model); 30 rad/s^2 in roll and pitch and 5 in yaw (a rotor of
+    the F450 losing 30 % of its hover thrust needs 27 and 3.3).
     """
 
     kx: tuple[float, float, float] = (0.8 * 0.38, 0.8 * 0.38, 0.27 * 0.38)
     kv: tuple[float, float, float] = (0.8 + 0.38, 0.8 + 0.38, 0.27 + 0.38)
     kR: tuple[float, float, float] = (32.0, 32.0, 8.0)
     kW: tuple[float, float, float] = (12.0, 12.0, 6.0)
+    ki: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    kI: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    i_max: tuple[float, float, float] = (3.0, 3.0, 5.0)
+    I_max: tuple[float, float, float] = (30.0, 30.0, 5.0)
 
     def __post_init__(self) -> None:
-        for name in ("kx", "kv", "kR", "kW"):
+        for name in ("kx", "kv", "kR", "kW", "i_max", "I_max"):
             object.__setattr__(self, name, _diag(name, getattr(self, name)))
+        for name in ("ki", "kI"):
+            object.__setattr__(self, name, v.vector(name, getattr(self, name), 3,
+                                                    v.nonnegative))
 
     @classmethod
     def lee2010(cls) -> SE3Gains:
         """The gains of Lee, Leok & McClamroch's simulation (their Section V: ``k_x = 16 m``,
         ``k_v = 5.6 m``, ``k_R = 8.81``, ``k_W = 2.54`` with ``m = 4.34 kg``, ``J = diag(0.0820,
         0.0845, 0.1377) kg m^2``), normalised by their mass and inertia: a position loop about
-        five times, an attitude loop about ten times faster than RAS-BSC's Table 2."""
+        five times, an attitude loop about ten times faster than RAS-BSC's Table 2. No
+        integrals, as in their law."""
         J = (0.0820, 0.0845, 0.1377)
         return cls(kx=(16.0,) * 3, kv=(5.6,) * 3, kR=tuple(8.81 / j for j in J),
-                   kW=tuple(2.54 / j for j in J))
+                   kW=tuple(2.54 / j for j in J), ki=(0.0,) * 3, kI=(0.0,) * 3)
 
     def replace(self, **changes) -> SE3Gains:
         """Copy with some gains changed (validated again)."""
@@ -123,7 +184,8 @@ class SE3Gains:
 
     def pack(self) -> np.ndarray:
         """Flat float64 array read by the kernels (layout ``S_*``)."""
-        return np.array([*self.kx, *self.kv, *self.kR, *self.kW])
+        return np.array([*self.kx, *self.kv, *self.kR, *self.kW, *self.ki, *self.kI,
+                         *self.i_max, *self.I_max])
 
 
 @kernel(inline=True)
@@ -142,13 +204,19 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
     Rd = aux[A_RD:A_RD + 9]
     _rot_zyx(y[3], y[4], y[5], R)
     w0, w1, w2 = body_rates_from_euler_rates(y[3], y[4], rates[3], rates[4], rates[5])
-    # desired force F_d = m (-kx e_x - kv e_v + g e3 + a_d)
+    # desired force F_d = m (-kx e_x - kv e_v - ki e_i + g e3 + a_d); the integrand of e_i is
+    # e_v + c1 e_x with c1 = kx / kv (Goodarzi et al.)
+    for i in range(3):
+        aux[A_EX + i] = (rates[i] - ref[REF_V + i]) + gp[S_KX + i] / gp[S_KV + i] * (
+            y[i] - ref[REF_P + i])
     F0 = m * (-gp[S_KX] * (y[0] - ref[REF_P]) - gp[S_KV] * (rates[0] - ref[REF_V])
-              + ref[REF_A])
+              - gp[S_KI] * cs[CS_EI] + ref[REF_A])
     F1 = m * (-gp[S_KX + 1] * (y[1] - ref[REF_P + 1])
-              - gp[S_KV + 1] * (rates[1] - ref[REF_V + 1]) + ref[REF_A + 1])
+              - gp[S_KV + 1] * (rates[1] - ref[REF_V + 1]) - gp[S_KI + 1] * cs[CS_EI + 1]
+              + ref[REF_A + 1])
     F2 = m * (-gp[S_KX + 2] * (y[2] - ref[REF_P + 2])
-              - gp[S_KV + 2] * (rates[2] - ref[REF_V + 2]) + g + ref[REF_A + 2])
+              - gp[S_KV + 2] * (rates[2] - ref[REF_V + 2]) - gp[S_KI + 2] * cs[CS_EI + 2]
+              + g + ref[REF_A + 2])
     nF = math.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
     if nF > 1e-9:
         b30, b31, b32 = F0 / nF, F1 / nF, F2 / nF
@@ -196,14 +264,18 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
     q1 = E[1] * wd0 + E[4] * wd1 + E[7] * wd2
     q2 = E[2] * wd0 + E[5] * wd1 + E[8] * wd2
     eW0, eW1, eW2 = w0 - q0, w1 - q1, w2 - q2
+    # the integrand of e_I: e_W + c2 e_R with c2 = kR / kW
+    aux[A_ER] = eW0 + gp[S_KR] / gp[S_KW] * eR0
+    aux[A_ER + 1] = eW1 + gp[S_KR + 1] / gp[S_KW + 1] * eR1
+    aux[A_ER + 2] = eW2 + gp[S_KR + 2] / gp[S_KW + 2] * eR2
     J0, J1, J2 = cvp[V_J], cvp[V_J + 1], cvp[V_J + 2]
-    # M = -kR eR - kW eW + W x J W - J (W x q)      (Wdot_d = 0)
-    M0 = (J0 * (-gp[S_KR] * eR0 - gp[S_KW] * eW0) + (w1 * J2 * w2 - w2 * J1 * w1)
-          - J0 * (w1 * q2 - w2 * q1))
-    M1 = (J1 * (-gp[S_KR + 1] * eR1 - gp[S_KW + 1] * eW1) + (w2 * J0 * w0 - w0 * J2 * w2)
-          - J1 * (w2 * q0 - w0 * q2))
-    M2 = (J2 * (-gp[S_KR + 2] * eR2 - gp[S_KW + 2] * eW2) + (w0 * J1 * w1 - w1 * J0 * w0)
-          - J2 * (w0 * q1 - w1 * q0))
+    # M = -kR eR - kW eW - kI e_I + W x J W - J (W x q)      (Wdot_d = 0)
+    M0 = (J0 * (-gp[S_KR] * eR0 - gp[S_KW] * eW0 - gp[S_KIR] * cs[CS_EIR])
+          + (w1 * J2 * w2 - w2 * J1 * w1) - J0 * (w1 * q2 - w2 * q1))
+    M1 = (J1 * (-gp[S_KR + 1] * eR1 - gp[S_KW + 1] * eW1 - gp[S_KIR + 1] * cs[CS_EIR + 1])
+          + (w2 * J0 * w0 - w0 * J2 * w2) - J1 * (w2 * q0 - w0 * q2))
+    M2 = (J2 * (-gp[S_KR + 2] * eR2 - gp[S_KW + 2] * eW2 - gp[S_KIR + 2] * cs[CS_EIR + 2])
+          + (w0 * J1 * w1 - w1 * J0 * w0) - J2 * (w0 * q1 - w1 * q0))
     aux[AUX_U] = f
     aux[AUX_U + 1] = M0 / cvp[V_ARM]
     aux[AUX_U + 2] = M1 / cvp[V_ARM]
@@ -214,25 +286,72 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
     aux[AUX_X4BAR + 2] = math.atan2(Rd[3], Rd[0])
 
 
+@kernel(inline=True)
+def _bounded(e, k, bound):
+    """``e`` within ``|k e| <= bound`` (0 where ``k`` is 0: the integral is off)."""
+    b = bound / k if k > 0.0 else 0.0
+    return min(b, max(-b, e))
+
+
 @kernel
-def se3_commit(cs, aux):
-    """Keep this period's desired attitude for the next period's ``W_d``."""
+def se3_commit(u_app, cs, gp, aux, dt):
+    """Keep this period's desired attitude for the next period's ``W_d``; advance the
+    integrals, the position's while the thrust is delivered as commanded, each attitude axis's
+    while its moment is, within their bounds."""
     Rd = aux[A_RD:A_RD + 9]
     for i in range(9):
         cs[CS_RD_PREV + i] = Rd[i]
     cs[CS_HAVE_RD] = 1.0
+    thrust_ok = u_app[0] == aux[AUX_U]
+    for i in range(3):
+        if thrust_ok:
+            cs[CS_EI + i] = _bounded(cs[CS_EI + i] + dt * aux[A_EX + i], gp[S_KI + i],
+                                     gp[S_IMAX + i])
+        if u_app[1 + i] == aux[AUX_U + 1 + i]:
+            cs[CS_EIR + i] = _bounded(cs[CS_EIR + i] + dt * aux[A_ER + i], gp[S_KIR + i],
+                                      gp[S_IRMAX + i])
 
 
 # Tuning search space (control/space.py), around the stated procedure's gains; Lee et al.'s own
 # roll and pitch gains (SE3Gains.lee2010()) lie inside; their position gains (a loop five times
-# faster than RAS-BSC's) and their yaw stiffness lie outside.
+# faster than RAS-BSC's) and their yaw stiffness lie outside. The position loop also spans
+# PX4's default cascade (a factor of three either way), as PID's space does: at hover its
+# position P K_p and velocity PI (K_v, K_vi) are this module's PD and integral with k_x = K_p
+# K_v, k_v = K_v, k_i = K_vi (module docstring; PX4 v1.14: MPC_XY_P 0.95, MPC_XY_VEL_P_ACC
+# 1.8, MPC_XY_VEL_I_ACC 0.4, MPC_Z_P 1.0, MPC_Z_VEL_P_ACC 4.0, MPC_Z_VEL_I_ACC 2.0). The
+# procedure's loops are slower than PX4's and its integrators ten times below them; a tuning
+# must be able to reach what flight code flies. The integrals are searched on a linear scale
+# from zero (off, the default) to the larger of PX4's three times and PID's rule five times.
 from quadtrack.control.space import Dim, around  # noqa: E402
+
+#: PX4's default position loop in this module's units, per dim.
+PX4_DEFAULTS = {"kx.xy": 0.95 * 1.8, "kx.z": 1.0 * 4.0, "kv.xy": 1.8, "kv.z": 4.0,
+                "ki.xy": 0.4, "ki.z": 2.0}
+
+
+#: PID's rule for the integrals (``_integral``) of each loop's poles, per dim.
+_RULE = {"ki.xy": _integral(0.8, 0.38), "ki.z": _integral(0.27, 0.38),
+         "kI.rp": _integral(4.0, 8.0), "kI.yaw": _integral(2.0, 4.0)}
+
+
+def _dim(name: str, field: str, comp: tuple[int, ...], value: float, unit: str) -> Dim:
+    if name in _RULE:
+        return Dim(name, field, comp, 0.0, max(5.0 * _RULE[name],
+                                              3.0 * PX4_DEFAULTS.get(name, 0.0)), False, unit)
+    d = around(name, field, comp, value, unit)
+    px4 = PX4_DEFAULTS.get(name)
+    if px4 is None:
+        return d
+    return Dim(name, field, comp, min(d.low, px4 / 3.0), max(d.high, px4 * 3.0), True, unit)
+
 
 _G = SE3Gains()
 SEARCH_SPACE: tuple[Dim, ...] = tuple(
-    around(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
-    for k, unit in (("kx", "1/s^2"), ("kv", "1/s"), ("kR", "1/s^2"), ("kW", "1/s"))
-    for axes, comp in ((("xy", (0, 1)), ("z", (2,))) if k in ("kx", "kv")
+    _dim(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
+    for k, unit in (("kx", "1/s^2"), ("kv", "1/s"), ("ki", "1/s^2"), ("kR", "1/s^2"),
+                    ("kW", "1/s"), ("kI", "1/s^2"))
+    for axes, comp in ((("xy", (0, 1)), ("z", (2,))) if k in ("kx", "kv", "ki")
                        else (("rp", (0, 1)), ("yaw", (2,))))
 )
-SEARCH_FIXED: tuple[str, ...] = ()
+#: The integrals' bounds are kept.
+SEARCH_FIXED: tuple[str, ...] = ("i_max", "I_max")

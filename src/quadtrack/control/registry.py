@@ -109,6 +109,8 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    "Lee, Leok & McClamroch, Geometric tracking control of a quadrotor UAV on "
                    "SE(3), IEEE CDC 2010", ("position", "attitude", "velocity", "angular_rate"),
                    False, se3.SE3Gains, "quadtrack.control.geometric",
+                   (("int_x", "m s"), ("int_y", "m s"), ("int_z", "m s"),
+                    ("int_R_x", "rad s"), ("int_R_y", "rad s"), ("int_R_z", "rad s")),
                    search_space=se3.SEARCH_SPACE, search_fixed=se3.SEARCH_FIXED),
     ControllerSpec("PID", 4, "PX4-style cascade: position P, velocity PID, attitude P "
                    "(reduced attitude first), rate PID",
@@ -223,7 +225,7 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
     if kind <= bs.KIND_RAS_BSC:
         bs.controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux)
     elif kind == KIND_SE3:
-        se3.se3_commit(cs, aux)
+        se3.se3_commit(u_app, cs, gp, aux, dt)
     elif kind == KIND_PID:
         pid.pid_commit(u_app, cs, gp, aux, dt)
     elif kind == KIND_ADRC:
@@ -245,6 +247,11 @@ def diagnostics_into(kind, cs, diag, before_commit):
             for i in range(3):
                 diag[i] = cs[bs.CS_DF + i]
                 diag[3 + i] = cs[bs.CS_DU2 + i]
+    elif kind == KIND_SE3:
+        if not before_commit:
+            for i in range(3):
+                diag[i] = cs[se3.CS_EI + i]
+                diag[3 + i] = cs[se3.CS_EIR + i]
     elif kind == KIND_PID:
         if not before_commit:
             for i in range(3):
