@@ -86,9 +86,11 @@ S_KR = 6  # k_R / J per axis [1/s^2] (3)
 S_KW = 9  # k_W / J per axis [1/s] (3)
 S_KI = 12  # k_i per axis [1/s^2] (3)
 S_KIR = 15  # k_I per axis [1/s^2] (3)
-S_IMAX = 18  # bound of |k_i e_i| per axis [m/s^2] (3)
-S_IRMAX = 21  # bound of |k_I e_I| per axis [rad/s^2] (3)
-S_SIZE = 24
+S_C1 = 18  # c_1 = k_x / k_v per axis [1/s] (3)
+S_C2 = 21  # c_2 = k_R / k_W per axis [1/s] (3)
+S_EIMAX = 24  # bound of |e_i|, i_max / k_i (0 where k_i = 0) [m] (3)
+S_EIRMAX = 27  # bound of |e_I|, I_max / k_I (0 where k_I = 0) [rad] (3)
+S_SIZE = 30
 
 # Controller state: the previous desired attitude (row-major 3x3) and whether there is one.
 # Offsets start past every slot the engine's recorder reads for RAS-BSC diagnostics, which stay 0.
@@ -183,9 +185,15 @@ class SE3Gains:
         return replace(self, **changes)
 
     def pack(self) -> np.ndarray:
-        """Flat float64 array read by the kernels (layout ``S_*``)."""
+        """Flat float64 array read by the kernels (layout ``S_*``), with what the integrals
+        derive from the gains (``c_1``, ``c_2`` and the integrals' own bounds)."""
+        def bound(term, k):
+            return [t / g if g > 0.0 else 0.0 for t, g in zip(term, k, strict=True)]
+
         return np.array([*self.kx, *self.kv, *self.kR, *self.kW, *self.ki, *self.kI,
-                         *self.i_max, *self.I_max])
+                         *(x / v for x, v in zip(self.kx, self.kv, strict=True)),
+                         *(r / w for r, w in zip(self.kR, self.kW, strict=True)),
+                         *bound(self.i_max, self.ki), *bound(self.I_max, self.kI)])
 
 
 @kernel(inline=True)
@@ -207,8 +215,7 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
     # desired force F_d = m (-kx e_x - kv e_v - ki e_i + g e3 + a_d); the integrand of e_i is
     # e_v + c1 e_x with c1 = kx / kv (Goodarzi et al.)
     for i in range(3):
-        aux[A_EX + i] = (rates[i] - ref[REF_V + i]) + gp[S_KX + i] / gp[S_KV + i] * (
-            y[i] - ref[REF_P + i])
+        aux[A_EX + i] = (rates[i] - ref[REF_V + i]) + gp[S_C1 + i] * (y[i] - ref[REF_P + i])
     F0 = m * (-gp[S_KX] * (y[0] - ref[REF_P]) - gp[S_KV] * (rates[0] - ref[REF_V])
               - gp[S_KI] * cs[CS_EI] + ref[REF_A])
     F1 = m * (-gp[S_KX + 1] * (y[1] - ref[REF_P + 1])
@@ -265,9 +272,9 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
     q2 = E[2] * wd0 + E[5] * wd1 + E[8] * wd2
     eW0, eW1, eW2 = w0 - q0, w1 - q1, w2 - q2
     # the integrand of e_I: e_W + c2 e_R with c2 = kR / kW
-    aux[A_ER] = eW0 + gp[S_KR] / gp[S_KW] * eR0
-    aux[A_ER + 1] = eW1 + gp[S_KR + 1] / gp[S_KW + 1] * eR1
-    aux[A_ER + 2] = eW2 + gp[S_KR + 2] / gp[S_KW + 2] * eR2
+    aux[A_ER] = eW0 + gp[S_C2] * eR0
+    aux[A_ER + 1] = eW1 + gp[S_C2 + 1] * eR1
+    aux[A_ER + 2] = eW2 + gp[S_C2 + 2] * eR2
     J0, J1, J2 = cvp[V_J], cvp[V_J + 1], cvp[V_J + 2]
     # M = -kR eR - kW eW - kI e_I + W x J W - J (W x q)      (Wdot_d = 0)
     M0 = (J0 * (-gp[S_KR] * eR0 - gp[S_KW] * eW0 - gp[S_KIR] * cs[CS_EIR])
@@ -286,13 +293,6 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
     aux[AUX_X4BAR + 2] = math.atan2(Rd[3], Rd[0])
 
 
-@kernel(inline=True)
-def _bounded(e, k, bound):
-    """``e`` within ``|k e| <= bound`` (0 where ``k`` is 0: the integral is off)."""
-    b = bound / k if k > 0.0 else 0.0
-    return min(b, max(-b, e))
-
-
 @kernel
 def se3_commit(u_app, cs, gp, aux, dt):
     """Keep this period's desired attitude for the next period's ``W_d``; advance the
@@ -305,11 +305,11 @@ def se3_commit(u_app, cs, gp, aux, dt):
     thrust_ok = u_app[0] == aux[AUX_U]
     for i in range(3):
         if thrust_ok:
-            cs[CS_EI + i] = _bounded(cs[CS_EI + i] + dt * aux[A_EX + i], gp[S_KI + i],
-                                     gp[S_IMAX + i])
+            b = gp[S_EIMAX + i]  # |k_i e_i| <= i_max; 0 where the integral is off
+            cs[CS_EI + i] = min(b, max(-b, cs[CS_EI + i] + dt * aux[A_EX + i]))
         if u_app[1 + i] == aux[AUX_U + 1 + i]:
-            cs[CS_EIR + i] = _bounded(cs[CS_EIR + i] + dt * aux[A_ER + i], gp[S_KIR + i],
-                                      gp[S_IRMAX + i])
+            b = gp[S_EIRMAX + i]
+            cs[CS_EIR + i] = min(b, max(-b, cs[CS_EIR + i] + dt * aux[A_ER + i]))
 
 
 # Tuning search space (control/space.py), around the stated procedure's gains; Lee et al.'s own
