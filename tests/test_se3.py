@@ -17,6 +17,10 @@ FAST = {"kx": (1.0, 1.0, 1.0), "kv": (2.0, 2.0, 2.0), "ki": (0.5, 0.5, 0.5)}
 
 
 def _hover(mass: float, duration: float, z0: float = 2.0, **gains) -> q.SimResult:
+    return q.simulate(_hover_scenario(mass, duration, z0, **gains), "SE3")
+
+
+def _hover_scenario(mass: float, duration: float, z0: float = 2.0, **gains) -> q.Scenario:
     hold = q.SinusoidalTrajectory(amplitude=(0, 0, 0), frequency=(0, 0, 0), phase=(0, 0, 0),
                                   rate=(0, 0, 0), offset=(0.0, 0.0, 2.0), heading=0.0)
     sc = q.Scenario(disturbance=CALM, trajectory=hold,
@@ -25,8 +29,9 @@ def _hover(mass: float, duration: float, z0: float = 2.0, **gains) -> q.SimResul
     sc = sc.with_overrides({"mismatch.mass": mass})
     g = SE3Gains().replace(**(FAST | gains))
     sc = sc.with_overrides({f"controller_gains.SE3.{k}": list(v) for k, v in
-                            [("kx", g.kx), ("kv", g.kv), ("ki", g.ki), ("i_max", g.i_max)]})
-    return q.simulate(sc, "SE3")
+                            [("kx", g.kx), ("kv", g.kv), ("ki", g.ki), ("kI", g.kI),
+                             ("i_max", g.i_max)]})
+    return sc
 
 
 def test_the_position_integral_removes_a_heavier_vehicles_offset():
@@ -73,3 +78,28 @@ def test_the_default_is_lee_et_als_law_and_the_space_reaches_px4():
         assert dims[name].low == 0.0 and not dims[name].log
     with pytest.raises(ValueError, match="ki"):
         SE3Gains(ki=(-1.0, 0.0, 0.0))
+
+
+def test_flight_controller_flies_the_integrals_as_the_engine_does():
+    """The step-by-step API advances the integrals as the engine does, its conditional
+    integration included (the 5 m climb's thrust clipped at the paper's limit at first)."""
+    from quadtrack.actuation import input_limits
+    from quadtrack.plant import plant_step
+
+    sc = _hover_scenario(1.0, 3.0, z0=-3.0, kx=(1.0, 1.0, 5.0), kv=(2.0, 2.0, 4.0),
+                         kI=(4.8, 4.8, 1.2))
+    ref = q.simulate(sc, "SE3")
+    fc = q.FlightController("SE3", gains=sc.controller_gains.SE3, options=sc.options)
+    x = np.array(sc.initial.state())
+    lim = input_limits(sc.vehicle, sc.options)
+    clipped = 0
+    for k in range(len(ref.t)):
+        t = k * sc.simulation.dt
+        cmd = fc.step(t, x[0:3], x[6:9], sc.trajectory(t), velocity=x[3:6],
+                      angular_rate=x[9:12])
+        np.testing.assert_array_equal(ref.inputs("commanded")[k], cmd.u)
+        u = np.clip(cmd.u, -lim, lim)
+        clipped += bool(np.any(u != cmd.u))
+        fc.apply(u)
+        x = plant_step(x, u, t, sc.simulation.dt, sc.vehicle, sc.disturbance, sc.options)
+    assert clipped > 0
