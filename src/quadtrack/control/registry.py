@@ -107,7 +107,9 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    _PAPER, ("position", "attitude"), True, diagnostics=_BS_DIAG),
     ControllerSpec("SE3", 3, "geometric tracking control on SE(3)",
                    "Lee, Leok & McClamroch, Geometric tracking control of a quadrotor UAV on "
-                   "SE(3), IEEE CDC 2010", ("position", "attitude", "velocity", "angular_rate"),
+                   "SE(3), IEEE CDC 2010; its integrals (off by default): Goodarzi, Lee & Lee, "
+                   "Geometric nonlinear PID control of a quadrotor UAV on SE(3), ECC 2013",
+                   ("position", "attitude", "velocity", "angular_rate"),
                    False, se3.SE3Gains, "quadtrack.control.geometric",
                    (("int_x", "m s"), ("int_y", "m s"), ("int_z", "m s"),
                     ("int_R_x", "rad s"), ("int_R_y", "rad s"), ("int_R_z", "rad s")),
