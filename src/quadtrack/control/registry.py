@@ -111,8 +111,8 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
                    "Geometric nonlinear PID control of a quadrotor UAV on SE(3), ECC 2013",
                    ("position", "attitude", "velocity", "angular_rate"),
                    False, se3.SE3Gains, "quadtrack.control.geometric",
-                   (("int_x", "m s"), ("int_y", "m s"), ("int_z", "m s"),
-                    ("int_R_x", "rad s"), ("int_R_y", "rad s"), ("int_R_z", "rad s")),
+                   (("int_x", "m"), ("int_y", "m"), ("int_z", "m"), ("int_R_x", "rad"),
+                    ("int_R_y", "rad"), ("int_R_z", "rad")),
                    search_space=se3.SEARCH_SPACE, search_fixed=se3.SEARCH_FIXED),
     ControllerSpec("PID", 4, "PX4-style cascade: position P, velocity PID, attitude P "
                    "(reduced attitude first), rate PID",
