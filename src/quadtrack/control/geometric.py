@@ -72,6 +72,7 @@ from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import rotation_zyx
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES, integral_gain
 from quadtrack.control.setpoints import desired_axes
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
@@ -113,13 +114,6 @@ def _diag(name, value):
     return v.vector(name, value, 3, v.positive)
 
 
-def _integral(a: float, b: float) -> float:
-    """``k_i = 0.1 min(a, b) (a + b)`` for the loop poles ``-a, -b``: an integrator pole ten
-    times below the slower one (PID's rule, ``docs/controllers.md``; the integrals' search
-    space reaches five times it)."""
-    return 0.1 * min(a, b) * (a + b)
-
-
 @dataclass(frozen=True, kw_only=True)
 class SE3Gains:
     """Gains of the geometric controller, normalised by the controller's mass and inertia.
@@ -153,10 +147,10 @@ class SE3Gains:
     the F450 losing 30 % of its hover thrust needs 27 and 3.3).
     """
 
-    kx: tuple[float, float, float] = (0.8 * 0.38, 0.8 * 0.38, 0.27 * 0.38)
-    kv: tuple[float, float, float] = (0.8 + 0.38, 0.8 + 0.38, 0.27 + 0.38)
-    kR: tuple[float, float, float] = (32.0, 32.0, 8.0)
-    kW: tuple[float, float, float] = (12.0, 12.0, 6.0)
+    kx: tuple[float, float, float] = tuple(a * b for a, b in POSITION_POLES)
+    kv: tuple[float, float, float] = tuple(a + b for a, b in POSITION_POLES)
+    kR: tuple[float, float, float] = tuple(a * b for a, b in ATTITUDE_POLES)
+    kW: tuple[float, float, float] = tuple(a + b for a, b in ATTITUDE_POLES)
     ki: tuple[float, float, float] = (0.0, 0.0, 0.0)
     kI: tuple[float, float, float] = (0.0, 0.0, 0.0)
     i_max: tuple[float, float, float] = (3.0, 3.0, 5.0)
@@ -322,27 +316,23 @@ def se3_commit(u_app, cs, gp, aux, dt):
 # procedure's loops are slower than PX4's and its integrators ten times below them; a tuning
 # must be able to reach what flight code flies. The integrals are searched on a linear scale
 # from zero (off, the default) to the larger of PX4's three times and PID's rule five times.
-from quadtrack.control.space import Dim, around  # noqa: E402
+from quadtrack.control.space import Dim, around, spanning  # noqa: E402
 
 #: PX4's default position loop in this module's units, per dim.
 PX4_DEFAULTS = {"kx.xy": 0.95 * 1.8, "kx.z": 1.0 * 4.0, "kv.xy": 1.8, "kv.z": 4.0,
                 "ki.xy": 0.4, "ki.z": 2.0}
 
 
-#: PID's rule for the integrals (``_integral``) of each loop's poles, per dim.
-_RULE = {"ki.xy": _integral(0.8, 0.38), "ki.z": _integral(0.27, 0.38),
-         "kI.rp": _integral(4.0, 8.0), "kI.yaw": _integral(2.0, 4.0)}
+#: The procedure's rule for the integrals of each loop's poles, per dim (the search's span).
+_RULE = {"ki.xy": integral_gain(*POSITION_POLES[0]), "ki.z": integral_gain(*POSITION_POLES[2]),
+         "kI.rp": integral_gain(*ATTITUDE_POLES[0]), "kI.yaw": integral_gain(*ATTITUDE_POLES[2])}
 
 
 def _dim(name: str, field: str, comp: tuple[int, ...], value: float, unit: str) -> Dim:
     if name in _RULE:
         return Dim(name, field, comp, 0.0, max(5.0 * _RULE[name],
                                               3.0 * PX4_DEFAULTS.get(name, 0.0)), False, unit)
-    d = around(name, field, comp, value, unit)
-    px4 = PX4_DEFAULTS.get(name)
-    if px4 is None:
-        return d
-    return Dim(name, field, comp, min(d.low, px4 / 3.0), max(d.high, px4 * 3.0), True, unit)
+    return spanning(around(name, field, comp, value, unit), PX4_DEFAULTS.get(name))
 
 
 _G = SE3Gains()

@@ -66,6 +66,7 @@ from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import rotation_zyx
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES
 from quadtrack.control.setpoints import desired_axes, limit_thrust_vector
 from quadtrack.errors import InputError
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
@@ -107,9 +108,8 @@ A_FX = 25  # (N_F)
 A_FD = A_FX + N_F  # (N_F)
 AUX_SIZE = A_FD + N_F
 
-#: Closed-loop poles [1/s]: position as RAS-BSC's Table 2, attitude as the other baselines.
-_POS = ((0.8, 0.38), (0.8, 0.38), (0.27, 0.38))
-_ATT = ((4.0, 8.0), (4.0, 8.0), (2.0, 4.0))
+#: Closed-loop poles [1/s]: the stated procedure's (control/procedure.py).
+_POS, _ATT = POSITION_POLES, ATTITUDE_POLES
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -46,6 +46,7 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES, integral_gain
 from quadtrack.control.setpoints import desired_axes, limit_thrust_vector
 from quadtrack.errors import InputError
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
@@ -76,12 +77,7 @@ A_EW = 6  # rate error (3)
 AUX_SIZE = 25
 
 
-#: Closed-loop poles per axis [1/s]: the position loop has RAS-BSC's Table 2 poles (k1, k2) for
-#: x, y, z; the attitude cascade is 5 and 10 times faster than k1 = 0.8 (roll, pitch; yaw half
-#: that), the usual time-scale separation of a cascade (with RAS-BSC's own attitude poles, -2 and
-#: -1, the cascade barely separates from the position loop: a 1 m step overshoots 16 %).
-_TABLE2_POS = ((0.8, 0.38), (0.8, 0.38), (0.27, 0.38))
-_TABLE2_ATT = ((4.0, 8.0), (4.0, 8.0), (2.0, 4.0))
+# The closed-loop poles per axis are the stated procedure's (control/procedure.py).
 
 
 def _outer(a: float, b: float) -> float:
@@ -94,10 +90,6 @@ def _inner(a: float, b: float) -> float:
     return a + b
 
 
-def _integral(a: float, b: float) -> float:
-    """Inner I gain putting the integrator's pole ten times below the slower loop pole:
-    ``0.1 min(a, b) (a + b)``."""
-    return 0.1 * min(a, b) * (a + b)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -120,12 +112,12 @@ class PIDGains:
         Weight of the yaw error after the reduced attitude (0: yaw ignored, 1: full attitude).
     """
 
-    kp: tuple[float, float, float] = tuple(_outer(a, b) for a, b in _TABLE2_POS)
-    kv: tuple[float, float, float] = tuple(_inner(a, b) for a, b in _TABLE2_POS)
-    kvi: tuple[float, float, float] = tuple(_integral(a, b) for a, b in _TABLE2_POS)
-    ka: tuple[float, float, float] = tuple(_outer(a, b) for a, b in _TABLE2_ATT)
-    kw: tuple[float, float, float] = tuple(_inner(a, b) for a, b in _TABLE2_ATT)
-    kwi: tuple[float, float, float] = tuple(_integral(a, b) for a, b in _TABLE2_ATT)
+    kp: tuple[float, float, float] = tuple(_outer(a, b) for a, b in POSITION_POLES)
+    kv: tuple[float, float, float] = tuple(_inner(a, b) for a, b in POSITION_POLES)
+    kvi: tuple[float, float, float] = tuple(integral_gain(a, b) for a, b in POSITION_POLES)
+    ka: tuple[float, float, float] = tuple(_outer(a, b) for a, b in ATTITUDE_POLES)
+    kw: tuple[float, float, float] = tuple(_inner(a, b) for a, b in ATTITUDE_POLES)
+    kwi: tuple[float, float, float] = tuple(integral_gain(a, b) for a, b in ATTITUDE_POLES)
     tilt_max_deg: float = 45.0
     yaw_weight: float = 0.4
 
@@ -281,7 +273,7 @@ def pid_commit(u_app, cs, gp, aux, dt):
 # 6.5, MC_YAW_P 2.8). PX4's rate gains act on normalised torque, not comparable: the rate loop
 # keeps the procedure's span. The procedure's integrators are ten times below their loop; PX4
 # flies ones near it, so the space must reach them.
-from quadtrack.control.space import Dim, around  # noqa: E402
+from quadtrack.control.space import Dim, around, spanning  # noqa: E402
 
 #: PX4's defaults in this module's units, per dim.
 PX4_DEFAULTS = {"kp.xy": 0.95, "kp.z": 1.0, "kv.xy": 1.8, "kv.z": 4.0, "kvi.xy": 0.4,
@@ -289,11 +281,7 @@ PX4_DEFAULTS = {"kp.xy": 0.95, "kp.z": 1.0, "kv.xy": 1.8, "kv.z": 4.0, "kvi.xy":
 
 
 def _dim(name: str, field: str, comp: tuple[int, ...], value: float, unit: str) -> Dim:
-    d = around(name, field, comp, value, unit)
-    px4 = PX4_DEFAULTS.get(name)
-    if px4 is None:
-        return d
-    return Dim(name, field, comp, min(d.low, px4 / 3.0), max(d.high, px4 * 3.0), True, unit)
+    return spanning(around(name, field, comp, value, unit), PX4_DEFAULTS.get(name))
 
 
 _G = PIDGains()

@@ -22,7 +22,7 @@ from typing import Any
 
 from quadtrack.errors import InputError
 
-__all__ = ["Dim", "apply", "around", "point_of"]
+__all__ = ["Dim", "apply", "around", "point_of", "spanning"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,15 @@ def around(name: str, field: str, components: tuple[int, ...] | None, value: flo
            unit: str = "", factor: float = 5.0) -> Dim:
     """A log-scale dimension from ``value / factor`` to ``value * factor``."""
     return Dim(name, field, components, value / factor, value * factor, True, unit)
+
+
+def spanning(d: Dim, value: float | None, factor: float = 3.0) -> Dim:
+    """``d`` widened (on a log scale) to also span ``value / factor`` to ``value * factor``
+    (e.g. PX4's default of the same gain); ``d`` itself where ``value`` is None."""
+    if value is None:
+        return d
+    return Dim(d.name, d.field, d.components, min(d.low, value / factor),
+               max(d.high, value * factor), True, d.unit)
 
 
 def point_of(gains: Any, space: Sequence[Dim]) -> dict[str, float]:
