@@ -71,6 +71,7 @@ from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
 from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES
 from quadtrack.control.setpoints import (
     attitude_rates_along_reference,
     limit_thrust_vector,
@@ -144,9 +145,7 @@ class ADRCGains:
         attitude's rate along the reference (module docstring).
     """
 
-    wc: tuple[float, ...] = (math.sqrt(0.8 * 0.38), math.sqrt(0.8 * 0.38),
-                             math.sqrt(0.27 * 0.38), math.sqrt(32.0), math.sqrt(32.0),
-                             math.sqrt(8.0))
+    wc: tuple[float, ...] = tuple(math.sqrt(a * b) for a, b in POSITION_POLES + ATTITUDE_POLES)
     wo: tuple[float, ...] = (5.0, 5.0, 5.0, 35.0, 35.0, 35.0)
     tilt_max_deg: float = 40.0
     tau_m: float = 0.04
