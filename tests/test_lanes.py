@@ -263,13 +263,14 @@ def test_runs_with_their_own_disturbance_phases_share_a_block():
     assert len({tuple(r.disturbance) for r in runs}) == 6  # six disturbances indeed
 
 
-def _mass_sweep(sc, controller: str, n: int):
-    """``n`` packed runs of ``sc`` with the plant's mass at 0.9, 0.95, ... of its value."""
+def _mass_sweep(sc, controller: str, n: int, first: float = 0.9, step: float = 0.05):
+    """``n`` packed runs of ``sc`` with the plant's mass at ``first``, ``first + step``, ... of
+    its value."""
     base = pack(sc, controller)
     runs = []
     for k in range(n):
         v = base.vehicle.copy()
-        v[V_MASS] *= 0.9 + 0.05 * k
+        v[V_MASS] *= first + step * k
         runs.append(dataclasses.replace(base, vehicle=v))
     return runs
 
@@ -295,30 +296,31 @@ def test_lane_engine_agrees_on_the_realistic_f450():
     np.testing.assert_array_equal(per, per2)
     for a, b in zip(fl, fs, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
-    # every continuous accumulator within 1e-9; the counts of saturated periods are not
-    # continuous: with rotor allocation a command sits on a rotor's limit to within rounding in
-    # some periods, and a 1e-15 difference decides whether such a period counts (measured: at
-    # most 2 of 1201 periods in one run, the others exact)
+    # every accumulator within 1e-9, the counts of saturated periods exactly: the actuation
+    # reports a channel the rotors deliver as commanded (rotors.applied_inputs_into), so that
+    # rounding decides no count (before it did, up to 2 of 1201 periods differed in a run;
+    # here no rotor limit cuts a channel, and no period counts; test_se3s_integrals_fly_in_lanes
+    # has thousands that do)
+    np.testing.assert_allclose(acc, acc2, rtol=1e-9, atol=1e-10)
     sat = slice(G_SAT, G_SAT + 4)
-    cont = np.ones(acc.shape[1], bool)
-    cont[sat] = False
-    np.testing.assert_allclose(acc[:, cont], acc2[:, cont], rtol=1e-9, atol=1e-10)
-    assert np.abs(acc[:, sat] - acc2[:, sat]).max() <= 0.005 * per.max()
+    np.testing.assert_array_equal(acc[:, sat], acc2[:, sat])
 
 
 def test_se3s_integrals_fly_in_lanes():
     """SE3 with its integrals on (they are off by default; a tuning searches them): lanes agree
-    with the scalar engine on the F450, 0.9 to 1.05 of its model's mass, where the integrals
-    carry the weight the model lacks or has too much (measured: final states 3.5e-13 relative).
-    Where rotors saturate, the conditional integration switches on rounding, as every loop that
-    switches does (docs/lanes.md; measured with a mass 1.2-1.4 of the model's: 3e-11 with
-    k_i = 0.05, tens of per cent after 3 s with k_i = 2); its logic is tested in test_se3.py."""
+    with the scalar engine on the F450, 0.9 to 1.4 of its model's mass, where the integrals
+    carry the weight the model lacks or has too much and, from 1.2, the rotors saturate while
+    the integrals hold (conditional integration; measured: final states 3.8e-12 relative).
+    Until the actuation reported the channels the rotors deliver as commanded, rounding decided
+    whether a saturated period integrated (the lanes ended tens of per cent away after 3 s, as
+    did the scalar engine with the mass one ulp larger); the logic is tested in test_se3.py."""
     over = {"simulation.duration": 3.0, "controller_gains.SE3.ki": [0.4, 0.4, 2.0],
             "controller_gains.SE3.kI": [4.8, 4.8, 1.2]}
     sc = load_scenario("f450-bench").with_overrides(over)
-    runs = _mass_sweep(sc, "SE3", 4)
+    runs = _mass_sweep(sc, "SE3", 6, 0.9, 0.1)
     (st, per, acc, fl), (st2, per2, acc2, fs), rep = _both_engines(runs)
-    assert rep["lanes"] == 4 and not rep.get("fallback")
+    assert rep["lanes"] == 6 and not rep.get("fallback")
+    assert acc2[-1, G_SAT] > 100 and acc2[0, G_SAT] == 0  # the heaviest saturate, for long
     np.testing.assert_array_equal(st, st2)
     np.testing.assert_array_equal(per, per2)
     for a, b in zip(fl, fs, strict=True):

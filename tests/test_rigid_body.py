@@ -8,7 +8,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import quadtrack as q
-from quadtrack.actuation.rotors import allocate
+from quadtrack.actuation.actuate import actuate_into
+from quadtrack.actuation.rotors import (
+    AC_DESAT,
+    AC_FMAX,
+    AC_KF,
+    AC_KIND,
+    AC_SIZE,
+    ACT_ROTORS,
+    DESAT_CLIP,
+    DESAT_RP_THRUST_YAW,
+    REPORT_TOL,
+    allocate,
+)
 from quadtrack.analysis import run_metrics
 from quadtrack.plant import euler_from_quaternion_wxyz, plant_step, quaternion_wxyz_from_euler
 from quadtrack.reference import SinusoidalTrajectory
@@ -140,6 +152,41 @@ def test_desaturation_gives_up_yaw_first():
     # roll/pitch spread beyond f_max: scaled, direction kept
     big = inputs_from_rotor_forces(allocate(np.array([15.0, 10.0, 5.0, 0.0]), 7.5))
     assert big[1] / big[2] == pytest.approx(2.0)
+
+
+def _actuate_rotors(u, f_max, mode):
+    ac = np.zeros(AC_SIZE)
+    ac[AC_KIND], ac[AC_FMAX], ac[AC_KF], ac[AC_DESAT] = ACT_ROTORS, f_max, 1e-5, mode
+    F, u_app, u_plant = np.zeros(4), np.zeros(4), np.zeros(4)
+    actuate_into(np.asarray(u, float), True, ac, np.full(4, 1e9), False, F, u_app, u_plant)
+    return F, u_app
+
+
+def test_rotors_report_a_channel_they_deliver_exactly_as_commanded():
+    """With yaw cut, eq. (1) of the allocated forces gives roll and pitch back only to within
+    rounding (here -4.4e-16 each); the actuation reports them as commanded, so that `applied !=
+    commanded` means cut (the saturated fraction, PID's and SE3's conditional integration)."""
+    u = np.array([17.739233746429086, -0.9208531449445188, -1.8361059042552212,
+                  -19.338894578858834])
+    F, u_app = _actuate_rotors(u, 7.5, DESAT_RP_THRUST_YAW)
+    raw = inputs_from_rotor_forces(F)
+    assert np.any(raw[:3] != u[:3])  # the rounding the report removes
+    assert np.all(u_app[:3] == u[:3])
+    assert abs(u_app[3]) < abs(u[3]) - 1.0 and u_app[3] == pytest.approx(raw[3], abs=1e-12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-40, 60), min_size=4, max_size=4),
+       st.sampled_from([DESAT_RP_THRUST_YAW, DESAT_CLIP]))
+def test_the_rotors_report_is_what_the_forces_deliver(u, mode):
+    """Every reported channel is eq. (1) of the allocated forces to within REPORT_TOL, and
+    differs from its command only by more than that."""
+    F, u_app = _actuate_rotors(u, 7.5, mode)
+    raw = inputs_from_rotor_forces(F)
+    tol = REPORT_TOL * 7.5
+    assert np.all(np.abs(u_app - raw) <= tol)
+    for i in range(4):
+        assert u_app[i] == u[i] or abs(u_app[i] - u[i]) > tol
 
 
 def test_rotor_actuation_needs_the_rigid_body():

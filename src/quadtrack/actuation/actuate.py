@@ -15,7 +15,7 @@ from quadtrack.actuation.rotors import (
     AC_KIND,
     ACT_ROTORS,
     allocate_into,
-    inputs_from_forces_into,
+    applied_inputs_into,
     rotor_speed_commands_into,
 )
 from quadtrack.actuation.saturation import saturate_into
@@ -25,7 +25,8 @@ __all__: list[str] = []
 
 @kernel(inline=True)
 def actuate_into(u_cmd, finite, ac, umax_plant, rotor_states, F_alloc, u_app, u_plant):
-    """``u_app`` (what the actuation applied, eq. (1) of the allocated forces with rotors),
+    """``u_app`` (what the actuation applied: with rotors, eq. (1) of the allocated forces, a
+    channel they deliver reported as its command, ``rotors.applied_inputs_into``),
     ``u_plant`` (what the plant is driven with: ``u_app``, or rotor speed commands) and
     ``F_alloc`` from ``u_cmd``; all zero when the command is not ``finite``."""
     if not finite:
@@ -37,8 +38,8 @@ def actuate_into(u_cmd, finite, ac, umax_plant, rotor_states, F_alloc, u_app, u_
         if allocate_into(u_cmd, ac[AC_FMAX], int(ac[AC_DESAT]), F_alloc):
             for i in range(4):  # feasible: applied is exactly commanded
                 u_app[i] = u_cmd[i]
-        else:
-            inputs_from_forces_into(F_alloc, u_app)
+        else:  # what the allocated forces deliver; the channels left whole as commanded
+            applied_inputs_into(u_cmd, F_alloc, ac[AC_FMAX], u_app)
         if rotor_states:
             rotor_speed_commands_into(F_alloc, ac[AC_KF], u_plant)
         else:

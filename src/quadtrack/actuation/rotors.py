@@ -15,7 +15,9 @@ twentieth of ``l`` on the F450) and the least urgent - the order PX4's mixer use
 ``"clip"`` clips every rotor force to ``[0, Fmax]`` independently (for comparison).
 
 The applied ``u1..u4`` reported to the ESO and to ``zeta1``, ``zeta2`` is eq. (1) of the allocated
-forces. Rotor speed commands follow from ``F = k_f Omega^2`` with the *nominal* ``k_f``.
+forces, with every channel the desaturation left whole reported exactly as commanded
+(:func:`applied_inputs_into`). Rotor speed commands follow from ``F = k_f Omega^2`` with the
+*nominal* ``k_f``.
 """
 
 from __future__ import annotations
@@ -93,6 +95,30 @@ def inputs_from_forces_into(F, u):
     u[1] = F[1] - F[3]
     u[2] = F[2] - F[0]
     u[3] = -F[0] + F[1] - F[2] + F[3]
+
+
+#: A channel of eq. (1) of the allocated forces within ``REPORT_TOL * max(1, f_max)`` of its
+#: command was delivered: eq. (1) of forces that realise it gives it back only to within
+#: rounding (a few ulps of ``f_max``: four forces summed), 1000 times below this.
+REPORT_TOL = 4e-12
+
+
+@kernel(inline=True)
+def applied_inputs_into(u_cmd, F, f_max, u):
+    """What rotor forces ``F`` allocated for the command ``u_cmd`` deliver: eq. (1), each
+    channel within :data:`REPORT_TOL` of its command reported as the command itself.
+
+    When one channel is cut (say yaw, the first to go), eq. (1) of the forces returns the
+    others only to within rounding; reported as they come, a channel that was delivered would
+    differ from its command by 1e-15 and count as cut wherever ``applied != commanded``
+    decides (the saturated fraction, PID's and SE3's conditional integration), so that
+    rounding, not the allocation, would decide, and the lane engine's fused multiply-adds
+    would decide otherwise than the scalar engine."""
+    inputs_from_forces_into(F, u)
+    tol = REPORT_TOL * max(1.0, f_max)
+    for i in range(4):
+        if abs(u[i] - u_cmd[i]) <= tol:
+            u[i] = u_cmd[i]
 
 
 @kernel(inline=True)
