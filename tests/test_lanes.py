@@ -531,9 +531,8 @@ def test_a_later_process_loads_the_program_without_tracing(tmp_path, monkeypatch
 
 def test_a_minimum_snap_reference_flies_in_lanes():
     """The bench's gates rung (a piecewise minimum-snap reference, segments chosen by time):
-    traced, no fallback, within 1e-9 of the scalar engine (RAS-BSC, measured 1.1e-12; SE3 on
-    this rung: 5.6e-9, its rotor commands at their limits switch on the fused multiply-adds'
-    rounding; without them 2.3e-13, docs/lanes.md)."""
+    traced, no fallback, within 1e-9 of the scalar engine (RAS-BSC, measured 7.0e-13 relative;
+    SE3 on this rung 3.4e-12, its rotor commands at their limits: docs/lanes.md)."""
     sc = load_scenario("f450-bench").with_overrides({
         "simulation.duration": 6.0,
         "trajectory": {"kind": "min_snap", "speed": 2.0,
