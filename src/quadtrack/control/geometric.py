@@ -56,9 +56,10 @@ default (``ki = kI = 0``: Lee et al.'s law). PID's rule for them, a pole ten tim
 slower pole of its loop (``k_i = 0.1 min(a, b)(a + b)``: 0.045 in x and y, 0.018 in z; ``k_I``
 4.8 and 1.2), was measured and not kept: it takes the ``f450-realistic`` flight's altitude
 offset (the F450 is 10 % heavier than its controller believes) from 9.8 m to 1.0 m over its
-last 50 s, but so slow an integrator unwinds the start's transient for tens of seconds: the
-paper study's error at the end of stage 1 grows from 5 to 63 mm, and the standard bench's
-score from 1.27 to 1.32. A tuning searches both integrals from zero (``SEARCH_SPACE``).
+last 50 s and the standard bench's score from 1.27 to 1.23, but so slow an integrator unwinds
+the start's transient for tens of seconds: the paper study's error at the end of stage 1 grows
+from 5 to 63 mm (docs/controllers.md). A tuning searches both integrals from zero
+(``SEARCH_SPACE``).
 """
 
 from __future__ import annotations

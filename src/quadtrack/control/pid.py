@@ -90,8 +90,6 @@ def _inner(a: float, b: float) -> float:
     return a + b
 
 
-
-
 @dataclass(frozen=True, kw_only=True)
 class PIDGains:
     """Gains of the PX4-style cascade (per axis x, y, z or roll, pitch, yaw).
