@@ -6,6 +6,7 @@ Flies ``quadtrack reproduce`` (preset matched) into DIR, writes ``report.html`` 
 it in headless Chromium ``--repeats`` times (the system's, driven by playwright) and prints the
 page's size, the time until the first figure is drawn and until every figure is, and how far the
 replay advanced in 2 s of play; saves ``report.png`` and ``replay.png`` into ``--shots``.
+Needs the html extra (pip install '.[html]') and Chromium.
 """
 
 from __future__ import annotations
@@ -17,6 +18,12 @@ from pathlib import Path
 
 
 def main() -> None:
+    from quadtrack.errors import MissingExtraError, require
+
+    try:  # needs the html extra: pip install '.[html]'
+        require("plotly", "benchmarks/bench_report.py")
+    except MissingExtraError as err:
+        raise SystemExit(str(err)) from None
     from quadtrack.report import write_report
     from quadtrack.report.browser import check_report
     from quadtrack.study.reproduce import reproduce

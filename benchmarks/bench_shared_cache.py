@@ -7,6 +7,8 @@ them switched off in every worker (each worker traces and compiles every program
 Prints the wall time, the programs each worker traced, and the summary's agreement. The two
 variants alternate, ``--repeats`` times each, each with a new cluster and an empty cache.
 
+Needs the dask extra (pip install '.[dask]').
+
 Run: python benchmarks/bench_shared_cache.py [--workers 2] [--runs 48] [--repeats 2] [--chunk 8]
 """
 
@@ -60,6 +62,12 @@ def one(spec, claims: bool, workers: int, chunk: int) -> tuple[float, list[int],
 
 
 def main() -> None:
+    from quadtrack.errors import MissingExtraError, require
+
+    try:  # needs the dask extra: pip install '.[dask]'
+        require("distributed", "benchmarks/bench_shared_cache.py")
+    except MissingExtraError as err:
+        raise SystemExit(str(err)) from None
     from quadtrack.campaign import load_campaign_spec
     from quadtrack.campaign.spec import campaign_path
 

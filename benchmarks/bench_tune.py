@@ -8,6 +8,7 @@ the tuned gains side by side (each tuned controller flown alone: RAS-BSC and RA-
 ``[gains]`` table), scored by the bench's rule against hand RAS-BSC, and the held-out
 validation per controller. The reference is flown with its hand gains when ``--controllers``
 leaves it out. Prints Markdown; writes ``DIR/leaderboard.md``.
+Needs the tune extra (pip install '.[tune]').
 """
 
 from __future__ import annotations
@@ -20,6 +21,12 @@ import numpy as np
 
 
 def main() -> None:
+    from quadtrack.errors import MissingExtraError, require
+
+    try:  # needs the tune extra: pip install '.[tune]'
+        require("optuna", "benchmarks/bench_tune.py")
+    except MissingExtraError as err:
+        raise SystemExit(str(err)) from None
     from quadtrack.bench.report import format_leaderboard, leaderboard, summarize_runs
     from quadtrack.bench.runner import run_bench
     from quadtrack.bench.stats import geomean

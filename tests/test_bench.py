@@ -130,11 +130,12 @@ def test_a_killed_bench_resumes_to_identical_numbers(tmp_path):
         except sqlite3.Error:
             return 0
 
-    t0 = time.time()
-    while not stored() and proc.poll() is None and time.time() - t0 < 120:
+    t0 = time.time()  # a cold start on a loaded machine loads (or compiles) the kernels first
+    while not stored() and proc.poll() is None and time.time() - t0 < 900:
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    assert stored(), "the bench stored no batch before it was killed"
     assert not (out / "leaderboard.md").exists()  # killed before the end
     res = run_bench(load_suite(suite_file, controllers=["RAS-BSC", "PID"]), out,
                     figures=False, echo=None)

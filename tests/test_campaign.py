@@ -233,7 +233,7 @@ def test_sigkill_then_resume_gives_exactly_the_uninterrupted_results(tmp_path):
     db = killed / "campaign.sqlite"
     deadline = time.time() + 300
     n = 0
-    while time.time() < deadline:
+    while time.time() < deadline and proc.poll() is None:  # a child that died fails at once
         time.sleep(0.05)
         if db.exists():
             try:

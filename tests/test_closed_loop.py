@@ -102,14 +102,16 @@ def test_matched_tables_are_reproduced_as_documented(metrics):
 
 
 def test_a_diverging_run_stops_with_a_status_and_keeps_its_data(literal_runs):
-    """The literal preset's printed B1 leaves y without roll authority; BSC flies away."""
+    """The literal preset's printed B1 leaves y without roll authority; BSC tips over (the
+    paper plant's tilt check: past 135 deg; before it had one, BSC flew on, upside down, until
+    it left the 10 km state bound at 95.28 s)."""
     r = literal_runs["BSC"]
-    assert r.status == "diverged" and "left its bounds" in r.message
-    assert 50.0 < r.t_end < 150.0  # measured: stops at 95.28 s
+    assert r.status == "crashed" and "tilt exceeded plant.crash_tilt_deg" in r.message
+    assert 50.0 < r.t_end < 150.0  # measured: stops at 54.16 s
     assert len(r.t) == r.periods and np.all(np.isfinite(r.data))
     assert np.all(np.diff(r.t) > 0)
     df = r.to_pandas()
-    assert df.index[-1] == pytest.approx(r.t_end) and df.attrs["status"] == "diverged"
+    assert df.index[-1] == pytest.approx(r.t_end) and df.attrs["status"] == "crashed"
 
 
 def test_nonfinite_command_is_never_applied():

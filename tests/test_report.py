@@ -66,8 +66,12 @@ def test_saturation_intervals_are_shaded_on_the_input_plots(study):
     df = pd.read_parquet(study / "timeseries_BSC.parquet")
     saturated = (df[[f"u{i}_cmd" for i in range(1, 5)]].to_numpy()
                  != df[[f"u{i}" for i in range(1, 5)]].to_numpy()).any()
-    # one background rectangle for the stage, plus one per saturation interval
-    assert (len(shapes) > 4) == bool(saturated)
+    # the stage's background rectangle is a shape; the saturation intervals are one filled
+    # trace per controller and input (linear in their count: a shape each was quadratic)
+    sat = [t for t in figs["fig-inputs"]["data"] if t.get("name", "").endswith(" saturated")]
+    assert bool(sat) == bool(saturated)
+    assert len(shapes) <= 4
+    assert all(t["fill"] == "toself" for t in sat)
 
 
 def test_report_of_a_campaign_and_of_a_bench(tmp_path):

@@ -13,7 +13,7 @@ import time
 from collections.abc import Sequence
 
 from quadtrack import __version__
-from quadtrack.errors import InputError
+from quadtrack.errors import InputError, MissingExtraError, require
 
 EXIT_USAGE = 2
 
@@ -35,15 +35,20 @@ def _overrides(items: Sequence[str] | None) -> dict:
     return out
 
 
-def _gains(files: Sequence[str] | None) -> dict:
-    """The scenario overrides of ``--gains FILE`` (repeatable, one file per controller)."""
+def _gains(files: Sequence[str] | None, say=None) -> dict:
+    """The scenario overrides of ``--gains FILE`` (repeatable, one file per controller);
+    ``say`` receives a line naming each file and whose gains it sets."""
     from quadtrack.control.gainsfile import load_gains_file
 
     out: dict = {}
     seen: dict[str, str] = {}
     for f in files or ():
         tg = load_gains_file(f)
-        table = "gains" if tg.controller in ("RAS-BSC", "RA-BSC", "BSC") else tg.controller
+        if say is not None:
+            shared = (" (RAS-BSC, RA-BSC and BSC share them)" if table_of(tg) == "gains"
+                      else "")
+            say(f"gains: {tg.controller}'s from {f}{shared}")
+        table = table_of(tg)
         if table in seen:
             raise InputError("--gains", f, f"sets the same gains as {seen[table]}"
                              + (" (RAS-BSC, RA-BSC and BSC share [gains] and [eso])"
@@ -51,6 +56,11 @@ def _gains(files: Sequence[str] | None) -> dict:
         seen[table] = f
         out |= tg.overrides()
     return out
+
+
+def table_of(tg) -> str:
+    """The scenario table a gains file sets: ``gains`` for the backstepping family."""
+    return "gains" if tg.controller in ("RAS-BSC", "RA-BSC", "BSC") else tg.controller
 
 
 def _names(text: str) -> list[str]:
@@ -63,7 +73,7 @@ def _cmd_reproduce(args) -> int:
 
     t0 = time.perf_counter()
     study = reproduce(args.preset, args.out, fmt=args.format, figures=not args.no_figures,
-                      overrides={**_gains(args.gains), **_overrides(args.set)},
+                      overrides={**_gains(args.gains, say=print), **_overrides(args.set)},
                       overwrite=args.overwrite)
     _html(args, study.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
@@ -77,12 +87,14 @@ def _cmd_run(args) -> int:
     t0 = time.perf_counter()
     scenario = load_scenario(args.scenario)
     if args.gains:
-        scenario = scenario.with_overrides(_gains(args.gains), source="--gains")
+        scenario = scenario.with_overrides(_gains(args.gains, say=print), source="--gains")
     if args.set:
         scenario = scenario.with_overrides(_overrides(args.set))
     if args.controllers:
         scenario = scenario.with_overrides({"controllers": _names(args.controllers)},
                                            source="--controllers")
+    for note in scenario.inert_fields():
+        print(f"note: {note}", file=sys.stderr)
     study = run_scenario(scenario, args.out, fmt=args.format, figures=not args.no_figures,
                          overwrite=args.overwrite)
     _html(args, study.out)
@@ -104,10 +116,23 @@ def _cmd_campaign(args) -> int:
 
     t0 = time.perf_counter()
     spec = load_campaign_spec(campaign_path(args.spec))
+    out = args.out
+    if args.runs is not None:  # the first N runs: the same draws, a campaign of its own
+        if args.runs < 1:
+            raise InputError("--runs", args.runs, "must be an integer >= 1")
+        spec = load_campaign_spec({**spec.to_dict(), "runs": args.runs},
+                                  base_data=spec.base.to_dict())
+        if out is None:
+            from quadtrack.campaign.runner import DEFAULT_OUT
+            from quadtrack.study.outputs import safe_name
+
+            out = DEFAULT_OUT / f"campaign-{safe_name(spec.name)}-{args.runs}runs"
     if args.gains:
-        base = spec.base.with_overrides(_gains(args.gains), source="--gains")
+        base = spec.base.with_overrides(_gains(args.gains, say=print), source="--gains")
         spec = load_campaign_spec(spec.to_dict(), base_data=base.to_dict())
-    res = run_campaign(spec, args.out, scheduler=args.scheduler, figures=not args.no_figures,
+    for note in spec.base.inert_fields():
+        print(f"note: {note}", file=sys.stderr)
+    res = run_campaign(spec, out, scheduler=args.scheduler, figures=not args.no_figures,
                        runs_per_chunk=args.chunk, engine=args.engine)
     _html(args, res.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
@@ -120,15 +145,34 @@ def _cmd_bench(args) -> int:
 
     t0 = time.perf_counter()
     if args.seeds is not None and args.seeds < 1:
-        from quadtrack.errors import InputError
-
         raise InputError("--seeds", args.seeds, "must be an integer >= 1")
+    from pathlib import Path
+
+    from quadtrack.control.gainsfile import load_gains_file
+
     controllers = _names(args.controllers) if args.controllers else None
-    suite = load_suite(suite_path(args.suite), controllers=controllers, seeds=args.seeds,
-                       overrides=_gains(args.gains))
-    python = dict(_python_factory(text) for text in args.python_controller or [])
+    source = suite_path(args.suite)
+    suite = load_suite(source, controllers=controllers, seeds=args.seeds)
+    # each gains file: one more entry, its controller with those gains, beside the hand gains
+    variants, seen = [], {}
+    for f in args.gains or []:
+        tg = load_gains_file(f)
+        label = f"{tg.controller} [{Path(f).stem}]"
+        if label in seen:
+            raise InputError("--gains", f, f"gives the entry '{label}' that {seen[label]} "
+                             "gives (rename one file)")
+        seen[label] = f
+        variants.append((label, load_suite(source, controllers=[tg.controller],
+                                           seeds=args.seeds, overrides=tg.overrides())))
+    python: dict = {}
+    for text in args.python_controller or []:
+        name, fn = _python_factory(text)
+        if name in python:
+            raise InputError("--python-controller", text,
+                             f"names a second controller '{name}' (each factory once)")
+        python[name] = fn
     res = run_bench(suite, args.out, scheduler=args.scheduler, figures=not args.no_figures,
-                    python_controllers=python, engine=args.engine)
+                    python_controllers=python, engine=args.engine, variants=variants)
     _html(args, res.out)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -179,7 +223,7 @@ def _cmd_margins(args) -> int:
 
     sc = load_scenario(args.scenario)
     if args.gains:
-        sc = sc.with_overrides(_gains(args.gains), source="--gains")
+        sc = sc.with_overrides(_gains(args.gains, say=print), source="--gains")
     if args.set:
         sc = sc.with_overrides(_overrides(args.set))
     from quadtrack import _validate as v
@@ -187,9 +231,12 @@ def _cmd_margins(args) -> int:
     names = _names(args.controllers) if args.controllers else list(MARGIN_CONTROLLERS)
     for c in names:
         v.choice("--controllers", c, MARGIN_CONTROLLERS)
+    held = True
     for c in names:
-        print(hover_margins(c, gains_of(c, sc)[0], sc).text())
-    return 0
+        m = hover_margins(c, gains_of(c, sc)[0], sc)
+        print(m.text())
+        held &= m.holds
+    return 0 if held else 1
 
 
 def _cmd_replay(args) -> int:
@@ -253,7 +300,14 @@ def _cmd_stability(args) -> int:
                              gamma=tuple(args.gamma) if args.gamma else None,
                              H1=args.H1, H2=args.H2)
     print(report.text())
-    return 0
+    t2 = report.theorem2.holds or (report.certificate is not None and report.certificate.holds)
+    ok = report.theorem1.holds and t2
+    print("-> " + ("certified: Theorem 1 holds and Theorem 2 holds"
+                   + ("" if report.theorem2.holds else " with the searched weights")
+                   if ok else "NOT certified: " + ("Theorem 1 fails" if not report.theorem1.holds
+                                                   else "Theorem 2 fails with every weight "
+                                                        "searched") + " (exit status 1)"))
+    return 0 if ok else 1
 
 
 def _output_arguments(p: argparse.ArgumentParser, default_folder: str) -> None:
@@ -314,8 +368,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "it holds the same campaign")
     cp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:port) to send chunks of runs to")
+    cp.add_argument("--runs", type=int, default=None, metavar="N",
+                   help="fly only the spec's first N runs (the same draws; a quick look, in "
+                        "its own folder: quadtrack-results/campaign-NAME-Nruns)")
     cp.add_argument("--chunk", type=int, default=None, metavar="RUNS",
-                   help="runs per chunk, >= 1 (default 8 locally, 16 on Dask, 64 in lanes)")
+                   help="runs per chunk, >= 1 (default 8 locally, 16 on Dask, up to 64 in "
+                        "lanes, fewer where a run's noise and wind streams are long)")
     _engine_argument(cp)
     cp.add_argument("--no-figures", action="store_true", help="skip the figures")
     _gains_argument(cp)
@@ -335,16 +393,22 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--seeds", type=int, default=None, metavar="N",
                     help="seeds per rung (default: the suite's)")
     bp.add_argument("--out", default=None,
-                    help="output folder (default: quadtrack-results/bench-SUITE); resumed if it "
-                         "holds the same suite")
+                    help="output folder (default: quadtrack-results/bench-SUITE, with the "
+                         "controllers, gains files, Python controllers and seeds when they are "
+                         "not the suite's: folders of different benches never collide); "
+                         "resumed if it holds the same bench")
     bp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="Dask scheduler (tcp://host:port) to fly the runs on")
     bp.add_argument("--python-controller", action="append", metavar="MODULE:FACTORY",
-                    help="also fly a controller written in Python: FACTORY(scenario) returns an "
-                         "object with step/apply (the FlightController protocol); repeatable")
+                    help="also fly a controller written in Python: FACTORY(scenario), or "
+                         "FACTORY() (a class), returns an object with step/apply (the "
+                         "FlightController protocol; docs/python-controller.md); repeatable")
     bp.add_argument("--no-figures", action="store_true", help="skip the figures")
     _engine_argument(bp)
-    _gains_argument(bp)
+    bp.add_argument("--gains", action="append", metavar="FILE",
+                    help="one more entry: the gains file's controller flown with its gains "
+                         "(as 'quadtrack tune' writes them), ranked as 'NAME [FILE-stem]' beside "
+                         "the hand gains; repeatable (hand against tuned in one table)")
     _html_argument(bp)
     bp.set_defaults(func=_cmd_bench)
 
@@ -428,7 +492,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("stability", help="check the conditions of Theorems 1 and 2",
                        description="Solve A'P + PA = -I, compute alpha (Theorem 1) and "
                                    "lambda_min(Pi) (Theorem 2) for the paper's gains, or for "
-                                   "gains given with --set, and say which condition fails.")
+                                   "gains given with --set, and say which condition fails. "
+                                   "Exit status: 0 when the gains are certified (Theorem 1 "
+                                   "holds, and Theorem 2 holds with unit or searched weights), "
+                                   "1 when they are not, 2 on bad input.")
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override gains/eso/vehicle, e.g. --set eso.omega1=8")
     s.add_argument("--c", type=float, nargs=5, metavar="C", help="c1..c5 of (55) (default 1)")
@@ -441,7 +508,9 @@ def build_parser() -> argparse.ArgumentParser:
     mg = sub.add_parser("margins", help="gain and phase margins of the baselines at hover",
                         description="Linearise SE3, PID, ADRC and INDI at hover in a scenario "
                                     "(motor lag, control period, sensor delays) and print every "
-                                    "loop's gain and phase margin against 6 dB / 45 deg.")
+                                    "loop's gain and phase margin against 6 dB / 45 deg. Exit "
+                                    "status: 0 when every controller meets them, 1 when one "
+                                    "does not, 2 on bad input.")
     mg.add_argument("scenario", nargs="?", default="f450-bench",
                     help="built-in scenario name or .toml file (default f450-bench)")
     mg.add_argument("--controllers", default=None, help="comma-separated subset")
@@ -528,11 +597,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError:  # not the main thread
         old = None
     try:
+        # an optional part a command needs is asked for before anything flies or is written
+        if getattr(args, "html", False) or args.func is _cmd_report:
+            require("plotly", "--html" if getattr(args, "html", False) else "quadtrack report")
+        if args.func is _cmd_tune:
+            require("optuna", "quadtrack tune")
+            if getattr(args, "sampler", None) == "cmaes":
+                require("cmaes", "--sampler cmaes")
+        if getattr(args, "scheduler", None):
+            require("distributed", "--scheduler")
         code = args.func(args)
         if _TERMINATED:  # the signal's exception was swallowed (a finaliser): still say so
             raise KeyboardInterrupt
         return code
-    except InputError as err:
+    except (InputError, MissingExtraError) as err:
         print(f"quadtrack: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

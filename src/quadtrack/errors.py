@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["InputError", "NonFiniteCommand", "QuadtrackError"]
+__all__ = ["InputError", "MissingExtraError", "NonFiniteCommand", "QuadtrackError", "require"]
 
 
 class QuadtrackError(Exception):
@@ -63,3 +63,27 @@ def _show(value: Any) -> str:
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_show(v) for v in value) + "]"
     return repr(value)
+
+
+class MissingExtraError(QuadtrackError, ImportError):
+    """A step needs an optional part of quadtrack that is not installed (the CLI prints the
+    one line, with the ``pip install`` that adds it, and exits with status 2)."""
+
+    def __init__(self, what: str, package: str, extra: str) -> None:
+        self.what, self.package, self.extra = what, package, extra
+        super().__init__(f"{what} needs {package}, an optional part of quadtrack: "
+                         f"pip install 'quadtrack[{extra}]' (or, from a clone, "
+                         f"pip install '.[{extra}]')")
+
+
+#: The optional extras: what each holds (``pyproject.toml``'s optional dependencies).
+EXTRAS = {"plotly": "html", "optuna": "tune", "cmaes": "tune", "dask": "dask",
+          "distributed": "dask"}
+
+
+def require(package: str, what: str) -> None:
+    """Raise :class:`MissingExtraError` naming ``what`` when ``package`` cannot be imported."""
+    import importlib.util
+
+    if importlib.util.find_spec(package) is None:
+        raise MissingExtraError(what, package, EXTRAS.get(package, package))

@@ -85,10 +85,11 @@ class MarginReport:
                 out.append(f"{lm.loop} loop unstable at hover")
             else:
                 if lm.gm_db < self.gm_min_db:
-                    out.append(f"{lm.loop} gain margin {lm.gm_db:.1f} dB < {self.gm_min_db:g}")
+                    out.append(f"{lm.loop} gain margin {_below(lm.gm_db, self.gm_min_db)} dB < "
+                               f"{self.gm_min_db:g} dB")
                 if lm.pm_deg < self.pm_min_deg:
-                    out.append(f"{lm.loop} phase margin {lm.pm_deg:.1f} deg < "
-                               f"{self.pm_min_deg:g}")
+                    out.append(f"{lm.loop} phase margin {_below(lm.pm_deg, self.pm_min_deg)} deg "
+                               f"< {self.pm_min_deg:g} deg")
         return out
 
     @property
@@ -125,6 +126,15 @@ class MarginReport:
                          f"crossover {lm.wc:7.3f} rad/s" + ("" if lm.stable else "  UNSTABLE"))
         lines.append("  -> " + ("holds" if self.holds else "FAILS: " + "; ".join(self.failing)))
         return "\n".join(lines)
+
+
+def _below(x: float, limit: float) -> str:
+    """``x`` with the decimals that show it below ``limit`` (5.96 against 6: ``"5.96"``, not
+    ``"6.0"``)."""
+    for d in range(1, 7):
+        if round(x, d) < limit:
+            return f"{x:.{d}f}"
+    return f"{x:.6g}"
 
 
 def _sensor_delay(spec, enabled: bool) -> float:

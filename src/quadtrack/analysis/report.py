@@ -18,6 +18,7 @@ from quadtrack.analysis.metrics import (
 )
 from quadtrack.scenario.paper import MetricSettings
 from quadtrack.sim.result import SimResult
+from quadtrack.sim.status import COMPLETED
 
 __all__ = ["AXES", "run_metrics"]
 
@@ -124,8 +125,16 @@ def window_notes(ms: MetricSettings, t_end: float, status: str) -> list[str]:
     notes = []
     for name, (t0, t1), what in (("stage 1", ms.stage1, "convergence times"),
                                  ("stage 2", ms.stage2, "stage-2 errors")):
-        if t_end < t1 - 1e-9:
-            why = "the flight ends" if status == "ok" else f"the run stopped ({status})"
-            notes.append(f"{name} window {t0:g}-{t1:g} s not reached ({why} at {t_end:g} s): "
-                         f"{what} are n/a; set metrics.{name.replace(' ', '')} to fit the flight")
+        if t_end >= t1 - 1e-9:
+            continue
+        if status in COMPLETED:  # the flight is shorter than the window
+            notes.append(f"{name} window {t0:g}-{t1:g} s not reached (the flight ends at "
+                         f"{t_end:g} s): {what} are n/a; set metrics.{name.replace(' ', '')} "
+                         "to fit the flight")
+        elif t_end > t0:
+            notes.append(f"{name} window {t0:g}-{t1:g} s cut short: the run stopped ({status}) "
+                         f"at {t_end:g} s, so {what} are n/a")
+        else:
+            notes.append(f"{name} window {t0:g}-{t1:g} s not flown: the run stopped "
+                         f"({status}) at {t_end:g} s, so {what} are n/a")
     return notes

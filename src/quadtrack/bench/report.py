@@ -50,7 +50,8 @@ def summarize_runs(runs, suite, controllers=None) -> Any:
 
     rows = []
     df = runs.loc[runs["status"] != "invalid"].copy()
-    lost = (df["status"] == "ok") & (df["max2_pos_m"] > suite.lost_track_m)
+    lost = ((df["status"] == "ok") & (df["max2_pos_m"] > suite.lost_track_m)
+            | (df["status"] == "lost_track"))
     df.loc[lost, "status"] = "lost track"
     if "reason" in df:  # crashed: tilt, box or ground
         crashed = (df["status"] == "crashed") & (df["reason"].fillna("") != "")
@@ -247,6 +248,7 @@ def write_reports(out: Path, suite, runs, summary, board, *, seconds: float,
             "quadtrack_version": quadtrack.__version__, "seeds": suite.seeds,
             "seed": suite.seed, "reference": suite.reference,
             "controllers": list(dict.fromkeys(summary["controller"])),
+            "families": [dict(f) for f in suite.families],
             "rungs": [{"family": r.family, "index": r.index, "x": r.x, "label": r.label,
                        "campaign_seed": r.spec.seed} for r in suite.rungs],
             "runs": len(runs), "flown_by_last_call": flown, "seconds": seconds,
@@ -276,7 +278,7 @@ def bench_figures(suite, summary, outdir: Path) -> list[Path]:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from quadtrack.plotting.style import COLORS, RC
+    from quadtrack.plotting.style import COLORS, RC, is_variant
 
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -296,7 +298,8 @@ def bench_figures(suite, summary, outdir: Path) -> list[Path]:
                 h = g.loc[g["controller"] == c].sort_values("x")
                 xs = np.arange(len(h)) if categorical else h["x"].to_numpy()
                 col = COLORS.get(c)
-                ax.plot(xs, h["rmse_m"], "-o", color=col, lw=1.4, ms=3.5, label=c)
+                ax.plot(xs, h["rmse_m"], "--o" if is_variant(c) else "-o", color=col, lw=1.4,
+                        ms=3.5, label=c)
                 ax.fill_between(xs, h["rmse_lo"], h["rmse_hi"], color=col, alpha=0.18, lw=0)
                 failed = h["failures"].to_numpy() > 0
                 if failed.any():  # side by side, so that coinciding failures stay visible
@@ -307,8 +310,7 @@ def bench_figures(suite, summary, outdir: Path) -> list[Path]:
             if categorical:
                 labels = g.drop_duplicates("rung").sort_values("x")["label"]
                 ax.set_xticks(np.arange(len(labels)), labels, rotation=20, ha="right")
-            else:
-                ax.set_xlabel(fam["axis"])
+            ax.set_xlabel(fam.get("title", fam["name"]) if categorical else fam["axis"])
             ax.set_yscale("log")
             ax.set_title(fam["name"])
             ax.set_ylabel("3-D RMSE, stage 2 [m]")

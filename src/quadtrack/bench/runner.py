@@ -11,6 +11,7 @@ and ranked (``leaderboard.md``, ``leaderboard.csv``; the score is defined in
 
 from __future__ import annotations
 
+import hashlib
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -18,11 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from quadtrack._progress import Counter
 from quadtrack.bench.suite import BenchSuite, load_suite
 from quadtrack.campaign.runner import DEFAULT_OUT, connect_scheduler, fly_campaigns, run_campaign
+from quadtrack.errors import InputError
 from quadtrack.study.outputs import check_writable, folder_lock, safe_name
 
-__all__ = ["BenchResult", "run_bench"]
+__all__ = ["BenchResult", "default_folder", "python_digest", "run_bench"]
 
 
 @dataclass
@@ -56,6 +59,7 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
               python_controllers: Mapping[str, Callable[[Any], Any]] | None = None,
               scheduler=None, figures: bool = True, overrides: Mapping[str, Any] | None = None,
               engine: str | None = None, runs_per_batch: int | None = None,
+              variants: Sequence[tuple[str, BenchSuite]] = (),
               echo: Callable[[str], None] | None = print) -> BenchResult:
     """Fly (or resume) a bench suite and write its leaderboard.
 
@@ -64,17 +68,20 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
     suite : BenchSuite, str or path
         ``"quick"``, ``"standard"``, a suite file, or a loaded suite.
     out : path, optional
-        Output folder (default ``quadtrack-results/bench-<suite>``).
+        Output folder (default ``quadtrack-results/`` and :func:`default_folder`).
     controllers : sequence of str, optional
         Default: every registered controller.
     seeds : int, optional
         Seeds per rung (default: the suite's).
     python_controllers : mapping of str to callable, optional
-        Controllers written in plain Python: ``{name: factory}``, ``factory(scenario)`` returning
-        an object with the :class:`~quadtrack.FlightController` protocol. They fly every rung
-        and seed through :func:`~quadtrack.simulate_python` (slower, in this process; each
-        rung's results are kept in ``rungs/<key>/python-<name>.parquet``, so a second call
-        re-reads them) and appear as ``<name> (Python)``.
+        Controllers written in plain Python: ``{name: factory}``, ``factory(scenario)`` (or
+        ``factory()``, a class say) returning an object with the
+        :class:`~quadtrack.FlightController` protocol (docs/python-controller.md). They fly
+        every rung and seed through :func:`~quadtrack.simulate_python` (slower, in this
+        process; each rung's results are kept in
+        ``rungs/<key>/python-<name>-<digest>.parquet``, keyed on the rung and
+        :func:`python_digest`: a second call re-reads them until the controller's code or
+        arguments change) and appear as ``<name> (Python)``.
     scheduler : str or dask client, optional
         Fly the runs on this Dask scheduler.
     figures : bool
@@ -88,6 +95,11 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
         Locally, the rungs' runs are flown together, this many (run, controller) pairs at a
         time (default 256 on the lane engine, 64 on the scalar:
         :func:`~quadtrack.campaign.fly_campaigns`); a killed bench keeps every batch flown.
+    variants : sequence of (str, BenchSuite)
+        More entries of the leaderboard: ``(label, suite)``, the same suite loaded for other
+        controllers or with other gains (``quadtrack bench --gains FILE`` gives
+        ``("PID [tuned-PID]", the suite for PID with the file's gains)``). Each flies every
+        rung into ``rungs/<key>@<label>/`` and is ranked under its label beside the rest.
     echo : callable or None
     """
     from quadtrack.bench.report import bench_figures, leaderboard, summarize_runs, write_reports
@@ -101,66 +113,86 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
         positive_int("runs_per_batch", runs_per_batch)
     if not isinstance(suite, BenchSuite):
         suite = load_suite(suite, controllers=controllers, seeds=seeds, overrides=overrides)
-    out_dir = check_writable(out if out is not None
-                             else DEFAULT_OUT / f"bench-{safe_name(suite.name)}")
+    ctrls = suite.rungs[0].spec.controllers
+    out_dir = check_writable(out if out is not None else DEFAULT_OUT / default_folder(
+        suite, variants=[label for label, _ in variants], python=list(python_controllers or ())))
     client = connect_scheduler(scheduler) if scheduler is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
-    ctrls = suite.rungs[0].spec.controllers
-    n_runs = sum(r.spec.runs for r in suite.rungs) * len(ctrls)
+    keys = [r.key for r in suite.rungs]
+    labels = list(ctrls) + [f"{p} (Python)" for p in python_controllers or {}]
+    for label, vs in variants:
+        if [r.key for r in vs.rungs] != keys:
+            raise InputError("variants", label, f"is not suite {suite.name!r} (other rungs)")
+        if label in labels:
+            raise InputError("variants", label, "names an entry twice")
+        labels.append(label)
+    if suite.reference not in labels:
+        say(f"note: the suite's reference {suite.reference} is not flown, so every score is "
+            f"n/a; add it (--controllers ...,{suite.reference}) to rank the others")
+    jobs = [(r.spec, out_dir / "rungs" / r.key, r, None) for r in suite.rungs]
+    for label, vs in variants:
+        jobs += [(r.spec, out_dir / "rungs" / f"{r.key}@{safe_name(label)}", r, label)
+                 for r in vs.rungs]
+    n_runs = sum(sp.spec.runs * len(sp.spec.controllers) for _, _, sp, _ in jobs)
     say(f"quadtrack bench '{suite.name}' v{suite.version}: {len(suite.rungs)} rungs x "
-        f"{suite.seeds} seeds x {len(ctrls)} controllers = {n_runs} runs")
+        f"{suite.seeds} seeds x {len(labels)} entries = {n_runs} runs"
+        + (f" ({len(python_controllers)} in Python: {len(suite.rungs) * suite.seeds} each)"
+           if python_controllers else ""))
     t0 = time.perf_counter()
     frames, flown = [], 0
-    tty = sys.stderr.isatty()
     with folder_lock(out_dir, "bench"):
         if client is None:
             # the rungs' pending runs flown together, a few hundred at a time: every core
             # busy, lane blocks filled across rungs (each rung keeps its own engine)
-            def progress(done: int, total: int) -> None:
-                line = (f"  {done}/{total} runs in {time.perf_counter() - t0:.1f} s")
-                if tty:
-                    sys.stderr.write("\r" + line.ljust(70))
-                    sys.stderr.flush()
-                else:
-                    say(line)
+            bar: list[Counter] = []
 
-            together = fly_campaigns([(r.spec, out_dir / "rungs" / r.key)
-                                      for r in suite.rungs], engine=engine,
-                                     runs_per_batch=runs_per_batch, progress=progress)
+            def progress(done: int, total: int) -> None:
+                if not bar:
+                    bar.append(Counter(total, "bench", None if echo is not None else False))
+                bar[0].update(done - bar[0].done)
+
+            together = fly_campaigns([(sp, folder) for sp, folder, _, _ in jobs],
+                                     engine=engine, runs_per_batch=runs_per_batch,
+                                     progress=progress, stale="replace")
             flown = sum(together)
-            if tty and flown:
-                sys.stderr.write("\n")
+            if bar:
+                bar[0].close()
         else:
-            together = [0] * len(suite.rungs)
-        for i, rung in enumerate(suite.rungs):
-            t1 = time.perf_counter()
-            res = run_campaign(rung.spec, out_dir / "rungs" / rung.key, scheduler=client,
-                               figures=False, progress=False, echo=None, engine=engine)
+            together = [0] * len(jobs)
+        # rung by rung: gathered from the stores (flown above), or flown now on Dask, with
+        # the Python controllers in this process
+        slow = client is not None or bool(python_controllers)
+        rungs_bar = Counter(len(jobs), "rungs", None if slow and echo is not None else False,
+                            unit="rung")
+        for spec, folder, rung, label in jobs:
+            res = run_campaign(spec, folder, scheduler=client, figures=False, progress=False,
+                               echo=None, engine=engine, stale="replace")
             flown += res.flown
             df = res.results.assign(family=rung.family, rung=rung.index, x=rung.x,
                                     label=rung.label, dt=rung.spec.base.simulation.dt)
+            if label is not None:
+                df = df.assign(controller=label)
             frames.append(df)
-            for pname, factory in (python_controllers or {}).items():
+            for pname, factory in (python_controllers or {}).items() if label is None else ():
                 frames.append(_python_rung(rung, pname, factory,
                                            out_dir / "rungs" / rung.key).assign(
                     family=rung.family, rung=rung.index, x=rung.x, label=rung.label,
                     dt=rung.spec.base.simulation.dt))
-            line = (f"  [{i + 1}/{len(suite.rungs)}] {rung.family} {rung.label}: "
-                    + (f"{res.flown} runs in {time.perf_counter() - t1:.1f} s" if res.flown
-                       else f"{together[i]} runs" if together[i] else "stored"))
-            if tty:
-                sys.stderr.write("\r" + line.ljust(70))
-                sys.stderr.flush()
-            else:
-                say(line)
-    if tty:
-        sys.stderr.write("\n")
+            rungs_bar.update(1)
+        rungs_bar.close()
     import pandas as pd
 
     runs = pd.concat(frames, ignore_index=True)
-    summary = summarize_runs(runs, suite, controllers=list(dict.fromkeys(runs["controller"])))
+    summary = summarize_runs(runs, suite, controllers=labels)
     board = leaderboard(summary, suite)
     seconds = time.perf_counter() - t0
+    from quadtrack.study.outputs import clear_outputs
+
+    # an earlier bench's page, figures and rungs of another suite never outlive it
+    keep = {folder.name for _, folder, _, _ in jobs}
+    clear_outputs(out_dir, ("report.html", "figures",
+                            *(f"rungs/{p.name}" for p in (out_dir / "rungs").glob("*")
+                              if p.name not in keep)))
     us = write_reports(out_dir, suite, runs, summary, board, seconds=seconds, flown=flown)
     if figures:
         bench_figures(suite, summary, out_dir / "figures")
@@ -175,8 +207,87 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
     return BenchResult(out_dir, runs, summary, board, flown, seconds)
 
 
+def make_controller(factory: Callable[..., Any], scenario) -> Any:
+    """``factory(scenario)``, or ``factory()`` for a factory that takes no argument (a class
+    such as the README's ``MyPD``)."""
+    import inspect
+
+    try:
+        params = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):  # a builtin: pass the scenario
+        return factory(scenario)
+    takes = any(p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)
+                for p in params)
+    return factory(scenario) if takes else factory()
+
+
+def default_folder(suite: BenchSuite, *, variants: Sequence[str] = (),
+                   python: Sequence[str] = ()) -> str:
+    """The default output folder of a bench, named by what it holds: ``bench-<suite>``, then
+    the controllers where they are not every registered one, the variants' labels, the Python
+    controllers and the seeds where they are not the suite file's (``bench-quick``,
+    ``bench-quick-PID-PID-tuned-PID``, ``bench-standard-3seeds``), so that two different
+    benches never share a folder; a name past 64 characters ends in a digest of the rest."""
+    from quadtrack.control.registry import CONTROLLER_NAMES
+
+    ctrls = list(suite.rungs[0].spec.controllers)
+    parts = [suite.name]
+    if ctrls != list(CONTROLLER_NAMES):
+        parts.append("+".join(ctrls))
+    parts += [v.replace(" [", "@").rstrip("]") for v in variants]
+    parts += [f"py-{p}" for p in python]
+    if suite.file_seeds is not None and suite.seeds != suite.file_seeds:
+        parts.append(f"{suite.seeds}seeds")
+    name = safe_name("bench-" + "-".join(parts), limit=1000)
+    if len(name) > 64:
+        name = name[:47].rstrip(".-") + "-" + hashlib.sha256(name.encode()).hexdigest()[:16]
+    return name
+
+
+def python_digest(factory: Callable[[Any], Any]) -> str | None:
+    """Digest of what a Python controller's results depend on: the source of every module
+    loaded from outside the installed packages (the factory's and what it imports), the
+    factory's name, code and bound arguments (``functools.partial``), and quadtrack's code
+    (:func:`~quadtrack.campaign.store.code_digest`). ``None`` when the factory's own source
+    cannot be read (defined interactively, say): its results are then never re-read."""
+    import functools
+    import hashlib
+    import sysconfig
+
+    from quadtrack.campaign.store import code_digest
+
+    h = hashlib.sha256(code_digest().encode())
+    fn = factory
+    while isinstance(fn, functools.partial):
+        h.update(repr((fn.args, sorted(fn.keywords.items()))).encode())
+        fn = fn.func
+    module = sys.modules.get(getattr(fn, "__module__", None) or "")
+    own = getattr(module, "__file__", None)
+    if not own or not Path(own).is_file():
+        return None
+    h.update(f"{getattr(fn, '__module__', '')}:{getattr(fn, '__qualname__', repr(fn))}".encode())
+    code = getattr(fn, "__code__", None)
+    if code is not None:
+        h.update(code.co_code + repr(code.co_consts).encode()
+                 + repr(getattr(fn, "__defaults__", None)).encode())
+    installed = {Path(p).resolve() for p in {sysconfig.get_paths()[k]
+                                             for k in ("stdlib", "platstdlib", "purelib",
+                                                       "platlib")}}
+    for name, mod in sorted(sys.modules.items()):
+        f = getattr(mod, "__file__", None)
+        if not f or not f.endswith(".py") or name.split(".")[0] == "quadtrack":
+            continue
+        p = Path(f).resolve()
+        if any(p.is_relative_to(d) for d in installed) or not p.is_file():
+            continue
+        h.update(name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path):
-    """Every seed of ``rung`` flown by a Python controller (kept in ``folder``)."""
+    """Every seed of ``rung`` flown by a Python controller (kept in ``folder``, keyed on the
+    rung's spec and :func:`python_digest`: a changed controller is flown again)."""
     import os
 
     import pandas as pd
@@ -185,18 +296,35 @@ def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path):
     from quadtrack.campaign.store import flatten_metrics, with_derived_columns
     from quadtrack.sim.python_loop import simulate_python
 
-    path = folder / f"python-{safe_name(name)}.parquet"
-    if path.exists():
+    code = python_digest(factory)
+    key = None if code is None else hashlib.sha256(
+        f"{rung.spec.digest}\0{code}".encode()).hexdigest()[:16]
+    stem = f"python-{safe_name(name)}"
+    path = folder / f"{stem}-{key}.parquet"
+    for old in folder.glob(f"{stem}*.parquet"):  # results of another version never re-read
+        if old != path:
+            old.unlink()
+    if key is not None and path.exists():
         return pd.read_parquet(path)
     rows = []
     for i in range(rung.spec.runs):
         sc = rung.spec.scenario_for(i)
-        r = simulate_python(sc, factory(sc), name=name)
+        try:
+            r = simulate_python(sc, make_controller(factory, sc), name=name)
+        except InputError:
+            raise
+        except Exception as err:  # the user's code: one line naming where, not a traceback
+            raise InputError("--python-controller", name,
+                             f"raised {type(err).__name__} on rung {rung.key}, run {i} "
+                             f"({err}); quadtrack.simulate_python(scenario, controller) shows "
+                             "the traceback (docs/python-controller.md)") from None
         m = run_metrics(r)
         flat = {k: (float("nan") if v is None else v) for k, v in flatten_metrics(m).items()}
         rows.append({"run": i, "controller": r.controller, "seed": str(rung.spec.run_seed(i)),
                      "status": r.status, "wall_time_s": r.wall_time_s, **flat})
     df = with_derived_columns(pd.DataFrame(rows))
+    if key is None:
+        return df
     folder.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     df.to_parquet(tmp, index=False)

@@ -80,6 +80,8 @@ class BenchSuite:
     families: tuple[dict[str, Any], ...]  # name, title, axis
     rungs: tuple[Rung, ...]
     source: dict[str, Any]
+    #: the seeds per rung the suite file gives (``seeds`` may override it)
+    file_seeds: int | None = None
 
     def digest(self) -> str:
         """A short hash of everything that decides the numbers."""
@@ -202,7 +204,8 @@ def load_suite(source: str | Path | Mapping[str, Any], *, controllers: Sequence[
             # applied here and the campaign gets the finished base scenario
             try:
                 base = _base(scenario, base_dir).with_overrides(
-                    {**fover, **rover, **(overrides or {})}, source=f"suite {name!r}")
+                    {**fover, **rover, **(overrides or {}), "metrics.lost_track_m": lost},
+                    source=f"suite {name!r}")
             except InputError as err:
                 raise err.within(f"{rwhere}overrides") from None
             spec_data = {"name": cname, "scenario": scenario, "controllers": ctrls,
@@ -217,4 +220,4 @@ def load_suite(source: str | Path | Mapping[str, Any], *, controllers: Sequence[
            "reference": reference, "lost_track_m": lost, "controllers": ctrls,
            "rungs": [r.spec.to_dict() for r in rungs]}
     return BenchSuite(name, version, n_seeds, seed, reference, lost, tuple(families),
-                      tuple(rungs), src)
+                      tuple(rungs), src, data.get("seeds", 3))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,12 +20,13 @@ import numpy as np
 from numba import prange
 
 from quadtrack._jit import kernel
+from quadtrack._progress import step
 from quadtrack.analysis.streaming import ACC_SIZE, MS_SIZE, metrics_from_accumulator
 from quadtrack.errors import InputError
 from quadtrack.sim.engine import PackedRun, pack, with_controller
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import Buffers, RunArrays, buffers, closed_loop, crash_reason
-from quadtrack.sim.status import STATUS_NAMES
+from quadtrack.sim.status import STATUS_NAMES, flight_status
 
 __all__ = ["RunResult", "fly_batch", "run_chunk", "run_chunks"]
 
@@ -97,7 +99,10 @@ def _fly_scalar(runs: Sequence[PackedRun]):
     # run, instead of each thread owning a fixed half of the chunk (measured on 2 shared cores:
     # 1.07-1.17 against 0.95-1.10 M steps/s)
     x = np.stack([r.x0 for r in runs])
-    with numba.parallel_chunksize(1):
+    # a first call compiles the parallel kernel (or loads it from numba's cache): said when slow
+    first = (step("compiling the parallel campaign kernel (first run only, cached afterwards)")
+             if not _batch.signatures else nullcontext())
+    with first, numba.parallel_chunksize(1):
         _batch(np.array([r.kind for r in runs], dtype=np.int64), x,
                np.array([r.n_steps for r in runs], dtype=np.int64),
                np.array([r.dt for r in runs]),
@@ -234,6 +239,8 @@ class _Chunk:
     invalid: dict[int, str]
     packed: list[PackedRun]
     flown: list[tuple[int, str]]
+    #: per run, its scenario's ``metrics.lost_track_m``
+    lost_track: dict[int, float]
 
     @classmethod
     def prepare(cls, spec, pairs: Sequence[tuple[int, str]]) -> _Chunk:
@@ -261,13 +268,16 @@ class _Chunk:
                 invalid[i] = str(err)
                 continue
             flown.append((i, c))
-        return cls(spec, pairs, draws, invalid, packed, flown)
+        lost = {i: sc.metrics.lost_track_m for i, sc in scenarios.items()}
+        return cls(spec, pairs, draws, invalid, packed, flown, lost)
 
     def results(self, status, periods, accs, final, per_run: float) -> list[RunResult]:
         by_pair = {}
         for k, (i, c) in enumerate(self.flown):
             st = STATUS_NAMES[int(status[k])]
             m = metrics_from_accumulator(accs[k], self.packed[k].metrics, st)
+            st, _ = flight_status(st, m["max_error_stage2"], self.lost_track[i])
+            m["status"] = st
             m["periods"] = int(periods[k])
             if st == "crashed":
                 m["reason"] = crash_reason(final[k], self.packed[k].plant)

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import itertools
 import os
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from quadtrack._progress import Counter
 from quadtrack.campaign.batch import auto_note, engine_choice, run_chunk, run_chunks
 from quadtrack.campaign.spec import CampaignSpec, load_campaign_spec
 from quadtrack.campaign.store import ResultStore, load_results
@@ -142,43 +142,11 @@ def _invalid_draws_note(spec: CampaignSpec, sample: int = 50) -> str | None:
             f"scenario (run {i}: {err}); such runs are stored as 'invalid' and not flown")
 
 
-class _Progress:
-    """tqdm on a terminal; otherwise a line every tenth of the work."""
-
-    def __init__(self, total: int, desc: str, enabled: bool | None):
-        self.total, self.done, self.t0 = total, 0, time.perf_counter()
-        tty = sys.stderr.isatty()
-        self.bar = None
-        self.quiet = enabled is False
-        if not self.quiet and (tty or enabled):
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, desc=desc, unit="run", file=sys.stderr,
-                            dynamic_ncols=True, smoothing=0.1)
-        self.next_line = total / 10
-
-    def update(self, n: int) -> None:
-        self.done += n
-        if self.bar is not None:
-            self.bar.update(n)
-        elif not self.quiet and self.total and self.done >= self.next_line:
-            el = time.perf_counter() - self.t0
-            rate = self.done / el if el else float("inf")
-            eta = (self.total - self.done) / rate if rate else float("inf")
-            print(f"  {self.done}/{self.total} runs, {rate:.1f} runs/s, ETA {eta:.0f} s",
-                  file=sys.stderr, flush=True)
-            self.next_line += self.total / 10
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
 def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None, *,
                  scheduler=None, runs_per_chunk: int | None = None, figures: bool = True,
                  progress: bool | None = None,
                  echo: Callable[[str], None] | None = print,
-                 engine: str | None = None) -> CampaignResult:
+                 engine: str | None = None, stale: str = "refuse") -> CampaignResult:
     """Run (or resume) a campaign and write its results.
 
     Parameters
@@ -201,6 +169,9 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
         The batch engine (:func:`campaign_engine`; default ``$QUADTRACK_ENGINE`` or ``auto``).
         Results agree to about 1e-10 relative, not bit for bit (the lanes' sin, cos, atan2 and
         asin are branch-free polynomials within 2 ulp of libm's).
+    stale : {"refuse", "replace"}
+        A folder holding another campaign, or results flown by other quadtrack code, is refused
+        with one line (default) or emptied and flown again (:class:`ResultStore`).
     """
     say = echo or (lambda s: None)
     if not isinstance(spec, CampaignSpec):
@@ -216,7 +187,9 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     with folder_lock(out_dir, "campaign"):
-        store = ResultStore(out_dir / "campaign.sqlite", spec)
+        store = ResultStore(out_dir / "campaign.sqlite", spec, stale=stale)
+        if store.replaced:
+            say(f"{out_dir} held {store.replaced}: flying it again")
         try:
             chosen = eng
             eng = resume_engine(store, engine, eng)
@@ -232,9 +205,9 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
             note = _invalid_draws_note(spec) if n_pending else None
             if note:
                 say(note)
-            bar = _Progress(n_pending, spec.name, progress)
+            bar = Counter(n_pending, spec.name, progress)
             chunks = _chunks(spec, done, runs_per_chunk
-                             or (64 if eng == "lanes" else 16 if client else 8))
+                             or (lane_chunk(spec) if eng == "lanes" else 16 if client else 8))
             if client is None:
                 fallback: dict[str, int] = {}
                 for pairs in chunks:
@@ -257,9 +230,31 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     return _finish(spec, out_dir, n_pending, figures, say, {"fly_s": fly_s})
 
 
+#: Memory [bytes] a lane chunk's packed runs may hold (their noise and wind streams): a lane
+#: campaign stays within about 1.5 times the scalar engine's peak
+LANE_CHUNK_BYTES = 160e6
+
+
+def lane_chunk(spec: CampaignSpec, limit: int = 64) -> int:
+    """Runs per chunk of a lane campaign: at most ``limit``, fewer where a run's packed arrays
+    are large (150 s of the F450's sensor noise and wind: 8.6 MB a run, 16 runs a chunk), a
+    multiple of 8 (whole blocks of 8 or 4 lanes), at least 8."""
+    import numpy as np
+
+    from quadtrack.sim.engine import pack
+
+    try:
+        run = pack(spec.scenario_for(0), spec.controllers[0])
+    except InputError:  # an invalid first draw: the default
+        return limit
+    nbytes = sum(v.nbytes for v in vars(run).values() if isinstance(v, np.ndarray))
+    return int(max(8, min(limit, LANE_CHUNK_BYTES // max(nbytes, 1)) // 8 * 8))
+
+
 def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: str | None = None,
                   runs_per_batch: int | None = None,
-                  progress: Callable[[int, int], None] | None = None) -> list[int]:
+                  progress: Callable[[int, int], None] | None = None,
+                  stale: str = "refuse") -> list[int]:
     """Fly the pending runs of several campaigns together on the local cores, storing each
     campaign's results in its folder (as :func:`run_campaign` would: a later
     :func:`run_campaign` on the folder finds them stored).
@@ -278,6 +273,8 @@ def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: st
         a batch holds whole runs.
     progress : callable, optional
         ``progress(done, total)`` after each batch, in pairs.
+    stale : {"refuse", "replace"}
+        As for :func:`run_campaign`.
 
     Returns
     -------
@@ -298,7 +295,7 @@ def fly_campaigns(jobs: Sequence[tuple[CampaignSpec, str | Path]], *, engine: st
             out = check_writable(out)
             out.mkdir(parents=True, exist_ok=True)
             stack.enter_context(folder_lock(out, "campaign"))
-            store = ResultStore(out / "campaign.sqlite", spec)
+            store = ResultStore(out / "campaign.sqlite", spec, stale=stale)
             stack.callback(store.close)
             stores.append(store)
             pending.append(store.done())
@@ -359,9 +356,10 @@ def _run_on_dask(client, spec: CampaignSpec, chunks, store: ResultStore, bar,
 
 def _finish(spec, out_dir: Path, flown: int, figures: bool, say, timings) -> CampaignResult:
     from quadtrack.campaign.summary import campaign_figures, format_summary, summarize
-    from quadtrack.study.outputs import write_json
+    from quadtrack.study.outputs import clear_outputs, write_json
 
     t1 = time.perf_counter()
+    clear_outputs(out_dir)  # an earlier page or figures never outlive the results they drew
     _write_traces(spec, out_dir)
     df = load_results(out_dir)
     for name, writer in (("results.parquet", lambda p: df.to_parquet(p, index=False)),

@@ -2,8 +2,11 @@
 
 Each finished chunk of runs is committed in one transaction, so a killed campaign loses at most
 the chunk in flight; resuming skips every (run, controller) already stored, and the primary key
-makes a duplicate impossible. The spec and its digest are stored too: resuming a folder with a
-different spec is refused.
+makes a duplicate impossible. The spec and its digest are stored too, with the digest of the
+code that flew it (:func:`code_digest`): a folder holding another spec, or results of other
+kernels, is refused with one line naming the difference, or, where its owner asks
+(``stale="replace"``: a bench's rungs, a tuning's validation), emptied and flown again. A stored
+result is never re-read for a run it does not describe.
 """
 
 from __future__ import annotations
@@ -17,7 +20,29 @@ from typing import Any
 
 from quadtrack.errors import InputError
 
-__all__ = ["METRIC_COLUMNS", "ResultStore", "flatten_metrics", "load_results"]
+__all__ = ["METRIC_COLUMNS", "ResultStore", "code_digest", "flatten_metrics", "load_results"]
+
+_CODE_DIGEST: str | None = None
+
+
+def code_digest() -> str:
+    """Digest of the code that determines a run's results: the compiled kernels' sources
+    (:data:`quadtrack._jit.SOURCE_DIGEST`) and the lane engine's (tracer and printers), with
+    quadtrack's version. A store flown by other code is never re-read as this code's."""
+    global _CODE_DIGEST
+    if _CODE_DIGEST is None:
+        import hashlib
+
+        import quadtrack
+        from quadtrack._jit import SOURCE_DIGEST
+
+        h = hashlib.sha256(f"{quadtrack.__version__}\0{SOURCE_DIGEST}".encode())
+        lanes = Path(__file__).resolve().parents[1] / "lanes"
+        for f in sorted(lanes.glob("*.py")):
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+        _CODE_DIGEST = h.hexdigest()[:16]
+    return _CODE_DIGEST
 
 _AXES = ("x", "y", "z", "heading")
 _UNITS = ("x_m", "y_m", "z_m", "heading_deg")
@@ -56,24 +81,30 @@ class ResultStore:
     path : path
         The SQLite file.
     spec : CampaignSpec
-        The campaign; a store holding another spec is refused.
+        The campaign.
+    stale : {"refuse", "replace"}
+        What a store holding another spec, or results of other code (:func:`code_digest`),
+        gets: one line naming the difference (``InputError``), or its results dropped so that
+        every run is flown again.
     """
 
-    def __init__(self, path: str | Path, spec) -> None:
+    def __init__(self, path: str | Path, spec, *, stale: str = "refuse") -> None:
         self.path = Path(path)
         fresh = not self.path.exists()
         try:
             self.db = sqlite3.connect(self.path, timeout=60)
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=FULL")
-            self._create(spec)
+            self._create(spec, stale)
         except sqlite3.DatabaseError as err:
             raise InputError("--out", str(self.path.parent),
                              f"holds a campaign.sqlite that cannot be used ({err}); move it "
                              "away or choose another folder") from None
         self.fresh = fresh
+        #: Why stored results were dropped (``stale="replace"``), or None.
+        self.replaced: str | None = getattr(self, "_replaced", None)
 
-    def _create(self, spec) -> None:
+    def _create(self, spec, stale: str) -> None:
         cols = ", ".join(f'"{c}" REAL' for c in METRIC_COLUMNS)
         self.db.executescript(f"""
             CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -83,18 +114,29 @@ class ResultStore:
                 wall_time_s REAL, {cols},
                 PRIMARY KEY (run, controller));
         """)
-        digest = spec.digest
-        row = self.db.execute("SELECT value FROM meta WHERE key = 'digest'").fetchone()
-        if row is None:
+        digest, code = spec.digest, code_digest()
+        meta = dict(self.db.execute("SELECT key, value FROM meta"))
+        why = None
+        if "digest" in meta and meta["digest"] != digest:
+            why = "a different campaign (its spec or base scenario changed)"
+        elif "digest" in meta and meta.get("code") != code:
+            why = (f"results flown by other quadtrack code (code digest "
+                   f"{meta.get('code', 'unrecorded')}, this quadtrack's is {code})")
+        if why is not None and stale == "replace":
             with self.db:
-                self.db.executemany("INSERT INTO meta VALUES (?, ?)", [
-                    ("digest", digest), ("spec", json.dumps(spec.to_dict())),
-                    ("base", json.dumps(spec.base.to_dict())), ("name", spec.name)])
-        elif row[0] != digest:
+                self.db.execute("DELETE FROM runs")
+                self.db.execute("DELETE FROM meta")
+            self._replaced = why
+            meta = {}
+        elif why is not None:
             self.db.close()
             raise InputError("--out", str(self.path.parent),
-                             "holds a different campaign (its spec or base scenario changed); "
-                             "choose another folder")
+                             f"holds {why}; choose another folder, or remove it to fly again")
+        if "digest" not in meta:
+            with self.db:
+                self.db.executemany("INSERT INTO meta VALUES (?, ?)", [
+                    ("digest", digest), ("code", code), ("spec", json.dumps(spec.to_dict())),
+                    ("base", json.dumps(spec.base.to_dict())), ("name", spec.name)])
 
     def done(self) -> set[tuple[int, str]]:
         """The (run, controller) pairs already stored."""

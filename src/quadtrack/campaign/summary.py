@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from quadtrack.sim.status import COMPLETED
+
 __all__ = ["campaign_figures", "format_summary", "summarize"]
 
 
@@ -23,9 +25,11 @@ def summarize(df, order=None) -> dict[str, Any]:
     """Per controller: runs, failure rate, and mean / median / p95 / worst of the stage-2 3-D
     RMSE, the stage-2 largest error, the heading RMSE, plus the mean saturated fraction.
 
-    Failed runs (diverged, crashed, non-finite command) count in the failure rate and are left
-    out of the error statistics. Invalid runs (draws that make no valid scenario) are counted
-    apart (``invalid``) and left out of both.
+    Failed runs count in the failure rate: those that stopped (diverged, crashed, non-finite
+    command), left out of the error statistics, and those that flew the whole flight but lost
+    track (``lost_track``: a stage-2 error past ``metrics.lost_track_m``), kept in them, so that
+    the statistics describe every completed flight. Invalid runs (draws that make no valid
+    scenario) are counted apart (``invalid``) and left out of both.
 
     Parameters
     ----------
@@ -41,19 +45,20 @@ def summarize(df, order=None) -> dict[str, Any]:
         bad = g_all["status"] == "invalid"
         g = g_all[~bad]
         ok = g["status"] == "ok"
-        valid = g.loc[ok & g["rmse2_pos_m"].notna()]
+        done = g["status"].isin(COMPLETED)
+        valid = g.loc[done & g["rmse2_pos_m"].notna()]
         out[c] = {
             "runs": len(g),
             "invalid": int(bad.sum()),
             "failed": int((~ok).sum()),
             "failure_rate": float((~ok).mean()) if len(g) else math.nan,
             "failed_status": {s: int(n) for s, n in g.loc[~ok, "status"].value_counts().items()},
-            "rmse2_pos_m": _stats(g.loc[ok, "rmse2_pos_m"].to_numpy()),
-            "max2_pos_m": _stats(g.loc[ok, "max2_pos_m"].to_numpy()),
-            "rmse2_heading_deg": _stats(g.loc[ok, "rmse2_heading_deg"].to_numpy()),
+            "rmse2_pos_m": _stats(g.loc[done, "rmse2_pos_m"].to_numpy()),
+            "max2_pos_m": _stats(g.loc[done, "max2_pos_m"].to_numpy()),
+            "rmse2_heading_deg": _stats(g.loc[done, "rmse2_heading_deg"].to_numpy()),
             "saturated_fraction_mean": float(np.nanmean(
-                g.loc[ok, ["sat_u1", "sat_u2", "sat_u3", "sat_u4"]].to_numpy()))
-            if ok.any() else math.nan,
+                g.loc[done, ["sat_u1", "sat_u2", "sat_u3", "sat_u4"]].to_numpy()))
+            if done.any() else math.nan,
             "worst_run": (int(valid.loc[valid["rmse2_pos_m"].idxmax(), "run"])
                           if len(valid) else None),
         }
@@ -62,7 +67,8 @@ def summarize(df, order=None) -> dict[str, Any]:
 
 def format_summary(summary: dict[str, Any]) -> str:
     """A text table of :func:`summarize`."""
-    lines = ["stage-2 errors over the campaign (ok runs): mean / median / p95 / worst"
+    lines = ["stage-2 errors over the campaign (completed runs, lost track included): "
+             "mean / median / p95 / worst"
              + ("; invalid draws (not flown) are not counted as runs"
                 if any(s.get("invalid") for s in summary.values()) else ""),
              f"{'controller':10s} {'runs':>5s} {'failed':>7s}  {'3-D RMSE [m]':>30s}  "
@@ -77,6 +83,12 @@ def format_summary(summary: dict[str, Any]) -> str:
                      f"  {q(s['max2_pos_m']):>30s}  {q(s['rmse2_heading_deg']):>30s}  "
                      f"{s['saturated_fraction_mean']:6.2%}"
                      + (f"  ({s['invalid']} invalid)" if s.get("invalid") else ""))
+    why = [f"{c} " + ", ".join(f"{n} {st.replace('_', ' ')}"
+                               for st, n in sorted(s["failed_status"].items(),
+                                                   key=lambda kv: -kv[1]))
+           for c, s in summary.items() if s.get("failed_status")]
+    if why:
+        lines.append("failed: " + "; ".join(why))
     if summary and all(not math.isfinite(s["rmse2_pos_m"]["mean"]) for s in summary.values()):
         lines.append("note: no flight reached the end of the stage-2 window, so its errors are "
                      "n/a; set metrics.stage2 to fit the flight (see results.parquet for the "
@@ -104,7 +116,8 @@ def campaign_figures(spec, df, outdir: str | Path) -> list[Path]:
         for ax, col, label in zip(axes, ("rmse2_pos_m", "max2_pos_m", "rmse2_heading_deg"),
                                   ("3-D RMSE, stage 2 [m]", "largest error, stage 2 [m]",
                                    "heading RMSE, stage 2 [deg]"), strict=True):
-            data = [df.loc[(df.controller == c) & (df.status == "ok"), col].dropna().to_numpy()
+            data = [df.loc[(df.controller == c) & df.status.isin(COMPLETED), col].dropna()
+                    .to_numpy()
                     for c in ctrls]
             keep = [i for i, d in enumerate(data) if d.size]
             if keep:
@@ -150,7 +163,7 @@ def campaign_figures(spec, df, outdir: str | Path) -> list[Path]:
         r = None
         for c in ctrls:
             g = df[(df.controller == c) & (df.status != "invalid")]
-            failed = g[g.status != "ok"]
+            failed = g[~g.status.isin(COMPLETED)]  # a run that stopped, or the worst
             # the worst by the stage-2 RMSE, or by the whole flight's if stage 2 was not flown
             key = "rmse2_pos_m" if g["rmse2_pos_m"].notna().any() else "rmse_pos_m"
             row = failed.iloc[0] if len(failed) else (

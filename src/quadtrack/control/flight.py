@@ -88,6 +88,7 @@ from quadtrack.reference.trajectory import (
     REF_PSIDOT,
     REF_SIZE,
     REF_V,
+    ReferenceSample,
 )
 from quadtrack.vehicle.params import V_ARM, V_CD, VehicleParams
 
@@ -335,7 +336,7 @@ class FlightController:
         if isinstance(gains, str | os.PathLike):
             from quadtrack.control.gainsfile import load_gains_file
 
-            tuned = load_gains_file(gains, controller)
+            tuned = load_gains_file(gains, controller, field="gains")
             gains, eso = tuned.gains, eso if eso is not None else tuned.eso
         self.controller = controller
         self.vehicle = vehicle or VehicleParams()
@@ -573,7 +574,7 @@ class FlightController:
             buf[B_REF + REF_PSIDOT] = 0.0 if rate is None else rate
         except (TypeError, ValueError):
             raise InputError("reference.heading_rate", rate, "must be a number") from None
-        if not self._warned_unused and (
+        if not self._warned_unused and not isinstance(reference, ReferenceSample) and (
                 (rate is not None and not self._rate_reference)
                 or (acc is not None and np.any(np.asarray(acc) != 0) and not self._ff_reference)):
             self._warned_unused = True

@@ -93,8 +93,11 @@ def write_gains_file(path: str | Path, tuned: TunedGains) -> Path:
     return path
 
 
-def load_gains_file(path: str | Path, controller: str | None = None) -> TunedGains:
-    """Read a gains file; ``controller`` (optional) must be the one it is for.
+def load_gains_file(path: str | Path, controller: str | None = None, *,
+                    field: str = "--gains") -> TunedGains:
+    """Read a gains file; ``controller`` (optional) must be the one it is for. ``field``: what
+    errors name as the source of the path (the CLI's ``--gains``; ``gains`` from the Python
+    API).
 
     Raises
     ------
@@ -102,13 +105,13 @@ def load_gains_file(path: str | Path, controller: str | None = None) -> TunedGai
         One line naming the file's key or value at fault.
     """
     path = Path(path)
-    where = f"--gains {path}"
+    where = f"{field} {path}"
     if not path.is_file():
-        raise InputError("--gains", str(path), "is not an existing file")
+        raise InputError(field, str(path), "is not an existing file")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InputError("--gains", str(path), f"is not valid TOML ({err})") from None
+        raise InputError(field, str(path), f"is not valid TOML ({err})") from None
     meta = dict(data.pop("tuned", {}) or {})
     for key in data:
         if key not in ("gains", "eso", "controller_gains"):
@@ -137,7 +140,7 @@ def load_gains_file(path: str | Path, controller: str | None = None) -> TunedGai
         raise InputError(f"{where}: tuned.controller", named,
                          f"does not match the file's gains table ({inferred})")
     if controller is not None and controller != inferred:
-        raise InputError("--gains", str(path), f"holds {inferred}'s gains, not {controller}'s")
+        raise InputError(field, str(path), f"holds {inferred}'s gains, not {controller}'s")
     spec = controller_spec(inferred)
     prefix = "gains" if spec.gains is BacksteppingGains else f"controller_gains.{inferred}"
     try:

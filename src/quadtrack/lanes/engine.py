@@ -637,6 +637,13 @@ def _stream_bases(lay, run) -> tuple[dict[str, int], int]:
     return bases, max(n, 1)
 
 
+def _packed_block(prog: _Program, runs: Sequence, M: np.ndarray, srow: int) -> np.ndarray:
+    """:func:`_pack_block` into fresh streams of ``srow`` floats; returns them."""
+    S = np.zeros(srow)
+    _pack_block(prog, runs, M, S)
+    return S
+
+
 def _pack_block(prog: _Program, runs: Sequence, M: np.ndarray, S: np.ndarray):
     lay = prog.layout
     L = lay.lanes
@@ -735,12 +742,13 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         sbase, s_slots = _stream_bases(lay, runs[idx[0]])
         srow = -(-s_slots * L // 8) * 8
         Ms = np.zeros((nb, mrow))
-        Ss = np.zeros((nb, srow))
         Rs = np.zeros((nb, -(-max(lay.r_slots, 1) * L // 8) * 8))
         blocks = [idx[b * L:(b + 1) * L] for b in range(nb)]
         # a block is packed by the thread that flies it (copying the runs' noise and wind
-        # into lane order is memory-bound: on the main thread it had held the others up)
-        pack = [functools.partial(_pack_block, p, [runs[i] for i in members], Ms[b], Ss[b])
+        # into lane order is memory-bound: on the main thread it had held the others up), into
+        # streams of its own that live as long as its flight: the lane copies of a chunk's
+        # noise and wind never all exist at once (they had tripled a campaign's memory)
+        pack = [functools.partial(_packed_block, p, [runs[i] for i in members], Ms[b], srow)
                 for b, members in enumerate(blocks)]
         rep0 = runs[idx[0]]
         U = np.zeros(max(lay.u_size, 1))
@@ -757,12 +765,12 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         packed.append((p, blocks, Ms))
         if isinstance(p.module, llvmgen.IRProgram):
             cost = float(rep0.n_steps) * int(rep0.substeps)
-            items += [(cost, p.module, Ms[b], Ss[b], U, Rs[b], pack[b]) for b in range(nb)]
+            items += [(cost, p.module, Ms[b], None, U, Rs[b], pack[b]) for b in range(nb)]
         else:  # the numba backend: its own parallel loop over the group's blocks
-            for f in pack:
-                f()
+            Ss = np.stack([f() for f in pack])
             with numba.parallel_chunksize(1):
                 p.module.blocks(Ms, Ss, U, Rs)
+            del Ss
         rep.blocks += nb
         rep.lanes += len(idx)
     items.sort(key=lambda it: -it[0])  # stable: a group's blocks stay in order

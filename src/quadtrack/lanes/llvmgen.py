@@ -713,20 +713,31 @@ def fly_blocks(items) -> None:
     """Fly lane blocks of one or several programs together: ``items`` are ``(program, M, S,
     U, R)`` or ``(program, M, S, U, R, prepare)``, each a block of an :class:`IRProgram` with
     its arrays (C-contiguous float64) and, if given, a callable that fills them, called by the
-    thread that flies the block just before. The blocks are taken in the order given, one at a
-    time by each of the numba thread count's worth of threads (the calls release the GIL):
-    give the longest first."""
+    thread that flies the block just before; with ``S`` None, ``prepare`` returns the block's
+    ``S`` (made for its flight and dropped after it, so that the streams of blocks not in
+    flight take no memory). The blocks are taken in the order given, one at a time by each of
+    the numba thread count's worth of threads (the calls release the GIL): give the longest
+    first."""
     import numba
 
-    for item in items:
-        for a in item[1:5]:
+    def check(arrays) -> None:
+        for a in arrays:
             if a.dtype != np.float64 or not a.flags.c_contiguous:
                 raise ValueError("lane blocks must be C-contiguous float64 arrays")
 
+    for item in items:
+        check(a for a in item[1:5] if a is not None)
+        if item[2] is None and len(item) <= 5:
+            raise ValueError("a lane block without streams needs a prepare that makes them")
+
     def fly(item) -> None:
+        S = item[2]
         if len(item) > 5:
-            item[5]()
-        item[0].block(*item[1:5])
+            made = item[5]()
+            if S is None:
+                S = made
+                check((S,))
+        item[0].block(item[1], S, item[3], item[4])
 
     threads = min(numba.get_num_threads(), len(items))
     if threads <= 1:

@@ -12,6 +12,8 @@ class _Colors(dict):
     def get(self, key, default=None):
         if key in self:
             return self[key]
+        if isinstance(key, str) and (" [" in key or " (" in key):  # a variant: its law's colour
+            return self.get(key.split(" [")[0].split(" (")[0], default)
         from quadtrack.control.registry import CONTROLLER_NAMES
 
         others = [n for n in CONTROLLER_NAMES if n not in self]
@@ -26,6 +28,12 @@ COLORS = _Colors({
     "RAS-BSC": "#D55E00",  # vermillion: the paper's controller
     "reference": "#000000",
 })
+def is_variant(name: str) -> bool:
+    """A controller flown with other gains (``"PID [tuned-PID]"``, ``"PID (tuned)"``): drawn
+    dashed in its law's colour."""
+    return " [" in name or name.endswith(" (tuned)")
+
+
 LINEWIDTH = {"BSC": 1.1, "RA-BSC": 1.3, "RAS-BSC": 1.5}
 ORDER = ("BSC", "RA-BSC", "RAS-BSC")
 

@@ -21,7 +21,14 @@ import numpy as np
 
 from quadtrack import _validate as v
 from quadtrack.errors import InputError
-from quadtrack.reference.trajectory import REF_PIECEWISE, RP_NSEG, RP_PSI0, RP_PSIRATE, RP_TIMES
+from quadtrack.reference.trajectory import (
+    REF_PIECEWISE,
+    RP_NSEG,
+    RP_PSI0,
+    RP_PSIRATE,
+    RP_TIMES,
+    ReferenceSample,
+)
 
 __all__ = ["MinSnapTrajectory", "min_snap_coefficients"]
 
@@ -225,7 +232,7 @@ class MinSnapTrajectory:
         a[RP_TIMES + n + 1:] = self.coefficients.ravel()
         return a
 
-    def __call__(self, t) -> dict[str, np.ndarray]:
+    def __call__(self, t) -> ReferenceSample:
         """Position, velocity, acceleration, jerk ``(..., 3)`` and heading at time(s) ``t``."""
         t = np.asarray(t, dtype=float)
         times = self.times
@@ -243,7 +250,7 @@ class MinSnapTrajectory:
         jerk = np.sum(C[..., 3:] * (p3 * (p3 - 1) * (p3 - 2)) * tt ** (p3 - 3),
                       axis=-1) / T[..., None] ** 3
         moving = ((t > times[0]) & (t < times[-1]))[..., None]
-        return {"position": pos, "velocity": np.where(moving, vel, 0.0),
-                "acceleration": np.where(moving, acc, 0.0),
-                "jerk": np.where(moving, jerk, 0.0),
-                "heading": np.full(t.shape, self.heading)}
+        return ReferenceSample({"position": pos, "velocity": np.where(moving, vel, 0.0),
+                                "acceleration": np.where(moving, acc, 0.0),
+                                "jerk": np.where(moving, jerk, 0.0),
+                                "heading": np.full(t.shape, self.heading)})

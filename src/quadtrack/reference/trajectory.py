@@ -18,7 +18,14 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 
-__all__ = ["PAPER_TRAJECTORY", "SinusoidalTrajectory"]
+__all__ = ["PAPER_TRAJECTORY", "ReferenceSample", "SinusoidalTrajectory"]
+
+
+class ReferenceSample(dict):
+    """A trajectory's sample at a time: every derivative the trajectory has (``position``,
+    ``velocity``, ``acceleration``, ``jerk``, ``heading``, ...). A controller given one uses
+    what its options use and ignores the rest without a word; a mapping built by hand that
+    carries what the options ignore gets a warning (:meth:`quadtrack.FlightController.step`)."""
 
 R_KIND = 0  # 0: sinusoidal family, 1: piecewise polynomial (minimum snap)
 R_AMP = 1
@@ -97,7 +104,7 @@ class SinusoidalTrajectory:
         a[R_PSIRATE] = self.heading_rate
         return a
 
-    def __call__(self, t) -> dict[str, np.ndarray]:
+    def __call__(self, t) -> ReferenceSample:
         """Position, velocity, acceleration, jerk [shape (..., 3)] and heading at time(s)
         ``t``."""
         t = np.asarray(t, dtype=float)
@@ -105,13 +112,13 @@ class SinusoidalTrajectory:
         A, w = np.array(self.amplitude), np.array(self.frequency)
         p, r, c = np.array(self.phase), np.array(self.rate), np.array(self.offset)
         arg = w * tt + p
-        return {
+        return ReferenceSample({
             "position": A * np.sin(arg) + r * tt + c,
             "velocity": A * w * np.cos(arg) + r,
             "acceleration": -A * w * w * np.sin(arg),
             "jerk": -A * w * w * w * np.cos(arg),
             "heading": self.heading + self.heading_rate * t,
-        }
+        })
 
 
 #: Table 2 of the paper.

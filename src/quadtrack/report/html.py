@@ -28,7 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from quadtrack._progress import step
 from quadtrack.errors import InputError
+from quadtrack.sim.status import COMPLETED
 
 __all__ = ["MAX_POINTS", "REPLAY_FRAMES", "write_report"]
 
@@ -49,22 +51,31 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> Path:
     InputError
         ``folder`` is not a quadtrack output folder.
     """
+    from quadtrack.errors import require
+
+    require("plotly", "write_report")
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError("DIR", str(folder), "is not a folder")
     if (folder / "bench.json").exists():
-        page = _bench_page(folder)
+        build = _bench_page
     elif (folder / "results.parquet").exists() and (folder / "campaign.sqlite").exists():
-        page = _campaign_page(folder)
+        build = _campaign_page
     elif (folder / "metrics.json").exists() and (folder / "scenario.json").exists():
-        page = _study_page(folder)
+        build = _study_page
     else:
         raise InputError("DIR", str(folder), "holds no quadtrack study, campaign or bench "
                          "(no metrics.json, results.parquet or bench.json)")
     path = Path(out) if out is not None else folder / "report.html"
+    with step(f"writing {path}"):
+        page = build(folder)
     tmp = path.with_suffix(".html.tmp")
     tmp.write_text(page, encoding="utf-8")
     tmp.replace(path)
+    if path.resolve().parent == folder.resolve():
+        from quadtrack.study.outputs import register_output
+
+        register_output(folder, path.name)  # the next result written here removes it
     return path
 
 
@@ -214,7 +225,13 @@ def _div(fid: str, height: int) -> str:
 def _color(c: str) -> str:
     from quadtrack.plotting.style import COLORS
 
-    return COLORS.get(c.removesuffix(" (tuned)").removesuffix(" (Python)"))
+    return COLORS.get(c)  # a variant ("PID [tuned-PID]", "X (Python)") gets its law's colour
+
+
+def is_variant(c: str) -> bool:
+    from quadtrack.plotting.style import is_variant as variant
+
+    return variant(c)
 
 
 def _fmt(x: Any, nd: int = 3) -> str:
@@ -414,6 +431,12 @@ def _series_figures(series: dict[str, Any], doc: dict) -> dict[str, dict]:
     figs["fig-attitude"] = _fig(fig)
     # inputs: commanded against applied, saturation shaded
     fig = make_subplots(rows=4, cols=1, shared_xaxes=True, vertical_spacing=0.035)
+    span = []  # per input, the range its shading covers: every controller's inputs
+    for i in range(4):
+        vals = np.concatenate([series[c][f"u{i + 1}{k}"].to_numpy(dtype=float)
+                               for c in ctrls for k in ("", "_cmd")])
+        vals = vals[np.isfinite(vals)]
+        span.append((float(vals.min()), float(vals.max())) if vals.size else (0.0, 1.0))
     for c in ctrls:
         df = series[c]
         t_full = df["t"].to_numpy()
@@ -430,9 +453,20 @@ def _series_figures(series: dict[str, Any], doc: dict) -> dict[str, dict]:
                           row=i + 1, col=1)
             scale = max(1e-9, float(np.nanmax(np.abs(cmd))) if len(cmd) else 1.0)
             sat = np.abs(cmd - app) > 1e-9 * scale
-            for a, b in _intervals(t_full, sat, min_gap=0.05 * t_end / 100)[:200]:
-                fig.add_vrect(x0=a, x1=max(b, a + 1e-3), fillcolor=_color(c), opacity=0.13,
-                              line_width=0, layer="below", row=i + 1, col=1)
+            spans = _intervals(t_full, sat, min_gap=0.05 * t_end / 100)
+            if spans:  # one filled trace of rectangles: linear in their count
+                lo, hi = span[i]
+                xs, ys = [], []
+                for a, b in spans:
+                    b = max(b, a + 1e-3)
+                    xs += [a, a, b, b, a, None]
+                    ys += [lo, hi, hi, lo, lo, None]
+                fig.add_trace(go.Scatter(x=xs, y=ys,
+                                         fill="toself", mode="lines", line=dict(width=0),
+                                         fillcolor=_color(c), opacity=0.13, hoverinfo="skip",
+                                         name=f"{c} saturated", legendgroup=c,
+                                         showlegend=False),
+                              row=i + 1, col=1)
     for i, lab in enumerate(("u1 [N]", "u2 [N]", "u3 [N]", "u4 [N]")):
         fig.update_yaxes(title_text=lab, row=i + 1, col=1)
     base_layout(fig, 720, "Inputs: applied (solid) and commanded (dotted); shaded where the "
@@ -692,7 +726,7 @@ def _campaign_page(folder: Path) -> str:
         if col not in df:
             continue
         for c in ctrls:
-            g = df.loc[(df["controller"] == c) & (df["status"] == "ok")]
+            g = df.loc[(df["controller"] == c) & df["status"].isin(COMPLETED)]
             fig.add_trace(go.Box(y=g[col], name=c, legendgroup=c, showlegend=j == 0,
                                  marker_color=_color(c), boxpoints="outliers",
                                  customdata=g["run"], hovertemplate="run %{customdata}: "
@@ -704,17 +738,19 @@ def _campaign_page(folder: Path) -> str:
     rows = []
     for c in ctrls:
         g = df.loc[df["controller"] == c]
-        ok = g.loc[g["status"] == "ok", "rmse2_pos_m"]
+        ok = g.loc[g["status"].isin(COMPLETED), "rmse2_pos_m"]
         q = ok.quantile([0.5, 0.95]) if len(ok) else pd.Series([np.nan, np.nan], [0.5, 0.95])
-        rows.append([_swatch(c), str(len(g)), str(int((g["status"] != "ok").sum())),
+        rows.append([_swatch(c), str(len(g)),
+                     str(int((~g["status"].isin((*COMPLETED, "invalid"))).sum())),
+                     str(int((g["status"] == "lost_track").sum())),
                      _fmt(ok.mean()), _fmt(q[0.5]), _fmt(q[0.95]), _fmt(ok.max())])
-    table = _table(["controller", "runs", "stopped", "mean RMSE [m]", "median", "95th pct",
-                    "worst"], rows)
+    table = _table(["controller", "runs", "stopped", "lost track", "mean RMSE [m]", "median",
+                    "95th pct", "worst"], rows)
     # the worst runs, each with its replay
     links = []
-    worst = (df.loc[df["status"] == "ok"].sort_values("rmse2_pos_m", ascending=False)
+    worst = (df.loc[df["status"].isin(COMPLETED)].sort_values("rmse2_pos_m", ascending=False)
              .groupby("controller", sort=False).head(5))
-    stopped = df.loc[df["status"] != "ok"].head(20)
+    stopped = df.loc[~df["status"].isin((*COMPLETED, "invalid"))].head(20)
     for _, r in pd.concat([stopped, worst]).iterrows():
         i = int(r["run"])
         rp = folder / f"replay-{i:05d}" / "report.html"
@@ -768,6 +804,7 @@ def _bench_page(folder: Path) -> str:
     n = len(fams)
     cols = 3
     nrows = math.ceil(n / cols)
+    axes = {f.get("name"): f.get("axis", "rung") for f in meta.get("families", [])}
     fig = make_subplots(rows=nrows, cols=cols, subplot_titles=fams, vertical_spacing=0.09,
                         horizontal_spacing=0.06)
     for k, fam in enumerate(fams):
@@ -776,7 +813,8 @@ def _bench_page(folder: Path) -> str:
             h = g.loc[g["controller"] == c].sort_values("x")
             fig.add_trace(go.Scatter(
                 x=h["x"], y=h["rmse_m"], mode="lines+markers", name=c, legendgroup=c,
-                showlegend=k == 0, line=dict(color=_color(c), width=1.6),
+                showlegend=k == 0, line=dict(color=_color(c), width=1.6,
+                                             dash="dash" if is_variant(c) else "solid"),
                 error_y=dict(type="data", symmetric=False,
                              array=(h["rmse_hi"] - h["rmse_m"]).clip(lower=0),
                              arrayminus=(h["rmse_m"] - h["rmse_lo"]).clip(lower=0),
@@ -785,7 +823,9 @@ def _bench_page(folder: Path) -> str:
                 hovertemplate="%{customdata[0]}: %{y:.3f} m, %{customdata[1]}/"
                               "%{customdata[2]} failed<extra>" + c + "</extra>"),
                 row=k // cols + 1, col=k % cols + 1)
-        fig.update_yaxes(type="log", row=k // cols + 1, col=k % cols + 1)
+        fig.update_yaxes(type="log", row=k // cols + 1, col=k % cols + 1,
+                         title_text="RMSE [m]" if k % cols == 0 else None)
+        fig.update_xaxes(title_text=axes.get(fam, "rung"), row=k // cols + 1, col=k % cols + 1)
     fig.update_layout(height=300 * nrows + 80, template="plotly_white",
                       margin=dict(l=50, r=20, t=60, b=40),
                       title=dict(text="Ladders: mean stage-2 RMSE with 95 % bootstrap "

@@ -147,6 +147,9 @@ class MetricSettings:
         which it stays within ``+-position_band`` until the end of stage 1.
     heading_band_deg : float
         Fixed band of the heading error [deg] of ``band``.
+    lost_track_m : float
+        A run that completes with a stage-2 error along an axis larger than this [m] has status
+        ``lost_track``, not ``ok``: it flew, it did not track (3 m, the bench's rule).
     """
 
     stage1: tuple[float, float] = (0.0, 50.0)
@@ -155,6 +158,7 @@ class MetricSettings:
     settling_fraction: float = 0.02
     position_band: float = 0.05
     heading_band_deg: float = 0.1
+    lost_track_m: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("stage1", "stage2"):
@@ -170,6 +174,7 @@ class MetricSettings:
         object.__setattr__(self, "position_band", v.positive("position_band", self.position_band))
         object.__setattr__(self, "heading_band_deg",
                            v.positive("heading_band_deg", self.heading_band_deg))
+        object.__setattr__(self, "lost_track_m", v.positive("lost_track_m", self.lost_track_m))
 
     def describe(self) -> str:
         """The convergence criterion in words, for table captions."""
@@ -287,6 +292,24 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         """Copy with some sections replaced."""
         return replace(self, **changes)
+
+    def inert_fields(self) -> list[str]:
+        """One line per field set to something the selected plant does not feel (the CLI prints
+        them as notes): wind on the paper plant moves it only through eq. (2)'s small linear
+        damping, and the rigid body's drag and rotor terms do not exist there."""
+        out = []
+        if self.plant.model == "paper":
+            if not self.wind.calm:
+                k = max(self.vehicle.translational_damping)
+                out.append(f"wind acts on the paper plant (plant.model = \"paper\") only through "
+                           f"eq. (2)'s damping vehicle.translational_damping <= {k:g} N s/m, "
+                           f"{100 * k / (self.vehicle.mass * self.vehicle.gravity):.2g} % of "
+                           "the weight per m/s: set plant.model = \"rigid_body\" (or fly "
+                           "f450-realistic) for its drag")
+            if any(self.plant.quadratic_drag):
+                out.append("plant.quadratic_drag acts on the rigid body only (plant.model = "
+                           "\"rigid_body\"); the paper plant ignores it")
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data view (JSON/TOML friendly); ``from_dict`` of it gives this scenario."""

@@ -52,9 +52,12 @@ class PlantSettings:
         ``K_q`` of the drag ``K_q |v_rel| v_rel`` per world axis [N s^2/m^2] (rigid body).
     crash_tilt_deg : float or None
         A run whose tilt (angle of the body z-axis from the vertical) exceeds this stops with
-        status ``crashed``; ``None`` disables the check.
+        status ``crashed``; ``None`` disables the check. 135 by default, on either plant:
+        upside down, a quadrotor has lost the flight, while the paper's own study tilts RA-BSC
+        to 91 deg in the observer's start-up peaking and recovers (the F450 scenarios set 90).
     box_min, box_max : tuple of 3 floats
-        Bounding box [m]; leaving it stops the run as ``crashed``.
+        Bounding box [m]; leaving it stops the run as ``crashed``. +-100 m by default, five
+        times the paper's study (its reference stays within 20 m of the origin).
     ground : float or None
         Height of a ground plane [m] (``None``: none). Meeting it faster than 1 m/s downward is
         an impact and stops the run as ``crashed``; slower, the ground holds the vehicle
@@ -72,9 +75,9 @@ class PlantSettings:
     rotor_gyroscopic: bool = True
     rotor_inertia: float = 6.0e-5
     quadratic_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    crash_tilt_deg: float | None = None
-    box_min: tuple[float, float, float] = (-1e4, -1e4, -1e4)
-    box_max: tuple[float, float, float] = (1e4, 1e4, 1e4)
+    crash_tilt_deg: float | None = 135.0
+    box_min: tuple[float, float, float] = (-100.0, -100.0, -100.0)
+    box_max: tuple[float, float, float] = (100.0, 100.0, 100.0)
     ground: float | None = None
     rotor_fault: int = 0
     rotor_fault_thrust: float = 1.0

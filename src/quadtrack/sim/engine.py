@@ -21,9 +21,10 @@ from quadtrack.sensors.model import SENSORS as SENSOR_NAMES
 from quadtrack.sim.layout import N_COLUMNS, controller_columns, controller_units
 from quadtrack.sim.loop import B_SIZE, Buffers, RunArrays, buffers, closed_loop, run_message
 from quadtrack.sim.result import SimResult
-from quadtrack.sim.status import STATUS_NAMES
+from quadtrack.sim.status import STATUS_NAMES, flight_status
 
-__all__ = ["PackedRun", "controller_input_limits", "pack", "simulate", "with_controller"]
+__all__ = ["PackedRun", "controller_input_limits", "finish", "pack", "simulate",
+           "with_controller"]
 
 
 @dataclass(frozen=True)
@@ -228,10 +229,34 @@ def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> S
                 metrics_from_accumulator(acc, run.metrics, STATUS_NAMES[status]))
     diag = controller_spec(controller).diagnostics
     message = run_message(status, x, run.plant)
-    return SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
-                     status=STATUS_NAMES[status], message=message, periods=periods,
-                     wall_time_s=wall, final_state=x[:n].copy(), streamed_metrics=streamed,
-                     columns=controller_columns(diag), units=controller_units(diag))
+    return finish(SimResult(controller=controller, scenario=scenario, data=rec[:n_rec],
+                            status=STATUS_NAMES[status], message=message, periods=periods,
+                            wall_time_s=wall, final_state=x[:n].copy(), streamed_metrics=streamed,
+                            columns=controller_columns(diag), units=controller_units(diag)))
+
+
+def finish(result: SimResult) -> SimResult:
+    """``result`` with the status the flight earned (:func:`~quadtrack.sim.status.flight_status`):
+    a completed run whose largest stage-2 position error along an axis exceeds the scenario's
+    ``metrics.lost_track_m`` is ``lost_track``."""
+    if result.status != "ok":
+        return result
+    ms = result.scenario.metrics
+    if result.streamed_metrics is not None:
+        max2 = result.streamed_metrics["max_error_stage2"]
+    elif result.t_end < ms.stage2[1] - 1e-9:
+        return result
+    else:
+        from quadtrack.analysis.metrics import max_abs_error
+
+        t, e = result.t, result.position_error()
+        max2 = {f"{a}_m": max_abs_error(t, e[:, i], ms.stage2) for i, a in enumerate("xyz")}
+    status, message = flight_status(result.status, max2, ms.lost_track_m)
+    if message is None:
+        return result
+    streamed = (None if result.streamed_metrics is None
+                else {**result.streamed_metrics, "status": status})
+    return replace(result, status=status, message=message, streamed_metrics=streamed)
 
 
 def kernels_cached() -> bool:

@@ -67,7 +67,7 @@ from quadtrack.sensors.model import (
     sensors_init,
     sensors_update,
 )
-from quadtrack.sim.engine import pack
+from quadtrack.sim.engine import finish, pack
 from quadtrack.sim.layout import (
     C_ATT_DES,
     C_MEAS,
@@ -243,7 +243,8 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
             break
     wall = time.perf_counter() - t_wall
     nx = STATE_SIZE if scenario.plant.model == "rigid_body" else 12
-    return SimResult(controller=f"{name} (Python)", scenario=scenario, data=rec[:n_rec].copy(),
-                     status=STATUS_NAMES[status], message=run_message(status, x, pc), periods=k,
-                     wall_time_s=wall, final_state=x[:nx].copy(),
-                     columns=controller_columns(()), units=controller_units(()))
+    return finish(SimResult(controller=f"{name} (Python)", scenario=scenario,
+                            data=rec[:n_rec].copy(), status=STATUS_NAMES[status],
+                            message=run_message(status, x, pc), periods=k, wall_time_s=wall,
+                            final_state=x[:nx].copy(), columns=controller_columns(()),
+                            units=controller_units(())))

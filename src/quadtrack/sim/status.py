@@ -26,3 +26,27 @@ CRASH_TEXT = {
     "box": "crashed: the vehicle left its box (plant.box_min, plant.box_max)",
     "ground": "crashed: the vehicle hit the ground (plant.ground) faster than 1 m/s",
 }
+
+#: A run that flew its whole duration but whose largest stage-2 position error along an axis
+#: exceeds ``metrics.lost_track_m``: it completed, it did not track.
+LOST_TRACK = "lost_track"
+#: The statuses of a run that flew its whole duration.
+COMPLETED = ("ok", LOST_TRACK)
+
+_AXES = ("x_m", "y_m", "z_m")
+
+
+def flight_status(status: str, max_error_stage2: dict, limit: float) -> tuple[str, str | None]:
+    """The status of a run after the flight: ``lost_track`` for a completed (``ok``) run whose
+    largest stage-2 position error along an axis (``max_error_stage2``, metres per axis, as the
+    metrics give it; nan where stage 2 was not flown) exceeds ``limit`` [m], with a one-line
+    message naming the error, the axis and the limit; otherwise ``(status, None)``."""
+    if status != "ok":
+        return status, None
+    worst = max(_AXES, key=lambda a: -1.0 if not max_error_stage2.get(a, 0.0) >= 0.0
+                else max_error_stage2[a])
+    err = max_error_stage2.get(worst, float("nan"))
+    if not err > limit:
+        return status, None
+    return LOST_TRACK, (f"lost track: the largest stage-2 error, {err:.3g} m in {worst[0]}, "
+                        f"exceeds metrics.lost_track_m = {limit:g} m")

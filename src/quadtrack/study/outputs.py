@@ -23,7 +23,8 @@ from typing import Any
 
 from quadtrack.errors import InputError
 
-__all__ = ["check_writable", "folder_lock", "safe_name", "staged_output", "write_json"]
+__all__ = ["check_writable", "clear_outputs", "folder_lock", "register_output", "safe_name",
+           "staged_output", "write_json"]
 
 MANIFEST = ".quadtrack-files"
 _STAGE_PREFIX = ".quadtrack-staging-"
@@ -144,6 +145,32 @@ def staged_output(dest: str | Path, overwrite: bool = False):
         (dest / MANIFEST).write_text("\n".join(written) + "\n")
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def register_output(dest: str | Path, name: str) -> None:
+    """List ``name`` (a file written into ``dest`` after its result, such as ``report.html``)
+    in ``dest``'s manifest, so that the next result written there removes it with the rest."""
+    manifest = Path(dest) / MANIFEST
+    try:
+        names = manifest.read_text().split("\n")
+    except OSError:
+        return
+    if name not in names:
+        manifest.write_text("\n".join([n for n in names if n] + [name]) + "\n")
+
+
+def clear_outputs(folder: str | Path, names: tuple[str, ...] = ("report.html", "figures")
+                  ) -> None:
+    """Remove the derived outputs ``names`` (files or folders) of an earlier result in
+    ``folder`` before a campaign or a bench writes its own: a re-run that writes no figures,
+    or fewer, or no page, never leaves the earlier ones beside its results."""
+    root = Path(folder).resolve()
+    for name in names:
+        p = (Path(folder) / name)
+        if p.is_symlink() or p.is_file():
+            p.unlink(missing_ok=True)
+        elif p.is_dir() and root in p.resolve().parents:
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def _remove_previous(dest: Path) -> None:

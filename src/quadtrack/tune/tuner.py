@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 
 from quadtrack.bench.stats import cvar
+from quadtrack.campaign.store import code_digest
 from quadtrack.errors import InputError
 from quadtrack.tune.constraints import TUNABLE, certify_all, configurations
 
@@ -432,7 +433,8 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     batch : int
         Trials flown together.
     out : path, optional
-        Default ``quadtrack-results/tune-<controller>``.
+        Default ``quadtrack-results/tune-<controller>``, followed by the settings that differ
+        from the defaults (``tune-PID-seed1-cmaes``).
     scheduler : str or dask client, optional
     validate : bool
         Fly the suite's held-out rungs and seeds with the hand and the tuned gains.
@@ -446,6 +448,11 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         tuning keeps the engine it started on; the validation's bench rungs choose their own).
     echo : callable or None
     """
+    from quadtrack.errors import require
+
+    require("optuna", "run_tune")
+    if sampler == "cmaes":
+        require("cmaes", "sampler='cmaes'")
     import optuna
 
     from quadtrack import _validate as v
@@ -472,8 +479,21 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         raise InputError("--sampler", sampler, "is single-objective; use tpe with "
                          "--objective pareto")
     training = training_set(suite, train, train_seeds, seed)
+    # the default folder is named by the settings that make a study differ from the default
+    # one (a tuning of other settings never meets this one's study)
+    parts = [controller]
+    if str(suite) != "quick":
+        parts.append(Path(str(suite)).stem)
+    if tuple(train) != DEFAULT_TRAINING:
+        parts.append("train-" + hashlib.sha256("/".join(train).encode()).hexdigest()[:8])
+    for name, value, default in (("seeds", train_seeds, 3), ("seed", seed, 0),
+                                 ("", sampler, "tpe"), ("", objective, "robust"),
+                                 ("cvar", cvar_alpha, 0.2)):
+        if value != default:
+            parts.append(f"{name}{value:g}" if name and not isinstance(value, str)
+                         else str(value))
     out_dir = check_writable(out if out is not None
-                             else DEFAULT_OUT / f"tune-{safe_name(controller)}")
+                             else DEFAULT_OUT / safe_name("tune-" + "-".join(parts)))
     client = connect_scheduler(scheduler) if scheduler is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     space = space_of(controller)
@@ -483,7 +503,8 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     study_attrs = {"controller": controller, "training": training.digest(),
                    "objective": objective, "objective_version": OBJECTIVE_VERSION,
                    "cvar_alpha": cvar_alpha, "sampler": sampler, "seed": seed,
-                   "space": [(d.name, d.low, d.high, d.log) for d in space]}
+                   "space": [(d.name, d.low, d.high, d.log) for d in space],
+                   "code": code_digest()}
     periods = trials * sum(sc.simulation.n_steps for _, _, sc in training.runs)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     t0 = time.perf_counter()
@@ -510,8 +531,15 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         elif stored != json.loads(json.dumps(study_attrs)):
             diff = sorted(k for k in set(study_attrs) | set(stored)
                           if json.loads(json.dumps(study_attrs.get(k))) != stored.get(k))
+            named = ["code (trials flown by other quadtrack code)" if k == "code" else k
+                     for k in diff]
             raise InputError("--out", str(out_dir), "holds a tuning with other settings ("
-                             + ", ".join(diff) + "); choose another --out")
+                             + ", ".join(named) + "); choose another --out")
+        # the outputs of an earlier finish are written again at this one's: a tuning that
+        # stops before (killed, or refused at validation) leaves none of them stale
+        from quadtrack.study.outputs import clear_outputs
+
+        clear_outputs(out_dir, ("summary.md", "validation.csv", "report.html"))
         say(f"quadtrack tune {controller}: {trials} trials, {len(space)} gains, "
             f"{len(training.runs)} training runs per trial ({', '.join(training.keys)} x "
             f"{train_seeds} seeds), {sampler}, "
