@@ -76,7 +76,7 @@ QUICK = {
     "run": ["--no-figures"],
     "campaign": ["--runs", "3", "--no-figures"],
     "bench": ["--seeds", "1", "--no-figures"],
-    "tune": ["--trials", "2", "--train-seeds", "1", "--no-validate", "--no-figures"],
+    "tune": ["--trials", "2", "--no-validate", "--no-figures"],  # trials: not in the folder name
     "replay": ["--no-figures"],
 }
 #: Commands whose quick flags differ from their verb's: the README's campaign is replayed at
@@ -95,12 +95,16 @@ FEWER = {
 
 
 def _quick(argv: list[str], cmd: str) -> list[str]:
-    verb = argv[1]
-    extra = [f for f in QUICK_FOR.get(cmd, QUICK.get(verb, [])) if f not in argv]
-    if "--seeds" in argv and "--seeds" in extra:  # a documented seed count is cut to 1
-        i = argv.index("--seeds")
-        argv = argv[:i] + argv[i + 2:]
-    return argv + extra
+    """``argv`` with its verb's quick flags: a flag the doc gives a value (``--seeds 10``)
+    takes the quick one instead."""
+    quick = QUICK_FOR.get(cmd, QUICK.get(argv[1], []))
+    for k, flag in enumerate(quick):
+        if not flag.startswith("--") or flag not in argv:
+            continue
+        i = argv.index(flag)
+        takes_value = k + 1 < len(quick) and not quick[k + 1].startswith("--")
+        argv = argv[:i] + argv[i + 1 + takes_value:]
+    return argv + quick
 
 
 def _run(argv: list[str]) -> tuple[int, str]:
@@ -146,8 +150,7 @@ def test_the_setup_commands_are_what_ci_runs():
 
 def test_the_tune_synopsis_names_only_real_options(capsys):
     (syn,) = [c for _, c, _ in documented() if c.startswith(SYNOPSIS_PREFIX)]
-    with pytest.raises(SystemExit):
-        main(["tune", "--help"])
+    assert main(["tune", "--help"]) == 0
     helptext = capsys.readouterr().out
     text = (ROOT / "docs" / "tune.md").read_text()
     block = text[text.index(syn):text.index("```", text.index(syn))]

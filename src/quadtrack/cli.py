@@ -123,10 +123,9 @@ def _cmd_campaign(args) -> int:
         spec = load_campaign_spec({**spec.to_dict(), "runs": args.runs},
                                   base_data=spec.base.to_dict())
         if out is None:
-            from quadtrack.campaign.runner import DEFAULT_OUT
-            from quadtrack.study.outputs import safe_name
+            from quadtrack.campaign.runner import DEFAULT_OUT, default_folder
 
-            out = DEFAULT_OUT / f"campaign-{safe_name(spec.name)}-{args.runs}runs"
+            out = DEFAULT_OUT / default_folder(spec, args.engine, runs=args.runs)
     if args.gains:
         base = spec.base.with_overrides(_gains(args.gains, say=print), source="--gains")
         spec = load_campaign_spec(spec.to_dict(), base_data=base.to_dict())
@@ -364,8 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
                                  "'Robustness campaigns' and campaigns/robustness.toml), or a "
                                  "built-in name: robustness")
     cp.add_argument("--out", default=None,
-                   help="output folder (default: quadtrack-results/campaign-NAME); resumed if "
-                        "it holds the same campaign")
+                   help="output folder (default: quadtrack-results/campaign-NAME, with "
+                        "-Nruns and the engine when --runs or --engine ask for them); resumed "
+                        "if it holds the same campaign")
     cp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:port) to send chunks of runs to")
     cp.add_argument("--runs", type=int, default=None, metavar="N",
@@ -441,8 +441,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="worst fraction of training runs the CVaR averages (default 0.2)")
     tp.add_argument("--batch", type=int, default=4, help="trials flown together (default 4)")
     tp.add_argument("--out", default=None,
-                    help="output folder (default quadtrack-results/tune-CONTROLLER); resumed "
-                         "if it holds the same tuning")
+                    help="output folder (default quadtrack-results/tune-CONTROLLER, followed "
+                         "by the settings that differ from the defaults: tune-PID-seed1); "
+                         "resumed if it holds the same tuning")
     tp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="Dask scheduler (tcp://host:port) to fly the trials on")
     tp.add_argument("--no-validate", action="store_true",

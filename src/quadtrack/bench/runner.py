@@ -180,6 +180,9 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
                     dt=rung.spec.base.simulation.dt))
             rungs_bar.update(1)
         rungs_bar.close()
+    from quadtrack.campaign.runner import release
+
+    release(client, scheduler)
     import pandas as pd
 
     runs = pd.concat(frames, ignore_index=True)

@@ -65,6 +65,13 @@ def connect_scheduler(address):
                          f"cannot be reached ({type(err).__name__}: {err})") from None
 
 
+def release(client, scheduler) -> None:
+    """Close ``client`` where :func:`connect_scheduler` made it from an address (a client the
+    caller passed stays open)."""
+    if client is not None and client is not scheduler:
+        client.close()
+
+
 def _remote_chunk(payload: dict, pairs: list[tuple[int, str]]):
     spec = load_campaign_spec(payload["source"], base_data=payload["base"])
     return run_chunk(spec, pairs, engine=payload.get("engine"))
@@ -142,6 +149,19 @@ def _invalid_draws_note(spec: CampaignSpec, sample: int = 50) -> str | None:
             f"scenario (run {i}: {err}); such runs are stored as 'invalid' and not flown")
 
 
+def default_folder(spec: CampaignSpec, engine: str | None = None, *, runs: int | None = None
+                   ) -> str:
+    """The default output folder of a campaign, named by what it holds: ``campaign-<name>``,
+    then ``-<N>runs`` for a campaign cut to its first ``runs`` (``--runs``) and the engine where
+    one is asked for (``--engine lanes``: a campaign resumes on the engine it started on, so
+    the two engines' results never share a folder)."""
+    from quadtrack.campaign.batch import engine_choice
+
+    name = f"campaign-{safe_name(spec.name)}" + (f"-{runs}runs" if runs is not None else "")
+    choice = engine_choice(engine)
+    return name + (f"-{choice}" if choice != "auto" else "")
+
+
 def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None, *,
                  scheduler=None, runs_per_chunk: int | None = None, figures: bool = True,
                  progress: bool | None = None,
@@ -181,7 +201,7 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
                                        or runs_per_chunk < 1):
         raise InputError("--chunk", runs_per_chunk, "must be an integer >= 1")
     out_dir = check_writable(out if out is not None
-                             else DEFAULT_OUT / f"campaign-{safe_name(spec.name)}")
+                             else DEFAULT_OUT / default_folder(spec, engine))
     eng = campaign_engine(spec, engine)
     client = connect_scheduler(scheduler) if scheduler is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -227,6 +247,7 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     if n_pending:
         say(f"flew {n_pending} closed loops in {fly_s:.1f} s "
             f"({n_pending / fly_s:.1f} runs/s)")
+    release(client, scheduler)
     return _finish(spec, out_dir, n_pending, figures, say, {"fly_s": fly_s})
 
 

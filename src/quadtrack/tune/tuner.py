@@ -588,11 +588,16 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
                 say(line)
         if tty:
             sys.stderr.write("\n")
+        from quadtrack.campaign.runner import release
         from quadtrack.tune.report import finish
 
-        return finish(study, controller, training, out_dir, pareto=pareto, validate=validate,
-                      figures=figures, say=say, seconds=time.perf_counter() - t0,
-                      flown=flown, suite=suite, scheduler=client, engine=engine)
+        try:
+            return finish(study, controller, training, out_dir, pareto=pareto,
+                          validate=validate, figures=figures, say=say,
+                          seconds=time.perf_counter() - t0, flown=flown, suite=suite,
+                          scheduler=client, engine=engine)
+        finally:
+            release(client, scheduler)
 
 
 def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: TrainingSet,
