@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quadtrack.sim.status import COMPLETED
+
 sys.path.insert(0, str(Path(__file__).parent))
 from _machine import c_reference, machine
 
@@ -73,8 +75,10 @@ def row(label: str, scenario: q.Scenario, controller: str, repeats: int) -> str:
     s0, s1 = scenario.metrics.stage2
     e = r.position_error()
     win = (r.t >= s0 - 1e-9) & (r.t <= s1 + 1e-9)
-    big = float(np.sqrt((e[win] ** 2).sum(axis=1)).max()) if win.any() and r.ok else math.nan
-    status = r.status if r.ok else f"{r.status} at {r.t_end:.1f} s"
+    flew = r.status in COMPLETED  # ok, or flew the whole flight but lost track
+    big = float(np.sqrt((e[win] ** 2).sum(axis=1)).max()) if win.any() and flew else math.nan
+    status = (r.status.replace("_", " ") if flew
+              else f"{r.status} at {r.t_end:.1f} s")
     sat = "/".join(f"{100 * m['saturated_fraction'][f'u{i}']:.2f}" for i in range(1, 5))
     us = us_per_step(scenario, controller, repeats)
     return (f"| {label} | {controller} | {status} | {rms:.3f} | {big:.3f} | {sat} | "

@@ -335,3 +335,84 @@ def test_run_says_which_gains_file_it_flew(tmp_path, capsys):
                  "--set", "simulation.duration=1", "--no-figures", "--out",
                  str(tmp_path / "r")]) == 0
     assert f"gains: PID's from {tmp_path / 'g.toml'}" in capsys.readouterr().out
+
+
+def test_benchmarks_that_need_an_extra_say_which():
+    root = Path(__file__).resolve().parents[1] / "benchmarks"
+    needs = {"plotly": "html", "optuna": "tune", "run_tune": "tune", "write_report": "html",
+             "distributed": "dask", "LocalCluster": "dask"}
+    for script in sorted(root.glob("bench_*.py")):
+        text = script.read_text()
+        for word, extra in needs.items():
+            if word in text:
+                assert f"Needs the {extra} extra" in text, (script.name, word)
+                assert "require(" in text, script.name
+
+
+def test_a_missing_extra_is_one_line_before_anything_flies(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "plotly" else real(name, *a))
+    out = tmp_path / "r"
+    assert main(["run", "paper", "--html", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pip install 'quadtrack[html]'" in err
+    assert not out.exists()
+
+
+def test_figure_titles_legends_and_buttons_do_not_overlap(tmp_path):
+    import json
+    import re
+
+    out = tmp_path / "r"
+    assert main(["run", "paper", "--controllers", "BSC", "--set", "simulation.duration=2",
+                 "--no-figures", "--html", "--out", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    figs = json.loads(re.search(r"var figs = (\{.*?\});\n", page, re.S).group(1))
+    for name in ("fig-position", "fig-errors", "fig-attitude", "fig-inputs"):
+        lay = figs[name]["layout"]
+        (menu,) = lay["updatemenus"]
+        # the title in the top margin, the legend left and the buttons right above the plot
+        assert lay["title"]["yref"] == "container" and lay["title"]["yanchor"] == "top"
+        assert lay["legend"]["xanchor"] == "left" and lay["legend"]["yanchor"] == "bottom"
+        assert menu["xanchor"] == "right" and menu["yanchor"] == "bottom"
+        assert lay["margin"]["t"] >= 90
+
+
+def test_one_note_per_window_however_many_runs_missed_it():
+    from quadtrack.study.common import notes_lines
+
+    ms = q.Scenario().metrics
+    from quadtrack.analysis.report import window_notes
+
+    ctrls = {"BSC": {"notes": window_notes(ms, 48.9, "diverged")},
+             "RAS-BSC": {"notes": window_notes(ms, 48.7, "diverged")},
+             "RA-BSC": {"notes": window_notes(ms, 48.7, "crashed")}}
+    lines = [ln for ln in notes_lines(ctrls) if ln]
+    assert len(lines) == 2  # stage 1 cut short, stage 2 not flown: one note each
+    assert "BSC (diverged) at 48.9 s, RAS-BSC (diverged) at 48.7 s, RA-BSC (crashed)" in lines[1]
+    assert lines[1].startswith("note: stage 2 window 50-150 s not flown: the runs of")
+
+
+def test_the_readmes_python_controller_is_benched_as_the_readme_says(tmp_path, monkeypatch,
+                                                                      capsys):
+    """The friction: the README's MyPD could not be benched (the factory had to take a scenario,
+    and position is None during a GPS dropout)."""
+    import re
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    (block,) = [b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+                if "class MyPD" in b]
+    module = block[:block.index("r = qt.simulate_python")]  # the class, as mypd.py holds it
+    (tmp_path / "mypd.py").write_text(module)
+    dropout = TINY.replace('"metrics.stage2" = [0.5, 1.0]', '"metrics.stage2" = [0.5, 1.0]\n'
+                           '"sensors.faults" = [{ sensor = "gps_position", kind = "dropout", '
+                           'start = 0.2, end = 0.6 }]')
+    (tmp_path / "tiny.toml").write_text(dropout)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert main(["bench", "--suite", "tiny.toml", "--python-controller", "mypd:MyPD",
+                 "--controllers", "RAS-BSC", "--no-figures"]) == 0
+    assert "MyPD (Python)" in capsys.readouterr().out

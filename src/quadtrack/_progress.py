@@ -87,6 +87,16 @@ class Counter:
                   f"ETA {eta:.0f} s", file=sys.stderr, flush=True)
             self.next_line += self.total / 10
 
+    def set(self, done: int, note: str = "") -> None:
+        """``done`` in all (work resumed starts past zero), with a note beside the bar."""
+        if self.bar is not None:
+            if note:
+                self.bar.set_postfix_str(note, refresh=False)
+            self.bar.update(done - self.done)
+            self.done = done
+        else:
+            self.update(done - self.done)
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()

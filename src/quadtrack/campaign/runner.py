@@ -227,7 +227,8 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
                 say(note)
             bar = Counter(n_pending, spec.name, progress)
             chunks = _chunks(spec, done, runs_per_chunk
-                             or (lane_chunk(spec) if eng == "lanes" else 16 if client else 8))
+                             or (lane_chunk(spec) if eng == "lanes" and n_pending
+                                 else 16 if client else 8))
             if client is None:
                 fallback: dict[str, int] = {}
                 for pairs in chunks:

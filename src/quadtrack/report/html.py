@@ -363,11 +363,16 @@ def _series_figures(series: dict[str, Any], doc: dict) -> dict[str, dict]:
 
     def base_layout(fig, height, title, rows):
         fig.update_layout(
-            height=height, template="plotly_white", title=dict(text=title, x=0.01),
-            margin=dict(l=60, r=20, t=60, b=40), hovermode="x unified",
-            legend=dict(orientation="h", y=1.06, x=1, xanchor="right"),
-            updatemenus=[dict(type="buttons", direction="right", x=0, y=1.12, xanchor="left",
-                              buttons=buttons, showactive=False, pad=dict(r=4))])
+            # the title on the top line, the legend (left) and the zoom buttons (right) on the
+            # line below it, above the plot: nothing overlaps
+            height=height, template="plotly_white",
+            title=dict(text=title, x=0.01, y=1.0, yref="container", yanchor="top",
+                       pad=dict(t=10)),
+            margin=dict(l=60, r=20, t=96, b=40), hovermode="x unified",
+            legend=dict(orientation="h", x=0, xanchor="left", y=1.0, yanchor="bottom"),
+            updatemenus=[dict(type="buttons", direction="right", x=1, xanchor="right", y=1.0,
+                              yanchor="bottom", buttons=buttons, showactive=False,
+                              pad=dict(b=6))])
         fig.add_vrect(x0=stage2[0], x1=min(stage2[1], t_end), fillcolor=_STAGE_FILL,
                       line_width=0, layer="below")
         fig.update_xaxes(title_text="t [s]", row=rows, col=1)

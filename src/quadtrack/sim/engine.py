@@ -275,29 +275,20 @@ def kernels_cached() -> bool:
 def warm_up(echo=None) -> float:
     """Compile (or load from the cache) the closed loop before a study; returns the seconds it
     took. ``echo`` receives a ``compiling ...`` line when this is a first run, with the elapsed
-    time ticking on a terminal."""
+    time counting on a terminal (:func:`quadtrack._progress.step`)."""
     import sys
-    import threading
+    from contextlib import nullcontext
+
+    from quadtrack._progress import step
 
     first = not kernels_cached()
-    stop = threading.Event()
     t0 = time.perf_counter()
-    ticker = None
     if first and echo is not None:
         echo("compiling the simulation kernels (first run only, cached afterwards) ...")
-        if sys.stderr.isatty():
-            def tick() -> None:
-                while not stop.wait(1.0):
-                    sys.stderr.write(f"\r  {time.perf_counter() - t0:4.0f} s")
-                    sys.stderr.flush()
-                sys.stderr.write("\r")
-            ticker = threading.Thread(target=tick, daemon=True)
-            ticker.start()
-    sc = Scenario(simulation=SimulationSettings(duration=0.005))
-    simulate(sc, "RAS-BSC")
-    stop.set()
-    if ticker is not None:
-        ticker.join()
+    counting = (step("  compiling", after=1.0) if first and echo is not None
+                and sys.stderr.isatty() else nullcontext())
+    with counting:
+        simulate(Scenario(simulation=SimulationSettings(duration=0.005)), "RAS-BSC")
     took = time.perf_counter() - t0
     if first and echo is not None:
         echo(f"compiled in {took:.1f} s")

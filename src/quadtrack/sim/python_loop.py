@@ -56,6 +56,7 @@ from quadtrack.reference.trajectory import (
     REF_PSIDOT,
     REF_SIZE,
     REF_V,
+    ReferenceSample,
     reference_into,
 )
 from quadtrack.scenario.paper import Scenario
@@ -178,11 +179,10 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
         else:
             rates[3:6] = meas[9:12]
         reference_into(t, rp, ref)
-        reference = {"position": ref[REF_P:REF_P + 3].copy(),
-                     "velocity": ref[REF_V:REF_V + 3].copy(),
-                     "acceleration": ref[REF_A:REF_A + 3].copy(),
-                     "jerk": ref[REF_J:REF_J + 3].copy(),
-                     "heading": float(ref[REF_PSI]), "heading_rate": float(ref[REF_PSIDOT])}
+        reference = ReferenceSample({
+            "position": ref[REF_P:REF_P + 3].copy(), "velocity": ref[REF_V:REF_V + 3].copy(),
+            "acceleration": ref[REF_A:REF_A + 3].copy(), "jerk": ref[REF_J:REF_J + 3].copy(),
+            "heading": float(ref[REF_PSI]), "heading_rate": float(ref[REF_PSIDOT])})
         kw = ({"velocity": meas[6:9].copy(), "angular_rate": rates[3:6].copy()}
               if all_meas else {})
         if takes_sf:

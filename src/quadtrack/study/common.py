@@ -3,6 +3,7 @@ document, and writing it (all or nothing)."""
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -103,10 +104,38 @@ def metrics_document(scenario: Scenario, results: Mapping[str, SimResult],
     return doc
 
 
+_STOPPED = re.compile(r"^(?P<head>stage \d window \S+ s) (?P<kind>cut short|not flown): the "
+                      r"run stopped \((?P<status>[^)]+)\) at (?P<t>\S+) s, so (?P<what>.+)$")
+
+
 def notes_lines(ctrls: dict[str, Any]) -> list[str]:
-    """The metric notes of a study, each once."""
-    seen = dict.fromkeys(n for m in ctrls.values() for n in m.get("notes", ()))
-    return ["", *(f"note: {n}" for n in seen)] if seen else []
+    """The metric notes of a study, each once: the same window missed by several controllers'
+    runs is one note naming each (``stage 2 window 50-150 s not flown: BSC stopped (diverged)
+    at 48.9 s, RAS-BSC (diverged) at 48.7 s, so stage-2 errors are n/a``)."""
+    grouped: dict[tuple[str, str, str], list[str]] = {}
+    seen: dict[str, None] = {}
+    for c, m in ctrls.items():
+        for n in m.get("notes", ()):
+            hit = _STOPPED.match(n)
+            if hit is None:
+                seen.setdefault(n)
+                continue
+            key = (hit["head"], hit["kind"], hit["what"])
+            if key not in grouped:
+                seen.setdefault(f"\0{len(grouped)}")
+                grouped[key] = []
+            grouped[key].append(f"{c} ({hit['status']}) at {hit['t']} s")
+    keys = list(grouped)
+    out = []
+    for n in seen:
+        if n.startswith("\0"):
+            head, kind, what = keys[int(n[1:])]
+            who = grouped[keys[int(n[1:])]]
+            out.append(f"{head} {kind}: the run{'s' * (len(who) > 1)} of {', '.join(who)} "
+                       f"stopped, so {what}")
+        else:
+            out.append(n)
+    return ["", *(f"note: {n}" for n in out)] if out else []
 
 
 def write_study(study: StudyResult, out_dir: Path, fmt: str, figures: bool,

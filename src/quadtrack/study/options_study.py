@@ -33,6 +33,7 @@ from quadtrack.analysis.report import run_metrics
 from quadtrack.control.options import OPTION_CHOICES, PaperOptions, preset
 from quadtrack.scenario.paper import Scenario, paper_scenario
 from quadtrack.sim.engine import simulate
+from quadtrack.sim.status import COMPLETED
 from quadtrack.study.paper_values import PAPER_TABLE3, PAPER_TABLE4
 
 __all__ = ["DEPENDS", "OptionsScore", "one_at_a_time", "score", "search"]
@@ -83,7 +84,7 @@ def score(metrics: dict[str, dict[str, dict[str, float]]]) -> float:
 def claims_violated(metrics: dict[str, dict]) -> list[str]:
     """The paper's qualitative claims that these results contradict (empty: all hold)."""
     out = []
-    if any(metrics[c]["status"] != "ok" for c in CONTROLLERS):
+    if any(metrics[c]["status"] not in COMPLETED for c in CONTROLLERS):
         out.append("a run did not complete")
     ra, ras = metrics["RA-BSC"], metrics["RAS-BSC"]
     for k in ("x_m", "y_m", "z_m", "heading_deg"):

@@ -18,6 +18,7 @@ from quadtrack.control.gains import ESOParams
 from quadtrack.scenario.builtin import load_scenario
 from quadtrack.scenario.paper import Scenario
 from quadtrack.sim.engine import simulate
+from quadtrack.sim.status import COMPLETED
 
 __all__ = ["bandwidth_sweep", "conditions_table", "main"]
 
@@ -105,7 +106,8 @@ def main() -> int:
         for w1 in o1:
             row = [sweep[(noisy, w1, w2)] for w2 in o2]
             print(f"| {w1:g} | " + " | ".join(
-                _f(m["rmse_3d"]) if m["status"] == "ok" else m["status"] for m in row) + " |")
+                _f(m["rmse_3d"]) if m["status"] in COMPLETED else m["status"] for m in row)
+                + " |")
     return 0
 
 

@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from quadtrack._progress import Counter
 from quadtrack.bench.stats import cvar
 from quadtrack.campaign.store import code_digest
 from quadtrack.errors import InputError
@@ -549,6 +550,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         if not study.trials:
             study.enqueue_trial(hand, user_attrs={"hand": True})
         tty = sys.stderr.isatty()
+        bar: Counter | None = None
         while True:
             all_trials = study.get_trials(deepcopy=False)
             done = [t for t in all_trials if t.state.is_finished()]
@@ -576,18 +578,17 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
                 ref = study.user_attrs.get("reference")
             n = len([t for t in study.get_trials(deepcopy=False) if t.state.is_finished()])
             best = _best(study, pareto)
-            line = (f"  trial {n}/{trials}: best "
-                    + (f"{best['values'][0]:.3f} (trial {best['number']}"
-                       + ("" if best["feasible"] else f", {best['failures']} failed runs")
-                       + ")" if best else "none certified yet")
-                    + f", {time.perf_counter() - t0:.0f} s")
-            if tty:
-                sys.stderr.write("\r" + line.ljust(70))
-                sys.stderr.flush()
+            note = ("best " + (f"{best['values'][0]:.3f} (trial {best['number']}"
+                               + ("" if best["feasible"] else f", {best['failures']} failed runs")
+                               + ")" if best else "none certified yet"))
+            if tty and echo is not None:
+                if bar is None:
+                    bar = Counter(trials, f"tune {controller}", True, unit="trial")
+                bar.set(n, note)
             elif n % max(batch, 20) < batch:
-                say(line)
-        if tty:
-            sys.stderr.write("\n")
+                say(f"  trial {n}/{trials}: {note}, {time.perf_counter() - t0:.0f} s")
+        if bar is not None:
+            bar.close()
         from quadtrack.campaign.runner import release
         from quadtrack.tune.report import finish
 
