@@ -167,3 +167,71 @@ def test_downsampling_keeps_spikes_and_time_order():
     assert d["y"].max() == 50.0 and d["x"][0] == 0.0 and d["x"][-1] == 150.0
     small = _xy(t[:100], y[:100])
     assert len(small["x"]) == 100 and small["y"].dtype == np.float32
+
+
+HOSTILE = ['</script><script>window.pwned = "script"</script>',
+           '<img src=x onerror="window.pwned = \'img\'">',
+           '<svg onload="window.pwned = \'svg\'"></svg>',
+           "a\u2028b\u2029c <!-- & --> ${'x'}"]
+
+
+def _hostile_bench(tmp_path: Path) -> Path:
+    """A bench folder whose suite carries hostile text, and whose summary a hostile colleague
+    edited: controller and family names that are markup."""
+    import pandas as pd
+
+    from quadtrack.bench import load_suite, run_bench
+
+    suite = textwrap.dedent(f"""
+        name = {json.dumps(HOSTILE[0])}
+        seeds = 1
+        [[families]]
+        name = "hover"
+        title = {json.dumps(HOSTILE[1])}
+        scenario = "f450-bench"
+        [families.overrides]
+        "simulation.duration" = 0.5
+        "metrics.stage1" = [0.0, 0.5]
+        "metrics.stage2" = [0.25, 0.5]
+        [[families.rungs]]
+        label = {json.dumps(HOSTILE[2])}
+        [[families.rungs]]
+        label = {json.dumps(HOSTILE[3])}
+    """)
+    (tmp_path / "h.toml").write_text(suite)
+    out = tmp_path / "bench"
+    run_bench(load_suite(tmp_path / "h.toml", controllers=["RAS-BSC", "PID"]), out,
+              figures=False, echo=None)
+    s = pd.read_csv(out / "summary.csv")
+    s["controller"] = s["controller"].replace({"PID": HOSTILE[1]})
+    s.to_csv(out / "summary.csv", index=False)
+    b = pd.read_csv(out / "leaderboard.csv")
+    b["controller"] = b["controller"].replace({"PID": HOSTILE[0]})
+    b.to_csv(out / "leaderboard.csv", index=False)
+    return out
+
+
+def test_hostile_text_reaches_a_page_as_text(tmp_path):
+    out = _hostile_bench(tmp_path)
+    page = write_report(out).read_text()
+    head = page[:page.index("</head>")]
+    nonce = re.search(r"script-src 'nonce-([^']+)'", head).group(1)
+    # every script of the page is one of its own two, with the nonce
+    assert re.findall(r"<script(?: [^>]*)?>", page) == [f'<script nonce="{nonce}">'] * 2
+    for bad in ("<img src=x", "<svg onload", "</script><script>window"):
+        assert bad not in page, bad
+    data = page[page.rindex(f'<script nonce="{nonce}">'):]  # the figures' script
+    assert "\u2028" not in data and "\u2029" not in data and "<!--" not in data
+    assert "default-src 'none'" in head and "connect-src 'none'" in head
+
+
+@pytest.mark.skipif(not _browser_ready(), reason="needs playwright and a system Chromium "
+                    "(.ci/run installs both)")
+def test_a_page_built_from_hostile_names_runs_none_of_them_in_chromium(tmp_path):
+    from quadtrack.report.browser import check_report
+
+    out = _hostile_bench(tmp_path)
+    r = check_report(write_report(out), play_s=0.0, probe="typeof window.pwned")
+    assert r.probe == "undefined"  # no script of theirs ran
+    assert sorted(r.rendered) == sorted(r.figures) and r.page_errors == []
+    assert r.network == []

@@ -50,14 +50,17 @@ class BrowserCheck:
     replay_t: list[float] = field(default_factory=list)
     network: list[str] = field(default_factory=list)  # requests other than file://, refused
     screenshots: dict[str, Path] = field(default_factory=dict)
+    probe: object = None  # what ``probe`` evaluated to, once every figure was drawn
 
 
 def check_report(path: str | Path, shots: str | Path | None = None, *, play_s: float = 2.0,
                  width: int = 1360, height: int = 900, timeout_s: float = 60.0,
-                 seek_s: float | None = None) -> BrowserCheck:
+                 seek_s: float | None = None, probe: str | None = None) -> BrowserCheck:
     """Load ``path`` (a report.html) in headless Chromium, wait for every figure, press the
     replay's first play button (if any) and sample its time; screenshots into ``shots``
-    (the replay's after seeking to the frame nearest ``seek_s``, when given)."""
+    (the replay's after seeking to the frame nearest ``seek_s``, when given). ``probe``: a
+    JavaScript expression evaluated once every figure is drawn (a test's
+    ``typeof window.pwned``)."""
     from playwright.sync_api import sync_playwright
 
     exe = chromium_path()
@@ -101,6 +104,9 @@ def check_report(path: str | Path, shots: str | Path | None = None, *, play_s: f
             out.rendered = page.evaluate("window.quadtrackReport.rendered")
             out.svg_plots = page.evaluate(
                 "document.querySelectorAll('.js-plotly-plot .main-svg').length")
+            if probe is not None:
+                page.wait_for_timeout(300)  # an injected handler (an img's onerror) fires
+                out.probe = page.evaluate(probe)
             if shots is not None:
                 shots = Path(shots)
                 shots.mkdir(parents=True, exist_ok=True)

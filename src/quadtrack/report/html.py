@@ -22,6 +22,7 @@ import datetime as _dt
 import html
 import json
 import math
+import secrets
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,7 @@ import numpy as np
 from quadtrack._progress import step
 from quadtrack.errors import InputError
 from quadtrack.sim.status import COMPLETED
+from quadtrack.study.outputs import safe_name
 
 __all__ = ["MAX_POINTS", "REPLAY_FRAMES", "write_report"]
 
@@ -142,14 +144,21 @@ def _page(title: str, subtitle: str, cards: Sequence[tuple[str, str]],
                    for a, h, inner in sections)
     cards_html = "".join(f'<div class="card"><b>{html.escape(v)}</b><span>{html.escape(k)}'
                          f"</span></div>" for k, v in cards)
-    figs = json.dumps(figures, separators=(",", ":"), default=_json_default)
+    figs = _script_json(figures)
     stamp = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
+    nonce = secrets.token_urlsafe(18)
+    # only the page's own two scripts run (their nonce); nothing is fetched; plotly.js needs
+    # eval for its WebGL traces and inline styles for its layout
+    csp = (f"default-src 'none'; script-src 'nonce-{nonce}' 'unsafe-eval'; "
+           "style-src 'unsafe-inline'; img-src data: blob:; font-src data:; "
+           "connect-src 'none'; base-uri 'none'; form-action 'none'")
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
+<meta http-equiv="Content-Security-Policy" content="{csp}">
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>{html.escape(title)}</title>
 <style>{_CSS}</style>
-<script>{_plotly_js()}</script>
+<script nonce="{nonce}">{_plotly_js()}</script>
 </head><body>
 <header><h1>{html.escape(title)}</h1><div class="sub">{html.escape(subtitle)}</div>
 <div class="cards">{cards_html}</div></header>
@@ -158,12 +167,12 @@ def _page(title: str, subtitle: str, cards: Sequence[tuple[str, str]],
 <footer>quadtrack {html.escape(quadtrack.__version__)} &middot; written {stamp} &middot;
 self-contained page (plotly.js inlined), display data downsampled; full data in the folder's
 files</footer>
-<script>
+<script nonce="{nonce}">
 (function() {{
   var figs = {figs};
   var config = {{responsive: true, displaylogo: false,
                  toImageButtonOptions: {{format: "png", scale: 2}}}};
-  window.quadtrackReport = {{kind: {json.dumps(kind)}, figures: Object.keys(figs),
+  window.quadtrackReport = {{kind: {_script_json(kind)}, figures: Object.keys(figs),
                              rendered: [], started: performance.now()}};
   window.quadtrackReplay = {{t: 0, frame: null, playing: false}};
   var pending = {{}};
@@ -214,8 +223,41 @@ def _json_default(o: Any) -> Any:
 
 
 def _fig(fig) -> dict:
-    """A plotly figure as plain JSON data (validated by plotly)."""
-    return json.loads(fig.to_json())
+    """A plotly figure as plain JSON data (validated by plotly), every text it displays
+    escaped: plotly draws a little HTML in names and titles (and decodes entities back), so a
+    name read from a results file is shown as written, never interpreted."""
+    return _escape_texts(json.loads(fig.to_json()))
+
+
+#: Keys whose strings are plotly's own templates, written here (the names in them are escaped
+#: where they are put in: :func:`_t`)
+_TEMPLATES = {"hovertemplate", "texttemplate"}
+
+
+def _escape_texts(obj: Any, key: str = "") -> Any:
+    if isinstance(obj, str):
+        return obj if key in _TEMPLATES else html.escape(obj, quote=False)
+    if isinstance(obj, dict):
+        return {k: _escape_texts(v, k) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_escape_texts(v, key) for v in obj]
+    return obj
+
+
+def _t(text: Any) -> str:
+    """``text`` escaped for a plotly template (a name put into a ``hovertemplate``)."""
+    return html.escape(str(text), quote=False).replace("%", "%%")
+
+
+#: ``json.dumps`` output made safe inside ``<script>``: no ``</script>``, ``<!--``, or line
+#: separator that would end the script or the string early
+_SCRIPT_SAFE = str.maketrans({"<": "\\u003c", ">": "\\u003e", "&": "\\u0026",
+                              "\u2028": "\\u2028", "\u2029": "\\u2029"})
+
+
+def _script_json(obj: Any) -> str:
+    """``obj`` as JSON to place inside an inline ``<script>``."""
+    return json.dumps(obj, separators=(",", ":"), default=_json_default).translate(_SCRIPT_SAFE)
 
 
 def _div(fid: str, height: int) -> str:
@@ -247,7 +289,7 @@ def _fmt(x: Any, nd: int = 3) -> str:
 
 
 def _table(head: Sequence[str], rows: Sequence[Sequence[str]], classes=None) -> str:
-    h = "".join(f"<th>{x}</th>" for x in head)
+    h = "".join(f"<th>{html.escape(str(x))}</th>" for x in head)  # heads are text
     body = []
     for i, r in enumerate(rows):
         cls = f' class="{classes[i]}"' if classes and classes[i] else ""
@@ -735,7 +777,7 @@ def _campaign_page(folder: Path) -> str:
             fig.add_trace(go.Box(y=g[col], name=c, legendgroup=c, showlegend=j == 0,
                                  marker_color=_color(c), boxpoints="outliers",
                                  customdata=g["run"], hovertemplate="run %{customdata}: "
-                                 "%{y:.3f}<extra>" + c + "</extra>"), row=1, col=j + 1)
+                                 "%{y:.3f}<extra>" + _t(c) + "</extra>"), row=1, col=j + 1)
     fig.update_layout(height=460, template="plotly_white", margin=dict(l=50, r=20, t=60, b=40),
                       title=dict(text=f"Distributions over {n_runs} runs (runs that flew to "
                                       "the end)", x=0.01))
@@ -826,7 +868,7 @@ def _bench_page(folder: Path) -> str:
                              thickness=1),
                 customdata=np.stack([h["label"], h["failures"], h["runs"]], axis=1),
                 hovertemplate="%{customdata[0]}: %{y:.3f} m, %{customdata[1]}/"
-                              "%{customdata[2]} failed<extra>" + c + "</extra>"),
+                              "%{customdata[2]} failed<extra>" + _t(c) + "</extra>"),
                 row=k // cols + 1, col=k % cols + 1)
         fig.update_yaxes(type="log", row=k // cols + 1, col=k % cols + 1,
                          title_text="RMSE [m]" if k % cols == 0 else None)
@@ -850,9 +892,10 @@ def _bench_page(folder: Path) -> str:
     rung_rows = []
     for (fam, rung), g in summary.groupby(["family", "rung"], sort=False):
         key = f"{fam}-{rung}"
-        link = (f'<a href="rungs/{key}/report.html">{key}</a>'
-                if (folder / "rungs" / key / "report.html").exists()
-                else f"<code>rungs/{key}</code>")
+        k = html.escape(key, quote=True)
+        link = (f'<a href="rungs/{k}/report.html">{k}</a>'
+                if key == safe_name(key) and (folder / "rungs" / key / "report.html").exists()
+                else f"<code>rungs/{k}</code>")
         cells = []
         for c in ctrls:
             h = g.loc[g["controller"] == c]
