@@ -29,7 +29,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -232,10 +231,10 @@ def write_reports(out: Path, suite, runs, summary, board, *, seconds: float,
         us[c] = float(1e6 * per.median())
     board = board.assign(us_per_step=board["controller"].map(us))
 
+    from quadtrack.study.outputs import write_atomic
+
     def put(name: str, writer) -> None:
-        tmp = out / f".{name}.tmp"
-        writer(tmp)
-        os.replace(tmp, out / name)
+        write_atomic(out / name, writer)
 
     runs_out = runs.copy()
     for col in [c for c in runs_out.columns if c.startswith("param:")]:

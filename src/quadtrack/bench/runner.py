@@ -23,7 +23,7 @@ from quadtrack._progress import Counter
 from quadtrack.bench.suite import BenchSuite, load_suite
 from quadtrack.campaign.runner import DEFAULT_OUT, connect_scheduler, fly_campaigns, run_campaign
 from quadtrack.errors import InputError
-from quadtrack.study.outputs import check_writable, folder_lock, safe_name
+from quadtrack.study.outputs import check_writable, folder_lock, safe_name, write_atomic
 
 __all__ = ["BenchResult", "default_folder", "python_digest", "run_bench"]
 
@@ -116,8 +116,13 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
     ctrls = suite.rungs[0].spec.controllers
     out_dir = check_writable(out if out is not None else DEFAULT_OUT / default_folder(
         suite, variants=[label for label, _ in variants], python=list(python_controllers or ())))
-    client = connect_scheduler(scheduler) if scheduler is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
+    from quadtrack._files import check_output_file
+
+    for name in ("results.parquet", "results.csv", "summary.csv", "leaderboard.csv",
+                 "leaderboard.md", "bench.json"):  # before anything flies
+        check_output_file(out_dir / name)
+    client = connect_scheduler(scheduler) if scheduler is not None else None
     keys = [r.key for r in suite.rungs]
     labels = list(ctrls) + [f"{p} (Python)" for p in python_controllers or {}]
     for label, vs in variants:
@@ -291,7 +296,6 @@ def python_digest(factory: Callable[[Any], Any]) -> str | None:
 def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path):
     """Every seed of ``rung`` flown by a Python controller (kept in ``folder``, keyed on the
     rung's spec and :func:`python_digest`: a changed controller is flown again)."""
-    import os
 
     import pandas as pd
 
@@ -329,7 +333,5 @@ def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path):
     if key is None:
         return df
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    write_atomic(path, lambda p: df.to_parquet(p, index=False))
     return df

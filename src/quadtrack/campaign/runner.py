@@ -205,6 +205,10 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path | None = None,
     eng = campaign_engine(spec, engine)
     client = connect_scheduler(scheduler) if scheduler is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
+    from quadtrack._files import check_output_file
+
+    for name in ("results.parquet", "results.csv", "summary.json"):  # before anything flies
+        check_output_file(out_dir / name)
     t0 = time.perf_counter()
     with folder_lock(out_dir, "campaign"):
         store = ResultStore(out_dir / "campaign.sqlite", spec, stale=stale)
@@ -378,7 +382,7 @@ def _run_on_dask(client, spec: CampaignSpec, chunks, store: ResultStore, bar,
 
 def _finish(spec, out_dir: Path, flown: int, figures: bool, say, timings) -> CampaignResult:
     from quadtrack.campaign.summary import campaign_figures, format_summary, summarize
-    from quadtrack.study.outputs import clear_outputs, write_json
+    from quadtrack.study.outputs import clear_outputs, write_atomic, write_json
 
     t1 = time.perf_counter()
     clear_outputs(out_dir)  # an earlier page or figures never outlive the results they drew
@@ -386,9 +390,7 @@ def _finish(spec, out_dir: Path, flown: int, figures: bool, say, timings) -> Cam
     df = load_results(out_dir)
     for name, writer in (("results.parquet", lambda p: df.to_parquet(p, index=False)),
                          ("results.csv", lambda p: df.to_csv(p, index=False))):
-        tmp = out_dir / f".{name}.tmp"
-        writer(tmp)
-        os.replace(tmp, out_dir / name)
+        write_atomic(out_dir / name, writer)
     summary = summarize(df, spec.controllers)
     write_json(out_dir / "summary.json", summary)
     say("")
@@ -411,9 +413,7 @@ def _write_traces(spec, out_dir: Path) -> None:
             path = out_dir / "traces" / f"run_{i:05d}_{c}.parquet"
             if not path.exists():
                 path.parent.mkdir(exist_ok=True)
-                tmp = path.with_suffix(".tmp")
-                simulate(spec.scenario_for(i), c).save(tmp, format="parquet")
-                os.replace(tmp, path)
+                simulate(spec.scenario_for(i), c).save(path, format="parquet")
 
 
 def replay(out: str | Path, index: int, *, controllers: Sequence[str] | None = None,

@@ -25,6 +25,15 @@ __all__ = ["METRIC_COLUMNS", "ResultStore", "code_digest", "flatten_metrics", "l
 _CODE_DIGEST: str | None = None
 
 
+def check_database(path: Path) -> None:
+    """Refuse an SQLite file, or its journal, write-ahead log or shared-memory file, that is a
+    link or not a regular file: SQLite would write through it."""
+    from quadtrack._files import check_output_file
+
+    for p in (path, *(path.with_name(path.name + x) for x in ("-wal", "-shm", "-journal"))):
+        check_output_file(p)
+
+
 def code_digest() -> str:
     """Digest of the code that determines a run's results: the compiled kernels' sources
     (:data:`quadtrack._jit.SOURCE_DIGEST`) and the lane engine's (tracer and printers), with
@@ -90,6 +99,7 @@ class ResultStore:
 
     def __init__(self, path: str | Path, spec, *, stale: str = "refuse") -> None:
         self.path = Path(path)
+        check_database(self.path)
         fresh = not self.path.exists()
         try:
             self.db = sqlite3.connect(self.path, timeout=60)

@@ -83,14 +83,11 @@ class TunedGains:
 
 
 def write_gains_file(path: str | Path, tuned: TunedGains) -> Path:
-    """Write ``tuned`` to ``path`` (atomically)."""
-    import os
+    """Write ``tuned`` to ``path`` (atomically, never through a link)."""
+    from quadtrack._files import write_atomic
 
-    path = Path(path)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(tuned.toml())
-    os.replace(tmp, path)
-    return path
+    text = tuned.toml()
+    return write_atomic(Path(path), lambda p: p.write_text(text))
 
 
 def load_gains_file(path: str | Path, controller: str | None = None, *,

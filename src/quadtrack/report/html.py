@@ -68,12 +68,16 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> Path:
     else:
         raise InputError("DIR", str(folder), "holds no quadtrack study, campaign or bench "
                          "(no metrics.json, results.parquet or bench.json)")
+    from quadtrack.study.outputs import check_output_file, write_atomic
+
     path = Path(out) if out is not None else folder / "report.html"
+    check_output_file(path)  # before the page is built: a link or a FIFO there is refused
+    if not path.parent.is_dir():
+        raise InputError("--out", str(path), f"cannot be written: {path.parent} is not a "
+                         "folder")
     with step(f"writing {path}"):
         page = build(folder)
-    tmp = path.with_suffix(".html.tmp")
-    tmp.write_text(page, encoding="utf-8")
-    tmp.replace(path)
+    write_atomic(path, lambda p: p.write_text(page, encoding="utf-8"))
     if path.resolve().parent == folder.resolve():
         from quadtrack.study.outputs import register_output
 

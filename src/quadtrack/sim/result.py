@@ -115,15 +115,15 @@ class SimResult:
         """Write the time series to ``path`` as Parquet or CSV (by suffix or ``format``)."""
         path = Path(path)
         fmt = format or path.suffix.lstrip(".") or "parquet"
+        if fmt not in ("parquet", "csv"):
+            raise ValueError(f"format must be 'parquet' or 'csv', got {fmt!r}")
         df = self.to_pandas().reset_index()
         df.insert(0, "controller", self.controller)
+        from quadtrack._files import write_atomic  # whole or not at all, never a link
+
         if fmt == "parquet":
-            df.to_parquet(path, index=False)
-        elif fmt == "csv":
-            df.to_csv(path, index=False)
-        else:
-            raise ValueError(f"format must be 'parquet' or 'csv', got {fmt!r}")
-        return path
+            return write_atomic(path, lambda p: df.to_parquet(p, index=False))
+        return write_atomic(path, lambda p: df.to_csv(p, index=False))
 
     def plot(self):
         """Overview figure (matplotlib): position against reference, attitude, inputs.

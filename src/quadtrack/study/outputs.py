@@ -21,10 +21,11 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from quadtrack._files import check_output_file, write_atomic
 from quadtrack.errors import InputError
 
-__all__ = ["check_writable", "clear_outputs", "folder_lock", "register_output", "safe_name",
-           "staged_output", "write_json"]
+__all__ = ["check_output_file", "check_writable", "clear_outputs", "folder_lock",
+           "register_output", "safe_name", "staged_output", "write_atomic", "write_json"]
 
 MANIFEST = ".quadtrack-files"
 _STAGE_PREFIX = ".quadtrack-staging-"
@@ -48,8 +49,12 @@ def folder_lock(folder: Path, what: str):
     import fcntl
 
     folder = Path(folder)
-    path = folder / ".quadtrack.lock"
-    f = open(path, "a+")
+    path = check_output_file(folder / ".quadtrack.lock")
+    try:  # never through a link planted after the check
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+    except OSError as err:
+        raise InputError("--out", str(folder), f"cannot hold its lock file ({err})") from None
+    f = os.fdopen(fd, "r+")
     try:
         try:
             fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -125,26 +130,48 @@ def staged_output(dest: str | Path, overwrite: bool = False):
     error (or a signal turned into ``SystemExit``) delete it."""
     dest = Path(dest).expanduser()
     check_fresh(dest, overwrite)
-    anc = dest
-    while not anc.exists():
-        anc = anc.parent
-    remove_stale_stages(anc)
-    stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE_PREFIX}{os.getpid()}-", dir=anc))
+    # the stage sits in the folder the user chose the output's parent to be (made if new, and
+    # removed again if the result is not written), never in the current folder
+    made = [a for a in (dest.parent, *dest.parent.parents) if not a.exists()]
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_stages(dest.parent)
+    stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE_PREFIX}{os.getpid()}-", dir=dest.parent))
+    done = False
     try:
         yield stage
         dest.mkdir(parents=True, exist_ok=True)
+        root = dest.resolve()
+        moves = [(src, src.relative_to(stage)) for src in sorted(stage.rglob("*"))
+                 if src.is_file()]
+        # every place a file goes is checked before the earlier result is touched
+        check_output_file(dest / MANIFEST)
+        for _, rel in moves:
+            target = dest / rel
+            for d in list(reversed(rel.parents))[1:]:  # each subfolder, outermost first
+                sub = dest / d
+                if sub.is_symlink() or (sub.exists() and not sub.is_dir()):
+                    raise InputError("--out", str(sub), "is a symbolic link or not a folder "
+                                     "(a result's subfolder goes there); remove it")
+            check_output_file(target)
         _remove_previous(dest)
         written = []
-        for src in sorted(stage.rglob("*")):
-            if src.is_file():
-                rel = src.relative_to(stage)
-                target = dest / rel
-                target.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(src, target)
-                written.append(rel.as_posix())
-        (dest / MANIFEST).write_text("\n".join(written) + "\n")
+        for src, rel in moves:
+            target = dest / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if root not in target.resolve().parents:  # cannot happen after the checks above
+                raise InputError("--out", str(target), "leads out of the output folder")
+            os.replace(src, target)
+            written.append(rel.as_posix())
+        write_atomic(dest / MANIFEST, lambda p: p.write_text("\n".join(written) + "\n"))
+        done = True
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        if not done:
+            for a in made:  # the parents this call made, if nothing else went there
+                try:
+                    a.rmdir()
+                except OSError:
+                    break
 
 
 def register_output(dest: str | Path, name: str) -> None:
@@ -156,7 +183,8 @@ def register_output(dest: str | Path, name: str) -> None:
     except OSError:
         return
     if name not in names:
-        manifest.write_text("\n".join([n for n in names if n] + [name]) + "\n")
+        write_atomic(manifest, lambda p: p.write_text("\n".join([n for n in names if n]
+                                                               + [name]) + "\n"))
 
 
 def clear_outputs(folder: str | Path, names: tuple[str, ...] = ("report.html", "figures")
@@ -208,4 +236,5 @@ def _clean(obj: Any) -> Any:
 
 def write_json(path: Path, data: Any) -> None:
     """Write ``data`` as indented JSON; non-finite numbers become ``null``."""
-    path.write_text(json.dumps(_clean(data), indent=2) + "\n")
+    text = json.dumps(_clean(data), indent=2) + "\n"
+    write_atomic(path, lambda p: p.write_text(text))

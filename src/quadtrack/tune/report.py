@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from quadtrack._files import write_atomic
 from quadtrack.bench.stats import geomean
 from quadtrack.tune.tuner import trial_attrs
 
@@ -94,7 +95,7 @@ def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, val
     from quadtrack.tune.tuner import TuneResult, _best, apply_point
 
     df = trials_frame(study)
-    df.to_csv(out_dir / "trials.csv", index=False)
+    write_atomic(out_dir / "trials.csv", lambda p: df.to_csv(p, index=False))
     best = _best(study, pareto)
     hand_t = study.trials[0]
     hand_u = trial_attrs(hand_t)
@@ -149,11 +150,13 @@ def finish(study, controller: str, training, out_dir: Path, *, pareto: bool, val
             validation = validate_gains(controller, tg, suite, out_dir / "validation",
                                         set(training.keys), scheduler=scheduler,
                                         engine=engine)
-            validation.to_csv(out_dir / "validation.csv", index=False)
+            write_atomic(out_dir / "validation.csv",
+                         lambda p: validation.to_csv(p, index=False))
             lines += validation_text(validation, best["values"][0] / hand["values"][0])
             for ln in validation_text(validation, best["values"][0] / hand["values"][0]):
                 say(ln)
-    (out_dir / "summary.md").write_text("\n".join(lines) + "\n")
+    text = "\n".join(lines) + "\n"
+    write_atomic(out_dir / "summary.md", lambda p: p.write_text(text))
     if figures:
         tune_figures(study, df, controller, out_dir / "figures", pareto)
     say(f"{flown} trials flown in {seconds:.1f} s; results in {out_dir}/: summary.md, "

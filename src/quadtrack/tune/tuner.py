@@ -511,6 +511,9 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     t0 = time.perf_counter()
     flown = 0
     with folder_lock(out_dir, "tune"):
+        from quadtrack.campaign.store import check_database
+
+        check_database(out_dir / "study.db")
         storage = optuna.storages.RDBStorage(f"sqlite:///{out_dir / 'study.db'}")
         name = f"tune-{controller}"
         study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True,
