@@ -158,6 +158,17 @@ def test_the_tune_synopsis_names_only_real_options(capsys):
         assert opt in helptext, opt
 
 
+def _reproduce_output() -> list[str]:
+    """The README's output of ``quadtrack reproduce`` (Tables 3-4, saturation, the score)."""
+    readme = (ROOT / "README.md").read_text()
+    block = next(b for lang, b in _blocks(readme)
+                 if lang == "" and b.startswith("Table 3 - convergence time"))
+    return block.splitlines()
+
+
+REPRODUCE_OUTPUT = _reproduce_output()
+
+
 @pytest.fixture(scope="module")
 def scratch(tmp_path_factory):
     """A folder holding the files the docs' commands read: the README's campaign spec, the
@@ -204,6 +215,8 @@ def test_every_documented_command_runs_and_prints_what_the_doc_shows(scratch, mo
                         for a in argv]
             argv = _quick(argv, cmd) + FEWER.get(cmd, [])
             code, printed = _run(argv)
+            if doc == "README.md" and argv[1] == "reproduce" and code == 0:
+                shown = REPRODUCE_OUTPUT  # the tables the README prints for it
             expect = 2 if shown and shown[0].startswith("quadtrack: error") else 0
             assert code == expect, f"{doc}: {' '.join(argv)} exited {code}:\n{printed}"
             if shown:
