@@ -25,7 +25,11 @@ def real(field: str, value: Any) -> float:
                 raise TypeError
         except TypeError:
             raise InputError(field, value, "must be a real number") from None
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer past 1.8e308
+        raise InputError(field, value, "is out of the range of a float (|x| < 1.8e308)"
+                         ) from None
     if not math.isfinite(value):
         raise InputError(field, value, "must be finite")
     return value
@@ -67,8 +71,8 @@ def vector(field: str, value: Any, n: int, check=real) -> tuple[float, ...]:
     return tuple(out)
 
 
-def positive_int(field: str, value: Any) -> int:
-    """An integer >= 1."""
+def positive_int(field: str, value: Any, limit: int = 2**31 - 1) -> int:
+    """An integer >= 1 and at most ``limit`` (every count is bounded before any work)."""
     if isinstance(value, bool) or not isinstance(value, int):
         if isinstance(value, float) and value.is_integer():
             value = int(value)
@@ -76,6 +80,8 @@ def positive_int(field: str, value: Any) -> int:
             raise InputError(field, value, "must be an integer >= 1")
     if value < 1:
         raise InputError(field, value, "must be an integer >= 1")
+    if value > limit:
+        raise InputError(field, value, f"must be at most {limit}")
     return int(value)
 
 

@@ -57,12 +57,17 @@ class InputError(QuadtrackError, ValueError):
         return InputError(self.field, self.value, self.reason, source)
 
 
-def _show(value: Any) -> str:
-    if isinstance(value, float | int | bool | str):
-        return repr(value)
+def _show(value: Any, limit: int = 120) -> str:
+    """The value as the message shows it: its repr, cut to ``limit`` characters (a
+    400-digit number, a megabyte string stay one readable line)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
+        return f"an integer of {len(str(abs(value)))} digits"
     if isinstance(value, list | tuple):
-        return "[" + ", ".join(_show(v) for v in value) + "]"
-    return repr(value)
+        text = "[" + ", ".join(_show(v, limit) for v in value[:20]) + (
+            ", ..." if len(value) > 20 else "") + "]"
+    else:
+        text = repr(value)
+    return text if len(text) <= limit else text[:limit - 4] + " ..."
 
 
 class MissingExtraError(QuadtrackError, ImportError):

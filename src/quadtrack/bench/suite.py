@@ -140,10 +140,9 @@ def load_suite(source: str | Path | Mapping[str, Any], *, controllers: Sequence[
         if not path.exists():
             raise InputError("--suite", str(source), "is neither a built-in suite ("
                              + ", ".join(BUILTIN_SUITES) + ") nor an existing file")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as err:
-            raise InputError("--suite", str(source), f"is not valid TOML ({err})") from None
+        from quadtrack._toml import read_toml
+
+        data = read_toml(path, "--suite")
         base_dir = path.resolve().parent
     _check_keys(data, _SUITE_KEYS, "")
     name = data.get("name")

@@ -34,7 +34,6 @@ import itertools
 import json
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -401,15 +400,9 @@ def load_campaign_spec(source: str | Path | Mapping[str, Any],
     else:
         path = Path(campaign_path(source)) if isinstance(source, str) else Path(source)
         label = str(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except OSError as err:
-            raise InputError("campaign", str(path), f"cannot read file ({err.strerror})") from None
-        except UnicodeDecodeError as err:
-            raise InputError("campaign", str(path), f"is not UTF-8 text (byte {err.start}); TOML "
-                             "files are UTF-8") from None
-        except tomllib.TOMLDecodeError as err:
-            raise InputError("", None, f"not valid TOML ({err})", source=label) from None
+        from quadtrack._toml import read_toml
+
+        data = read_toml(path, "campaign")
         base_dir = str(path.parent)
     try:
         return _build(data, base_dir, base_data)

@@ -19,7 +19,6 @@ file applied to a campaign that also flies RA-BSC sets RA-BSC's gains too.
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -103,13 +102,13 @@ def load_gains_file(path: str | Path, controller: str | None = None, *,
     """
     path = Path(path)
     where = f"{field} {path}"
-    if not path.is_file():
-        raise InputError(field, str(path), "is not an existing file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InputError(field, str(path), f"is not valid TOML ({err})") from None
-    meta = dict(data.pop("tuned", {}) or {})
+    from quadtrack._toml import read_toml
+
+    data = read_toml(path, field)
+    meta = data.pop("tuned", {}) or {}
+    if not isinstance(meta, Mapping):
+        raise InputError(f"{where}: tuned", meta, "must be a table")
+    meta = dict(meta)
     for key in data:
         if key not in ("gains", "eso", "controller_gains"):
             raise InputError(f"{where}: {key}", data[key],

@@ -110,12 +110,16 @@ class SimulationSettings:
     def __post_init__(self) -> None:
         object.__setattr__(self, "duration", v.positive("duration", self.duration))
         object.__setattr__(self, "dt", v.positive("dt", self.dt))
-        object.__setattr__(self, "substeps", v.positive_int("substeps", self.substeps))
-        object.__setattr__(self, "record_every", v.positive_int("record_every", self.record_every))
+        object.__setattr__(self, "substeps", v.positive_int("substeps", self.substeps, 1000))
+        object.__setattr__(self, "record_every", v.positive_int("record_every", self.record_every,
+                                                                10**9))
         for name in ("max_position", "max_speed", "max_rate"):
             object.__setattr__(self, name, v.positive(name, getattr(self, name)))
         if self.dt > self.duration:
             raise InputError("dt", self.dt, f"must not exceed duration ({self.duration})")
+        if self.duration / self.dt > 1e12:  # (a run's memory is checked later, by its size)
+            raise InputError("dt", self.dt, f"gives {self.duration / self.dt:.3g} control "
+                             f"periods over duration = {self.duration:g} s (at most 1e12)")
 
     @property
     def n_steps(self) -> int:
@@ -355,19 +359,10 @@ class Scenario:
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
         """Read a scenario file (TOML)."""
+        from quadtrack._toml import read_toml
+
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise InputError("scenario", str(path), f"cannot read file ({err.strerror})") from None
-        except UnicodeDecodeError as err:
-            raise InputError("scenario", str(path), f"is not UTF-8 text (byte {err.start}); TOML "
-                             "files are UTF-8") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as err:
-            raise InputError("", None, f"not valid TOML ({err})", source=str(path)) from None
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(read_toml(path, "scenario"), source=str(path))
 
     def with_overrides(self, overrides: Mapping[str, Any], source: str = "--set") -> Scenario:
         """Copy with dotted-path overrides applied, e.g. ``{"vehicle.mass": 2.2}``."""
@@ -405,6 +400,11 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not key or any(not part.isidentifier() for part in key.split(".")):
         raise InputError("--set", text, "the key must be a dotted name, e.g. eso.omega1")
     raw = raw.strip()
+    from quadtrack._toml import MAX_BYTES, MAX_DEPTH, _depths
+
+    if len(raw) > MAX_BYTES or max(_depths(f"v = {raw}")) > MAX_DEPTH:
+        raise InputError("--set", key, f"its value is longer than {MAX_BYTES} characters or "
+                         f"nests deeper than {MAX_DEPTH} levels")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:

@@ -468,8 +468,8 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     from quadtrack.campaign.batch import auto_note, engine_choice, engine_for
 
     engine_choice(engine)  # a bad name is refused before anything is written
-    batch = v.positive_int("--batch", batch)
-    train_seeds = v.positive_int("--train-seeds", train_seeds)
+    batch = v.positive_int("--batch", batch, 4096)
+    train_seeds = v.positive_int("--train-seeds", train_seeds, 100)  # before any scenario
     cvar_alpha = v.positive("--cvar-alpha", cvar_alpha)
     if cvar_alpha > 1:
         raise InputError("--cvar-alpha", cvar_alpha, "must be in (0, 1]")
@@ -479,6 +479,9 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     if sampler == "cmaes" and pareto:
         raise InputError("--sampler", sampler, "is single-objective; use tpe with "
                          "--objective pareto")
+    if not list(train):
+        raise InputError("--train", ",".join(train), "names no training rung (give rung keys "
+                         "such as paper-0,steps-1)")
     training = training_set(suite, train, train_seeds, seed)
     # the default folder is named by the settings that make a study differ from the default
     # one (a tuning of other settings never meets this one's study)
@@ -571,6 +574,11 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
                 sid, t.number)), dict(t.params)) for t in running]
             for n in range(n_all, end):
                 study.sampler = _sampler(sampler, seed, n)
+                tr = study.ask(fixed_distributions=dists)
+                asked.append((tr, dict(tr.params)))
+            waiting = [t for t in all_trials if t.state == optuna.trial.TrialState.WAITING]
+            if not asked and waiting:  # --trials 1: the hand trial alone, still to be asked
+                study.sampler = _sampler(sampler, seed, 0)
                 tr = study.ask(fixed_distributions=dists)
                 asked.append((tr, dict(tr.params)))
             if not asked:
