@@ -46,11 +46,34 @@ class CampaignResult:
     timings: dict = field(default_factory=dict)
 
 
-def connect_scheduler(address):
-    """A Dask client for ``address`` (a ``tcp://host:port`` string, a cluster or a client).
+#: Seconds a scheduler has to answer, and to have a worker (``$QUADTRACK_SCHEDULER_TIMEOUT``)
+SCHEDULER_TIMEOUT = 30.0
 
-    Raises :class:`InputError` if dask is missing or the scheduler cannot be reached.
+
+def scheduler_timeout() -> float:
+    """The bound on a scheduler's first answer and on its first worker [s]."""
+    raw = os.environ.get("QUADTRACK_SCHEDULER_TIMEOUT")
+    if raw is None:
+        return SCHEDULER_TIMEOUT
+    try:
+        t = float(raw)
+    except ValueError:
+        t = -1.0
+    if not 0 < t < 1e6:
+        raise InputError("QUADTRACK_SCHEDULER_TIMEOUT", raw, "must be a number of seconds > 0")
+    return t
+
+
+def connect_scheduler(address):
+    """A Dask client for ``address`` (a ``tcp://host:port`` string, a cluster or a client),
+    with a worker to fly on.
+
+    Raises :class:`InputError` (one line) if dask is missing, or the scheduler cannot be
+    reached, does not answer as a Dask scheduler, or has no worker, within
+    :func:`scheduler_timeout` seconds each (30 by default).
     """
+    import threading
+
     try:
         from dask.distributed import Client
     except ImportError:
@@ -58,11 +81,33 @@ def connect_scheduler(address):
                          "pip install 'quadtrack[dask]'") from None
     if isinstance(address, Client):
         return address
-    try:
-        return Client(address, timeout="5s")
-    except (OSError, TimeoutError, ValueError) as err:
+    bound = scheduler_timeout()
+    got: dict = {}
+
+    def connect() -> None:  # in a thread: a peer that accepts and never answers cannot hang
+        try:
+            got["client"] = Client(address, timeout=f"{bound}s")
+        except BaseException as err:  # any failure is the one line below
+            got["error"] = err
+
+    th = threading.Thread(target=connect, daemon=True, name="quadtrack-connect")
+    th.start()
+    th.join(bound + 5.0)
+    if th.is_alive():
+        raise InputError("--scheduler", str(address), f"did not answer as a Dask scheduler "
+                         f"within {bound + 5.0:g} s (QUADTRACK_SCHEDULER_TIMEOUT)")
+    if "error" in got:
+        err = got["error"]
         raise InputError("--scheduler", str(address),
-                         f"cannot be reached ({type(err).__name__}: {err})") from None
+                         f"cannot be used ({type(err).__name__}: {str(err)[:200]})") from None
+    client = got["client"]
+    try:
+        client.wait_for_workers(1, timeout=bound)
+    except Exception:  # a timeout, or a scheduler that went away
+        client.close()
+        raise InputError("--scheduler", str(address), f"has no worker after {bound:g} s "
+                         "(start one: dask worker ADDRESS)") from None
+    return client
 
 
 def release(client, scheduler) -> None:

@@ -23,6 +23,7 @@ import html
 import json
 import math
 import secrets
+import sqlite3
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -76,8 +77,22 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> Path:
         raise InputError("--out", str(path), f"cannot be written: {path.parent} is not a "
                          "folder")
     with step(f"writing {path}"):
-        page = build(folder)
-    write_atomic(path, lambda p: p.write_text(page, encoding="utf-8"))
+        try:
+            page = build(folder)
+        except InputError:
+            raise
+        except (OSError, ValueError, TypeError, AttributeError, ArithmeticError, LookupError,
+                RuntimeError, sqlite3.Error) as err:
+            # a file the folder holds is corrupt, truncated, of the wrong type or unreadable
+            # (pandas', pyarrow's and json's errors are ValueError, OSError or KeyError kinds)
+            raise InputError("DIR", str(folder), f"holds a {build.__name__.strip('_')[:-5]} "
+                             "whose files cannot be read (" + type(err).__name__ + ": "
+                             + (str(err).splitlines() or [""])[0][:160] + "); re-run the "
+                             "command that wrote it") from None
+    try:
+        write_atomic(path, lambda p: p.write_text(page, encoding="utf-8"))
+    except OSError as err:  # a read-only folder, a full disk
+        raise InputError("--out", str(path), f"cannot be written ({err.strerror})") from None
     if path.resolve().parent == folder.resolve():
         from quadtrack.study.outputs import register_output
 
