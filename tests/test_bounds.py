@@ -68,3 +68,48 @@ def test_a_gains_file_whose_tuned_is_not_a_table_is_one_line(tmp_path, capsys):
     f.write_text('tuned = "x"\n[gains]\nk1 = [1.0, 1.0, 1.0]\n')
     _one_line(capsys, main(["run", "paper", "--gains", str(f), "--out", str(tmp_path / "o")]),
               "tuned", "must be a table")
+
+
+def test_flight_controller_refuses_bounds_that_are_not_positive():
+    import quadtrack as q
+
+    with pytest.raises(q.InputError, match="input_limits"):
+        q.FlightController("RAS-BSC", input_limits=[20.0, 0.0, 1.0, 1.0])
+    with pytest.raises(q.InputError, match="input_limits"):
+        q.FlightController("RAS-BSC", input_limits=[-5.0, 1.0, 1.0, 1.0])
+
+
+def test_a_python_step_of_the_wrong_shape_is_one_line():
+    import quadtrack as q
+
+    class Bad:
+        def step(self, t, position, attitude, reference, **kw):
+            return [1.0, 2.0]
+
+        def apply(self, u):
+            pass
+
+    sc = q.Scenario().with_overrides({"simulation.duration": 0.01})
+    with pytest.raises(q.InputError, match="four numbers"):
+        q.simulate_python(sc, Bad())
+
+
+@pytest.mark.parametrize("text", ["..m:f", "os.path:join", "no_such_module_xyz:make", "m:"])
+def test_a_python_controller_that_cannot_load_is_one_line(tmp_path, capsys, text):
+    code = main(["bench", "--python-controller", text, "--out", str(tmp_path / "b")])
+    _one_line(capsys, code, "--python-controller")
+
+
+def test_a_tuning_folder_holds_one_controller_and_never_a_bench(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["tune", "PID", "--trials", "1", "--no-validate", "--no-figures",
+                 "--out", str(out)]) == 0
+    _one_line(capsys, main(["tune", "SE3", "--trials", "1", "--no-validate", "--out",
+                            str(out)]), "tune-PID", "one controller")
+    bench = tmp_path / "b"
+    bench.mkdir()
+    (bench / "bench.json").write_text("{}")
+    _one_line(capsys, main(["tune", "PID", "--trials", "1", "--out", str(bench)]),
+              "holds a bench")
+    (out / "study.db").write_bytes(b"garbage" * 100)
+    _one_line(capsys, main(["tune", "PID", "--trials", "1", "--out", str(out)]), "study.db")

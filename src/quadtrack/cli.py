@@ -186,15 +186,16 @@ def _python_factory(text: str):
     from quadtrack.errors import InputError
 
     mod, _, attr = text.partition(":")
-    if not mod or not attr.isidentifier():
+    if not mod or not attr.isidentifier() or not all(p.isidentifier() for p in mod.split(".")):
         raise InputError("--python-controller", text, "must look like MODULE:FACTORY, e.g. "
                          "my_controllers:make_pd")
     if "" not in sys.path:
         sys.path.insert(0, "")
     try:
         fn = getattr(importlib.import_module(mod), attr)
-    except (ImportError, AttributeError) as err:
-        raise InputError("--python-controller", text, f"cannot be loaded ({err})") from None
+    except Exception as err:  # the user's module: any failure to import it is one line
+        raise InputError("--python-controller", text,
+                         f"cannot be loaded ({type(err).__name__}: {err})") from None
     if not callable(fn):
         raise InputError("--python-controller", text, "is not callable")
     return attr, fn

@@ -143,6 +143,8 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
         f"{suite.seeds} seeds x {len(labels)} entries = {n_runs} runs"
         + (f" ({len(python_controllers)} in Python: {len(suite.rungs) * suite.seeds} each)"
            if python_controllers else ""))
+    for pname, factory in (python_controllers or {}).items():  # a broken one fails first
+        _try_python(pname, factory, suite.rungs[0])
     t0 = time.perf_counter()
     frames, flown = [], 0
     with folder_lock(out_dir, "bench"):
@@ -213,6 +215,24 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
         "leaderboard.csv, summary.csv, results.parquet, results.csv, bench.json"
         + (", figures/" if figures else ""))
     return BenchResult(out_dir, runs, summary, board, flown, seconds)
+
+
+def _try_python(name: str, factory: Callable[..., Any], rung) -> None:
+    """Fly ``factory``'s controller for two periods of ``rung``'s first seed: a factory or a
+    step that fails does so in one line before the bench flies anything."""
+    from quadtrack.sim.python_loop import simulate_python
+
+    sc = rung.spec.scenario_for(0)
+    sc = sc.with_overrides({"simulation.duration": 2 * sc.simulation.dt})
+    try:
+        simulate_python(sc, make_controller(factory, sc), name=name)
+    except InputError:
+        raise
+    except Exception as err:  # the user's code
+        raise InputError("--python-controller", name,
+                         f"raised {type(err).__name__} in its first periods ({err}); "
+                         "quadtrack.simulate_python(scenario, controller) shows the traceback "
+                         "(docs/python-controller.md)") from None
 
 
 def make_controller(factory: Callable[..., Any], scenario) -> Any:

@@ -357,6 +357,9 @@ class FlightController:
         self._opts = self.options.pack()
         self._limits = (table1_limits(self.vehicle, self.options) if input_limits is None
                         else _vec("input_limits", input_limits, 4))
+        if np.any(self._limits <= 0.0):  # a zero or negative bound: no thrust, or negative
+            raise InputError("input_limits", self._limits.tolist(), "must be > 0 (the bounds "
+                             "of |u1..u4|)")
         # the paper's law reads the reference's derivatives only with feedforward = "reference"
         self._ff_reference = (self.options.feedforward == "reference"
                               or not isinstance(self.gains, BacksteppingGains))

@@ -189,7 +189,11 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
             kw["specific_force"] = meas[T_F:T_F + 3].copy()
         out = controller.step(t, meas[0:3].copy() if valid[0] else None,
                               meas[3:6].copy() if valid[3] else None, reference, **kw)
-        u_cmd = np.array(getattr(out, "u", out), dtype=float).reshape(4)
+        try:
+            u_cmd = np.array(getattr(out, "u", out), dtype=float).reshape(4)
+        except (TypeError, ValueError):
+            raise InputError("controller.step", type(out).__name__, f"returned {out!r:.80} at "
+                             f"t = {t:g} s; it must return u1..u4, four numbers [N]") from None
         finite = bool(np.all(np.isfinite(u_cmd)))
         actuate_into(u_cmd, finite, ac, run.umax_plant, rotor_states, F_alloc, u_app, u_plant)
         if k == 0 and rotor_states:

@@ -517,10 +517,26 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
         from quadtrack.campaign.store import check_database
 
         check_database(out_dir / "study.db")
-        storage = optuna.storages.RDBStorage(f"sqlite:///{out_dir / 'study.db'}")
+        for other, what in (("bench.json", "a bench"), ("campaign.sqlite", "a campaign"),
+                            ("metrics.json", "a study")):
+            if (out_dir / other).exists():
+                raise InputError("--out", str(out_dir), f"holds {what} ({other}), not a "
+                                 "tuning; choose another folder")
         name = f"tune-{controller}"
-        study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True,
-                                    directions=["minimize"] * (2 if pareto else 1))
+        try:
+            storage = optuna.storages.RDBStorage(f"sqlite:///{out_dir / 'study.db'}")
+            others = [s.study_name for s in storage.get_all_studies() if s.study_name != name]
+            if others:
+                raise InputError("--out", str(out_dir), f"holds the tuning {others[0]!r}; a "
+                                 "folder holds one controller's tuning: choose another")
+            study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True,
+                                        directions=["minimize"] * (2 if pareto else 1))
+        except InputError:
+            raise
+        except Exception as err:  # a corrupt or truncated study.db (sqlalchemy's errors)
+            raise InputError("--out", str(out_dir), f"holds a study.db that cannot be used "
+                             f"({type(err).__name__}: {(str(err).splitlines() or [''])[0][:160]})"
+                             "; move it away or choose another folder") from None
         stored = study.user_attrs.get("setup")
         if stored is not None and engine_choice(engine) == "auto":
             # the lane engine's results differ from the scalar engine's by rounding: a study
