@@ -461,3 +461,59 @@ def test_a_trials_failed_runs_are_counted_per_rung():
     assert per["b"] == pytest.approx((1.0 + 2 * FAIL + FAIL + 2.0) / 3)
     assert per["a"] < FAIL  # the mean ratio alone would not name rung a
     assert objectives(hand, training, ref, 1.0, False)[4] == {}
+
+
+class _Killed(BaseException):
+    """A kill: raised in place of the storage write it interrupts (the write never happens,
+    as under SIGKILL, where each write is one SQLite transaction)."""
+
+
+_WRITES = ("_create_new_trial", "_set_trial_param", "set_trial_state_values",
+           "set_trial_user_attr", "set_trial_system_attr", "set_study_user_attr",
+           "set_study_system_attr")
+
+
+def test_a_tuning_killed_anywhere_many_times_resumes_to_the_uninterrupted_study(
+        suite, tmp_path, monkeypatch):
+    """Killed at a random storage write (while a trial's parameters are sampled and stored,
+    while results are told, ...) at least 20 times, resumed each time: the study equals the
+    one an uninterrupted tuning gives, trial for trial."""
+    import random
+
+    import optuna
+
+    ref = _tune(suite, tmp_path / "whole", trials=12, validate=False, figures=False)
+    rng = random.Random(2026)
+    out = tmp_path / "killed"
+    budget = [0]
+    real = {name: getattr(optuna.storages.RDBStorage, name) for name in _WRITES}
+
+    def counted(name):
+        def write(self, *a, **k):
+            budget[0] -= 1
+            if budget[0] < 0:
+                raise _Killed(name)
+            return real[name](self, *a, **k)
+        return write
+
+    for name in _WRITES:
+        monkeypatch.setattr(optuna.storages.RDBStorage, name, counted(name))
+    kills, where = 0, set()
+    while True:
+        budget[0] = rng.randint(1, 4)
+        try:
+            r = _tune(suite, out, trials=12, validate=False, figures=False)
+            break
+        except _Killed as k:
+            kills += 1
+            where.add(str(k))
+        assert kills < 400
+    assert kills >= 20 and {"_set_trial_param", "_create_new_trial"} <= where
+    assert r.trials["trial"].tolist() == list(range(12))
+    assert ref.trials["objective"].tolist() == r.trials["objective"].tolist()
+    pcols = [c for c in ref.trials.columns if c.startswith("param:")]
+    import pandas as pd
+
+    pd.testing.assert_frame_equal(ref.trials[pcols], r.trials[pcols], check_exact=True)
+    study = optuna.load_study(study_name="tune-PID", storage=f"sqlite:///{out / 'study.db'}")
+    assert all(len(t.params) == len(pcols) for t in study.trials)

@@ -587,16 +587,15 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
                    else min(trials, (n_all // batch + 1) * batch))
             sid = storage.get_study_id_from_name(name)
             asked = [(optuna.trial.Trial(study, storage.get_trial_id_from_study_id_trial_number(
-                sid, t.number)), dict(t.params)) for t in running]
-            for n in range(n_all, end):
-                study.sampler = _sampler(sampler, seed, n)
-                tr = study.ask(fixed_distributions=dists)
-                asked.append((tr, dict(tr.params)))
+                sid, t.number)), _complete_params(study, t, dists, hand)) for t in running]
+            def sampler_for(number: int):
+                return _sampler(sampler, seed, _seed_index(number, batch))
+
+            for _ in range(n_all, end):
+                asked.append(_ask_atomic(study, dists, sampler_for, hand))
             waiting = [t for t in all_trials if t.state == optuna.trial.TrialState.WAITING]
             if not asked and waiting:  # --trials 1: the hand trial alone, still to be asked
-                study.sampler = _sampler(sampler, seed, 0)
-                tr = study.ask(fixed_distributions=dists)
-                asked.append((tr, dict(tr.params)))
+                asked.append(_ask_atomic(study, dists, sampler_for, hand))
             if not asked:
                 break
             flown += _evaluate(study, asked, controller, training, flyer, ref, cvar_alpha,
@@ -626,6 +625,65 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
                           scheduler=client, engine=engine)
         finally:
             release(client, scheduler)
+
+
+def _seed_index(number: int, batch: int) -> int:
+    """The sampler seed index of trial ``number``: its number, but for the first batch's, which
+    have always drawn with the next one (the hand trial, waiting in the study, was asked with
+    index 1): trials 1 .. batch - 2 use number + 1. A function of the number alone, so a study
+    resumed anywhere draws each trial as an uninterrupted one does."""
+    return number + 1 if 1 <= number <= batch - 2 else number
+
+
+def _ask_atomic(study, dists: dict, sampler_for, hand: dict) -> tuple[Any, dict]:
+    """Ask the study's next trial, its parameters stored whole in one transaction.
+
+    ``study.ask`` stores a trial, then its parameters one write each: a kill between them left
+    a trial with some of its parameters, which a resumed study flew with the hand values in
+    the gaps. Here the parameters are drawn on a copy of the study in memory (the same
+    trials, so the sampler draws what it would draw on the study itself: a killed and resumed
+    study equals an uninterrupted one), and the trial goes into the storage with all of them
+    at once (``add_trial``: one ``INSERT`` transaction). The hand trial (enqueued, waiting) is
+    asked on the study itself: its parameters are the hand gains, so a kill that leaves it
+    incomplete is completed from them on resume (:func:`_complete_params`)."""
+    import optuna
+
+    trials = study.get_trials(deepcopy=False)
+    waiting = [t for t in trials if t.state == optuna.trial.TrialState.WAITING]
+    if waiting:
+        study.sampler = sampler_for(waiting[0].number)
+        tr = study.ask(fixed_distributions=dists)
+        return tr, _complete_params(study, tr, dists, hand)
+    mem = optuna.create_study(directions=study.directions, sampler=sampler_for(len(trials)))
+    mem.add_trials(trials)
+    drawn = mem.ask(fixed_distributions=dists)
+    params = dict(drawn.params)
+    frozen = optuna.trial.create_trial(state=optuna.trial.TrialState.RUNNING, params=params,
+                                       distributions=dists)
+    study.add_trial(frozen)
+    number = len(trials)
+    sid = study._study_id
+    tid = study._storage.get_trial_id_from_study_id_trial_number(sid, number)
+    return optuna.trial.Trial(study, tid), params
+
+
+def _complete_params(study, t, dists: dict, hand: dict) -> dict:
+    """A running trial's parameters, whole: the hand trial's missing ones are the hand gains
+    (stored now); any other trial is stored whole (:func:`_ask_atomic`), so one with
+    parameters missing was left by an older quadtrack killed while it sampled, and is
+    refused."""
+    params = dict(t.params)
+    if len(params) == len(dists):
+        return params
+    if t.number == 0:
+        for name, d in dists.items():
+            if name not in params:
+                study._storage.set_trial_param(t._trial_id, name, d.to_internal_repr(hand[name]),
+                                               d)
+        return {**hand, **params}
+    raise InputError("--out", "study.db", f"holds trial {t.number} with {len(params)} of its "
+                     f"{len(dists)} parameters (a tuning of an older quadtrack killed while "
+                     "it sampled); start the tuning in another folder")
 
 
 def _evaluate(study, asked: list[tuple[Any, dict]], controller: str, training: TrainingSet,
