@@ -69,7 +69,7 @@ def connect_scheduler(address):
     with a worker to fly on.
 
     Raises :class:`InputError` (one line) if dask is missing, or the scheduler cannot be
-    reached, does not answer as a Dask scheduler, or has no worker, within
+    reached within 5 s, or does not answer as a Dask scheduler, or has no worker, within
     :func:`scheduler_timeout` seconds each (30 by default).
     """
     import threading
@@ -86,7 +86,7 @@ def connect_scheduler(address):
 
     def connect() -> None:  # in a thread: a peer that accepts and never answers cannot hang
         try:
-            got["client"] = Client(address, timeout=f"{bound}s")
+            got["client"] = Client(address, timeout=f"{min(bound, 5.0)}s")
         except BaseException as err:  # any failure is the one line below
             got["error"] = err
 
@@ -98,8 +98,9 @@ def connect_scheduler(address):
                          f"within {bound + 5.0:g} s (QUADTRACK_SCHEDULER_TIMEOUT)")
     if "error" in got:
         err = got["error"]
+        how = "cannot be reached" if isinstance(err, OSError | TimeoutError) else "cannot be used"
         raise InputError("--scheduler", str(address),
-                         f"cannot be used ({type(err).__name__}: {str(err)[:200]})") from None
+                         f"{how} ({type(err).__name__}: {str(err)[:200]})") from None
     client = got["client"]
     try:
         client.wait_for_workers(1, timeout=bound)
