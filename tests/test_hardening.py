@@ -466,3 +466,22 @@ def test_a_bad_lane_count_is_one_line(monkeypatch):
     monkeypatch.setenv("QUADTRACK_LANES", "12")
     with pytest.raises(q.InputError, match=r"\$QUADTRACK_LANES = '12': must be one of 2, 4, 8"):
         default_lanes()
+
+
+def test_sigterm_during_a_first_compile_ends_the_process(tmp_path):
+    """The signal lands in numba's compiler, which may swallow the exception it raises: the
+    process still ends (at once, or after its grace period) and leaves no stage."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cold-cache")}  # a first run
+    proc = subprocess.Popen([PY, "-m", "quadtrack", "run", "paper", "--no-figures", "--out",
+                             str(tmp_path / "o")], cwd=tmp_path, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    seen = []
+    for line in proc.stdout:  # until it says it compiles
+        seen.append(line)
+        if "compiling" in line:
+            break
+    assert any("compiling" in ln for ln in seen), seen
+    time.sleep(1.0)  # inside the compile
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) in (130, 143)
+    assert not list(tmp_path.glob(".quadtrack-staging-*"))

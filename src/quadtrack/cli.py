@@ -564,8 +564,27 @@ class _QuietOnBrokenPipe:
 _TERMINATED = False
 
 
+#: Seconds a terminated process has to unwind (remove its stage, close its stores) before it
+#: exits anyway: a signal that lands in a compile, or in code that swallows the exception,
+#: still ends the process
+TERM_GRACE_S = 10.0
+
+
 def _terminate(signum, frame):  # SIGTERM: unwind like Ctrl-C, so staging folders are removed
     global _TERMINATED
+    if not _TERMINATED:
+        import os
+        import threading
+
+        def deadline() -> None:
+            import time
+
+            time.sleep(TERM_GRACE_S)
+            sys.stderr.write("quadtrack: terminated\n")
+            sys.stderr.flush()
+            os._exit(143)  # what is left (a stage) is removed by the next start
+
+        threading.Thread(target=deadline, daemon=True, name="quadtrack-term").start()
     _TERMINATED = True  # a KeyboardInterrupt raised in a finaliser is printed and dropped
     raise KeyboardInterrupt
 
