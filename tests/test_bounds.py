@@ -113,3 +113,28 @@ def test_a_tuning_folder_holds_one_controller_and_never_a_bench(tmp_path, capsys
               "holds a bench")
     (out / "study.db").write_bytes(b"garbage" * 100)
     _one_line(capsys, main(["tune", "PID", "--trials", "1", "--out", str(out)]), "study.db")
+
+
+@pytest.mark.parametrize("traj, words", [
+    ('{ kind = "min_snap", waypoints = [[0.0, 0.0, 1.0], [1e300, 0.0, 1.0]] }',
+     ("waypoints[1]", "1e6 m")),
+    ('{ kind = "min_snap", waypoints = [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]], '
+     'durations = [1e-300] }', ("durations[0]", "between 1e-3")),
+])
+def test_extreme_minimum_snap_trajectories_are_one_line(tmp_path, capsys, traj, words):
+    f = tmp_path / "s.toml"
+    f.write_text(f"trajectory = {traj}\n")
+    _one_line(capsys, main(["run", str(f), "--out", str(tmp_path / "o")]), *words)
+
+
+def test_an_output_folder_the_system_refuses_is_one_line(capsys):
+    _one_line(capsys, main(["run", "paper", "--set", "simulation.duration=0.1",
+                            "--no-figures", "--out", "/proc/quadtrack-out"]), "--out")
+
+
+def test_a_minimum_snap_trajectory_has_a_bounded_number_of_waypoints():
+    from quadtrack.errors import InputError
+    from quadtrack.reference import MinSnapTrajectory
+
+    with pytest.raises(InputError, match="at most 100000"):
+        MinSnapTrajectory(waypoints=[(float(i), 0.0, 1.0) for i in range(100_001)])

@@ -81,19 +81,37 @@ def test_report_out_is_never_a_link_or_a_fifo(tmp_path, capsys, kind):
     _untouched(page, victim, kind)
 
 
+@pytest.mark.parametrize("kind", ["link", "fifo"])
 @pytest.mark.parametrize("name", ["campaign.sqlite", "campaign.sqlite-wal", ".quadtrack.lock",
-                                  "results.csv", "summary.json"])
-def test_a_campaign_never_writes_through_a_planted_link(tmp_path, capsys, name):
+                                  "results.parquet", "results.csv", "summary.json"])
+def test_a_campaign_never_writes_through_a_planted_name(tmp_path, capsys, name, kind):
     spec, victim = tmp_path / "c.toml", _victim(tmp_path)
     spec.write_text(CAMPAIGN)
     out = tmp_path / "c"
     out.mkdir()
-    _plant(out / name, victim, "link")
+    _plant(out / name, victim, kind)
     _one_line(capsys, main(["campaign", str(spec), "--no-figures", "--out", str(out)]), name)
+    _untouched(out / name, victim, kind)
+
+
+@pytest.mark.parametrize("name", ["trials.csv", "summary.md", "tuned-PID.toml", "study.db"])
+def test_a_tuning_never_writes_through_a_planted_link(tmp_path, capsys, name):
+    out, victim = tmp_path / "t", _victim(tmp_path)
+    out.mkdir()
+    _plant(out / name, victim, "link")
+    code = main(["tune", "PID", "--trials", "1", "--no-validate", "--no-figures", "--out",
+                 str(out)])
+    if name == "summary.md":  # an earlier finish's output: removed (the link, not its target)
+        assert code == 0 and not (out / name).is_symlink()
+        assert victim.read_text() == "precious"
+        return
+    _one_line(capsys, code, name)
     _untouched(out / name, victim, "link")
 
 
-def test_a_bench_never_writes_through_a_planted_link(tmp_path, capsys):
+@pytest.mark.parametrize("name", ["leaderboard.md", "leaderboard.csv", "summary.csv",
+                                  "results.parquet", "bench.json"])
+def test_a_bench_never_writes_through_a_planted_link(tmp_path, capsys, name):
     suite = tmp_path / "s.toml"
     suite.write_text("""
 name = "s"
@@ -110,11 +128,11 @@ x = 1.0
 """)
     out, victim = tmp_path / "b", _victim(tmp_path)
     out.mkdir()
-    _plant(out / "leaderboard.md", victim, "link")
+    _plant(out / name, victim, "link")
     code = main(["bench", "--suite", str(suite), "--controllers", "RAS-BSC", "--no-figures",
                  "--out", str(out)])
-    _one_line(capsys, code, "leaderboard.md")
-    _untouched(out / "leaderboard.md", victim, "link")
+    _one_line(capsys, code, name)
+    _untouched(out / name, victim, "link")
 
 
 def test_a_subfolder_that_links_out_is_refused(tmp_path, capsys):

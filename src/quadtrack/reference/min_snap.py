@@ -156,6 +156,11 @@ def _solve_axes(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
     return out
 
 
+#: The most waypoints a minimum-snap trajectory takes (its KKT solve is sparse;
+#: ``benchmarks/bench_min_snap.py`` times it).
+MAX_WAYPOINTS = 100_000
+
+
 @dataclass(frozen=True, kw_only=True)
 class MinSnapTrajectory:
     """Minimum-snap flight through ``waypoints``, at rest at both ends.
@@ -185,7 +190,14 @@ class MinSnapTrajectory:
         wps = self.waypoints
         if not isinstance(wps, list | tuple | np.ndarray) or len(wps) < 2:
             raise InputError("waypoints", wps, "must list at least two [x, y, z] points")
+        if len(wps) > MAX_WAYPOINTS:
+            raise InputError("waypoints", f"{len(wps)} points", f"must list at most "
+                             f"{MAX_WAYPOINTS}")
         pts = tuple(v.vector(f"waypoints[{i}]", p, 3) for i, p in enumerate(wps))
+        for i, p in enumerate(pts):
+            if max(abs(c) for c in p) > 1e6:
+                raise InputError(f"waypoints[{i}]", list(p), "must lie within 1e6 m of the "
+                                 "origin")
         object.__setattr__(self, "waypoints", pts)
         object.__setattr__(self, "speed", v.positive("speed", self.speed))
         object.__setattr__(self, "start_time", v.nonnegative("start_time", self.start_time))
@@ -203,6 +215,10 @@ class MinSnapTrajectory:
             d[0] *= 1.5
             d[-1] *= 1.5
             d = tuple(float(x) for x in d)
+        for i, x in enumerate(d):  # a segment's polynomial scales with powers of its duration
+            if not 1e-3 <= x <= 1e7:
+                raise InputError(f"durations[{i}]", x, "must be between 1e-3 and 1e7 s (a "
+                                 "segment that short or long has no finite polynomial)")
         object.__setattr__(self, "durations", d)
 
     @cached_property

@@ -133,9 +133,14 @@ def staged_output(dest: str | Path, overwrite: bool = False):
     # the stage sits in the folder the user chose the output's parent to be (made if new, and
     # removed again if the result is not written), never in the current folder
     made = [a for a in (dest.parent, *dest.parent.parents) if not a.exists()]
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_stages(dest.parent)
-    stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE_PREFIX}{os.getpid()}-", dir=dest.parent))
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_stages(dest.parent)
+        stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE_PREFIX}{os.getpid()}-",
+                                      dir=dest.parent))
+    except OSError as err:  # a folder the system will not let anyone write (/proc, a full disk)
+        raise InputError("--out", str(dest), f"cannot be written ({err.strerror or err})"
+                         ) from None
     done = False
     try:
         yield stage
