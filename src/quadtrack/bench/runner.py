@@ -143,8 +143,10 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
         f"{suite.seeds} seeds x {len(labels)} entries = {n_runs} runs"
         + (f" ({len(python_controllers)} in Python: {len(suite.rungs) * suite.seeds} each)"
            if python_controllers else ""))
+    digests = {}  # each Python controller's code, read once for every rung
     for pname, factory in (python_controllers or {}).items():  # a broken one fails first
         _try_python(pname, factory, suite.rungs[0])
+        digests[pname] = python_digest(factory)
     t0 = time.perf_counter()
     frames, flown = [], 0
     with folder_lock(out_dir, "bench"):
@@ -181,8 +183,8 @@ def run_bench(suite: BenchSuite | str | Path = "quick", out: str | Path | None =
                 df = df.assign(controller=label)
             frames.append(df)
             for pname, factory in (python_controllers or {}).items() if label is None else ():
-                frames.append(_python_rung(rung, pname, factory,
-                                           out_dir / "rungs" / rung.key).assign(
+                frames.append(_python_rung(rung, pname, factory, out_dir / "rungs" / rung.key,
+                                           digests[pname]).assign(
                     family=rung.family, rung=rung.index, x=rung.x, label=rung.label,
                     dt=rung.spec.base.simulation.dt))
             rungs_bar.update(1)
@@ -313,17 +315,17 @@ def python_digest(factory: Callable[[Any], Any]) -> str | None:
     return h.hexdigest()[:16]
 
 
-def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path):
+def _python_rung(rung, name: str, factory: Callable[[Any], Any], folder: Path,
+                 code: str | None):
     """Every seed of ``rung`` flown by a Python controller (kept in ``folder``, keyed on the
-    rung's spec and :func:`python_digest`: a changed controller is flown again)."""
-
+    rung's spec and ``code``, its :func:`python_digest`: a changed controller is flown
+    again; ``None``: never stored)."""
     import pandas as pd
 
     from quadtrack.analysis.report import run_metrics
     from quadtrack.campaign.store import flatten_metrics, with_derived_columns
     from quadtrack.sim.python_loop import simulate_python
 
-    code = python_digest(factory)
     key = None if code is None else hashlib.sha256(
         f"{rung.spec.digest}\0{code}".encode()).hexdigest()[:16]
     stem = f"python-{safe_name(name)}"

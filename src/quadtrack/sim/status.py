@@ -43,10 +43,9 @@ def flight_status(status: str, max_error_stage2: dict, limit: float) -> tuple[st
     message naming the error, the axis and the limit; otherwise ``(status, None)``."""
     if status != "ok":
         return status, None
-    worst = max(_AXES, key=lambda a: -1.0 if not max_error_stage2.get(a, 0.0) >= 0.0
-                else max_error_stage2[a])
-    err = max_error_stage2.get(worst, float("nan"))
-    if not err > limit:
+    past = [(e, a) for a in _AXES if (e := max_error_stage2.get(a, float("nan"))) > limit]
+    if not past:  # nan (stage 2 not flown) is never past the limit
         return status, None
+    err, worst = max(past)
     return LOST_TRACK, (f"lost track: the largest stage-2 error, {err:.3g} m in {worst[0]}, "
                         f"exceeds metrics.lost_track_m = {limit:g} m")
