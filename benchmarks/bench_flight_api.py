@@ -16,7 +16,7 @@ import numpy as np
 from _machine import machine
 
 import quadtrack as q
-from quadtrack.control import flight
+from quadtrack.sim import flight
 
 
 def main() -> None:

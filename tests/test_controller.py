@@ -9,7 +9,6 @@ from hypothesis import strategies as st
 
 import quadtrack as q
 from quadtrack.actuation import input_limits
-from quadtrack.control import FlightController
 from quadtrack.control.backstepping import (
     AUX_F,
     AUX_SIZE,
@@ -23,6 +22,7 @@ from quadtrack.errors import InputError
 from quadtrack.plant import plant_step
 from quadtrack.plant.thrust import thrust_direction
 from quadtrack.reference.trajectory import REF_P, REF_SIZE, REF_V
+from quadtrack.sim.flight import FlightController
 
 V = q.PAPER_VEHICLE
 VP = V.pack()

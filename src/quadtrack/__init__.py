@@ -11,14 +11,7 @@ as ZYX Euler angles ``(phi, theta, psi)`` in radians (degrees only in reports); 
 from quadtrack.analysis import run_metrics
 from quadtrack.analysis.stability import check_stability
 from quadtrack.attitude import euler_from_quaternion, quaternion_from_euler
-from quadtrack.control import (
-    BacksteppingGains,
-    Command,
-    ESOParams,
-    FlightController,
-    PaperOptions,
-    preset,
-)
+from quadtrack.control import BacksteppingGains, ESOParams, PaperOptions, preset
 from quadtrack.disturbance import SinusoidalDisturbance
 from quadtrack.errors import InputError, NonFiniteCommand, QuadtrackError
 from quadtrack.plant import plant_step
@@ -31,6 +24,7 @@ from quadtrack.scenario import (
     paper_scenario,
 )
 from quadtrack.sim import SimResult, simulate, simulate_python
+from quadtrack.sim.flight import Command, FlightController
 from quadtrack.vehicle import PAPER_VEHICLE, VehicleParams
 
 __version__ = "0.2.0"

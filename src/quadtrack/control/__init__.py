@@ -25,6 +25,12 @@ __all__ = [
     "preset",
 ]
 
-from quadtrack.control.flight import Command, FlightController
 
-__all__ += ["Command", "FlightController"]
+def __getattr__(name: str):
+    """``Command`` and ``FlightController`` moved to :mod:`quadtrack.sim.flight` (they fly the
+    engine's period); still reachable here."""
+    if name in ("Command", "FlightController"):
+        from quadtrack.sim import flight
+
+        return getattr(flight, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

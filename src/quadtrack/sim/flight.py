@@ -1,7 +1,8 @@
 """Fly the controller one control period at a time inside someone else's loop.
 
-:class:`FlightController` is a thin stateful wrapper around the same pure compiled functions the
-engine uses (``controller_compute``, ``controller_commit``, ``eso_step``): give it the time, the
+:class:`FlightController` is a thin stateful wrapper around the period kernels the engine flies
+(:mod:`quadtrack.sim.period`: ``commit``, ``estimate``, ``measured_output``, ``command``, on a
+buffer that holds a period's scratch in the engine's layout): give it the time, the
 measured position and attitude and the reference; get the commanded ``u1..u4`` (also as collective
 thrust and body moments, and as rotor forces); tell it what the actuators did. A loop closed by
 hand with it reproduces :func:`quadtrack.simulate` exactly.
@@ -53,16 +54,13 @@ from quadtrack.control.backstepping import (
     CS_ZETA2,
 )
 from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
-from quadtrack.control.options import O_ESO_APPLIED, PaperOptions
+from quadtrack.control.options import PaperOptions
 from quadtrack.control.registry import (
     AUX_SIZE,
     CONTROLLER_NAMES,
     CS_SIZE,
     IMU_F,
-    IMU_SIZE,
     IMU_U,
-    controller_commit,
-    controller_compute,
     controller_spec,
     uses_estimate,
 )
@@ -76,8 +74,6 @@ from quadtrack.observer.eso import (
     H_X4,
     H_X5,
     H_X6,
-    eso_init_into,
-    eso_step,
 )
 from quadtrack.observer.eso import WORK_ROWS as ESO_WORK_ROWS
 from quadtrack.reference.trajectory import (
@@ -90,46 +86,35 @@ from quadtrack.reference.trajectory import (
     REF_V,
     ReferenceSample,
 )
+from quadtrack.sim import period as pd
+from quadtrack.sim.period import Law, command, commit, estimate, measured_output, period_views
 from quadtrack.vehicle.params import V_ARM, V_CD, VehicleParams
 
 __all__ = ["Command", "FlightController"]
 
 
-def _layout(*blocks: tuple[str, int]) -> tuple[dict[str, int], int]:
-    """Offsets of consecutive named blocks, and the total size."""
-    out, o = {}, 0
-    for name, n in blocks:
-        out[name] = o
-        o += n
-    return out, o
-
-
-# The one float buffer a FlightController keeps (inputs, persistent state, outputs).
-_L, B_SIZE = _layout(
-    ("meas", 6), ("valid", 6), ("rates", 6), ("ref", REF_SIZE),  # inputs of this step
-    ("u_app", 4), ("imu", IMU_SIZE),  # what the last period applied; specific force, delivered
-    ("xh", H_SIZE), ("cs", CS_SIZE), ("aux", AUX_SIZE), ("y", 6), ("vy", 6),  # state
-    ("xh_bak", H_SIZE), ("cs_bak", CS_SIZE), ("aux_bak", AUX_SIZE), ("y_bak", 6),
-    ("out", 15),  # u (4), sat(u) (4), rotor forces (4), moments (3)
-)
-B_MEAS = _L["meas"]
-B_VALID = _L["valid"]
-B_RATES = _L["rates"]
-B_REF = _L["ref"]
-B_UAPP = _L["u_app"]
-B_IMU = _L["imu"]
+# The one float buffer a FlightController keeps: a period's scratch (``sim.period``, the layout
+# closed_loop flies on) followed by the step's validity flags, a backup and the outputs.
+B_SCRATCH = 0
+B_MEAS = pd._S_MEAS  # measured position and attitude (6) of this step
+B_RATES = pd._S_RATES  # measured velocity and Euler-angle rates (6)
+B_REF = pd._S_REF  # the reference (REF_*)
+B_UAPP = pd._S_UAPP  # what the last period applied (4)
+B_IMU = pd._S_IMU  # specific force (3) and the delivered input (4)
 B_SF = B_IMU + IMU_F
 B_UDEL = B_IMU + IMU_U
-B_XH = _L["xh"]
-B_CS = _L["cs"]
-B_AUX = _L["aux"]
-B_Y = _L["y"]
-B_VY = _L["vy"]
-B_XH_BAK = _L["xh_bak"]
-B_CS_BAK = _L["cs_bak"]
-B_AUX_BAK = _L["aux_bak"]
-B_Y_BAK = _L["y_bak"]
-B_OUT = _L["out"]
+B_XH = pd._S_XH
+B_CS = pd._S_CS
+B_AUX = pd._S_AUX
+B_Y = pd._S_Y
+B_VALID = pd.SCRATCH_SIZE  # this step's validity of position and attitude (6)
+B_XH_BAK = B_VALID + 6
+B_CS_BAK = B_XH_BAK + H_SIZE
+B_AUX_BAK = B_CS_BAK + CS_SIZE
+B_Y_BAK = B_AUX_BAK + AUX_SIZE
+B_MEAS_BAK = B_Y_BAK + 6
+B_OUT = B_MEAS_BAK + 6  # u (4), sat(u) (4), rotor forces (4), moments (3)
+B_SIZE = B_OUT + 15
 # Flags of a step (int array).
 F_FIRST = 0  # 1: first step of a flight
 F_INIT_ESO = 1  # 1: initialise the ESO from the measurement (no explicit estimate given)
@@ -138,6 +123,9 @@ F_SIZE = 2
 STEP_OK = 0
 STEP_NONFINITE_COMMAND = 1
 _OUT_U, _OUT_SAT, _OUT_F, _OUT_M = 0, 4, 8, 12
+# What a failed step restores: (offset, backup offset, size).
+_BACKUP = ((B_XH, B_XH_BAK, H_SIZE), (B_CS, B_CS_BAK, CS_SIZE), (B_AUX, B_AUX_BAK, AUX_SIZE),
+           (B_Y, B_Y_BAK, 6), (B_MEAS, B_MEAS_BAK, 6))
 
 
 @kernel
@@ -155,81 +143,60 @@ def _store_checked(buf, o, a, bound):
 def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
     """One period of :class:`FlightController` on its buffer ``buf`` (layout ``B_*``).
 
-    Finishes the previous period (unless first) with ``u_app`` / ``u_del``, then computes the
-    command for the measurement in ``meas`` (channels with ``valid == 0`` are replaced by the
-    ESO's prediction; BSC keeps its last value). On a non-finite result the state is restored
-    and a non-zero code returned.
+    Finishes the previous period (unless first): the controller's second half with ``u_app``
+    and the ESO with ``u_del`` (:func:`~quadtrack.sim.period.commit`,
+    :func:`~quadtrack.sim.period.estimate`); then the measured output of this step (channels
+    with ``valid == 0`` replaced by the ESO's prediction; BSC keeps its last value) and the
+    command (:func:`~quadtrack.sim.period.measured_output`,
+    :func:`~quadtrack.sim.period.command`): the kernels :func:`~quadtrack.sim.loop.closed_loop`
+    flies. On a non-finite result the state is restored and a non-zero code returned.
     """
-    meas = buf[B_MEAS:B_MEAS + 6]
+    per = period_views(buf[B_SCRATCH:B_SCRATCH + pd.SCRATCH_SIZE])
+    law = Law(gp, vp, limits, opts, ep)
     valid = buf[B_VALID:B_VALID + 6]
-    rates = buf[B_RATES:B_RATES + 6]
-    ref = buf[B_REF:B_REF + REF_SIZE]
-    u_app = buf[B_UAPP:B_UAPP + 4]
-    u_del = buf[B_UDEL:B_UDEL + 4]
-    imu = buf[B_IMU:B_IMU + IMU_SIZE]
-    xh = buf[B_XH:B_XH + H_SIZE]
-    cs = buf[B_CS:B_CS + CS_SIZE]
-    aux = buf[B_AUX:B_AUX + AUX_SIZE]
-    y = buf[B_Y:B_Y + 6]
-    vy = buf[B_VY:B_VY + 6]
     out = buf[B_OUT:B_OUT + 15]
     for i in range(6):
-        if valid[i] != 0.0 and not math.isfinite(meas[i]):
+        if valid[i] != 0.0 and not math.isfinite(buf[B_MEAS + i]):
             return -(B_MEAS + i) - 1
     for i in range(REF_SIZE):
-        if not math.isfinite(ref[i]):
+        if not math.isfinite(per.ref[i]):
             return -(B_REF + i) - 1
     for i in range(6):
-        if not math.isfinite(rates[i]):
+        if not math.isfinite(per.rates[i]):
             return -(B_RATES + i) - 1
     for i in range(3):
-        if not math.isfinite(imu[IMU_F + i]):
+        if not math.isfinite(per.imu[IMU_F + i]):
             return -(B_SF + i) - 1
-    for i in range(H_SIZE):
-        buf[B_XH_BAK + i] = xh[i]
-    for i in range(CS_SIZE):
-        buf[B_CS_BAK + i] = cs[i]
-    for i in range(AUX_SIZE):
-        buf[B_AUX_BAK + i] = aux[i]
-    for i in range(6):
-        buf[B_Y_BAK + i] = y[i]
+    for j in range(len(_BACKUP)):
+        o, ob, n = _BACKUP[j]
+        for i in range(n):
+            buf[ob + i] = buf[o + i]
     first = flags[F_FIRST] != 0
     est = uses_estimate(kind)
-    if first:
-        if flags[F_INIT_ESO] != 0:
-            eso_init_into(meas, opts, xh)
-    else:
+    if not first:
         # finish the previous period: zeta and filters with u_app, the ESO with u_del
-        controller_commit(kind, y, u_app, cs, gp, vp, opts, period, aux)
+        commit(kind, per, law, period)
         if est:
-            u_eso = u_del if opts[O_ESO_APPLIED] != 0 else aux[AUX_U:AUX_U + 4]
-            eso_step(xh, y, vy, u_eso, vp, ep, opts, period, work)
+            estimate(per, law, per.imu[IMU_U:IMU_U + 4], period, work)
     for i in range(6):
-        if valid[i] != 0.0:
-            y[i] = meas[i]
-        elif est:
-            y[i] = xh[H_X1 + i] if i < 3 else xh[H_X4 + i - 3]
-        vy[i] = valid[i]
-    controller_compute(kind, y, rates, xh, ref, imu, cs, gp, vp, limits, opts, period, aux)
+        per.valid[i] = valid[i]
+    measured_output(first and flags[F_INIT_ESO] != 0, est, per, opts)
+    command(kind, per, law, period)
     ok = True
     for i in range(4):
-        u = aux[AUX_U + i]
+        u = per.aux[AUX_U + i]
         out[_OUT_U + i] = u
         out[_OUT_SAT + i] = min(limits[i], max(-limits[i], u))
         ok = ok and math.isfinite(u)
     for i in range(H_SIZE):
-        ok = ok and math.isfinite(xh[i])
+        ok = ok and math.isfinite(per.xh[i])
     for i in range(CS_SIZE):
-        ok = ok and math.isfinite(cs[i])
+        ok = ok and math.isfinite(per.cs[i])
     if not ok:
-        for i in range(H_SIZE):
-            xh[i] = buf[B_XH_BAK + i]
-        for i in range(CS_SIZE):
-            cs[i] = buf[B_CS_BAK + i]
-        for i in range(AUX_SIZE):
-            aux[i] = buf[B_AUX_BAK + i]
-        for i in range(6):
-            y[i] = buf[B_Y_BAK + i]
+        for j in range(len(_BACKUP)):
+            o, ob, n = _BACKUP[j]
+            for i in range(n):
+                buf[o + i] = buf[ob + i]
         return STEP_NONFINITE_COMMAND
     u1, u2, u3, u4 = out[0], out[1], out[2], out[3]
     # inverse of eq. (1)
@@ -241,8 +208,8 @@ def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
     out[_OUT_M + 1] = vp[V_ARM] * u3
     out[_OUT_M + 2] = vp[V_CD] * u4
     for i in range(4):  # default for the period: the controller's own saturation model
-        u_app[i] = out[_OUT_SAT + i]
-        u_del[i] = out[_OUT_SAT + i]
+        per.u_app[i] = out[_OUT_SAT + i]
+        per.imu[IMU_U + i] = out[_OUT_SAT + i]
     return STEP_OK
 
 
