@@ -10,6 +10,7 @@ from quadtrack._math import wrap_angle
 from quadtrack.analysis.margins import hover_margins
 from quadtrack.control import adrc
 from quadtrack.control.adrc import ADRCGains, adrc_commit, adrc_compute
+from quadtrack.control.spec import IO_ATT, IO_SIZE, IO_U
 from quadtrack.errors import InputError
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import (
@@ -66,7 +67,7 @@ def test_no_lag_and_no_delay_is_gaos_leso():
     for _ in range(50):
         u = np.array([rng.uniform(5, 25), *rng.normal(0, 0.5, 3)])
         aux = _aux(rng)
-        adrc_commit(u, cs, gp, VP, aux.copy(), DT)
+        adrc_commit(u, cs, gp, VP, np.zeros(IO_SIZE), aux.copy(), DT)
         _gao_commit(u, ref, gp, VP, aux.copy(), DT)
         z = slice(adrc.CS_Z, adrc.CS_Z + 18)
         np.testing.assert_array_equal(cs[z], ref[z])  # bit for bit
@@ -84,7 +85,7 @@ def _leso_inputs(gains, u_series):
         aux = np.zeros(adrc.AUX_SIZE)  # level, every measurement 0: the LESO's error stays 0
         aux[adrc.A_B3 + 2] = 1.0  # the level body z-axis adrc_compute leaves
         cs[o:o + 3] = 0.0
-        adrc_commit(np.array([10.0, u2, 0.0, 0.0]), cs, gp, VP, aux, DT)
+        adrc_commit(np.array([10.0, u2, 0.0, 0.0]), cs, gp, VP, np.zeros(IO_SIZE), aux, DT)
         out.append(cs[o + 1] / DT / b0)
     return np.array(out)
 
@@ -170,10 +171,11 @@ def test_vertical_thrust_holds_the_vertical_force_of_the_thrust_vector(att):
     u = {}
     for mode in ("norm", "vertical"):
         aux = np.zeros(adrc.AUX_SIZE)
+        io = np.zeros(IO_SIZE)
         cs = np.zeros(adrc.CS_SIZE)
-        adrc_compute(y, ref, cs, ADRCGains(thrust=mode).pack(), VP, umax, aux)
-        u[mode] = aux[adrc.AUX_U]
-        desired = aux[adrc.AUX_X4BAR:adrc.AUX_X4BAR + 3].copy()
+        adrc_compute(y, ref, cs, ADRCGains(thrust=mode).pack(), VP, umax, io, aux)
+        u[mode] = io[IO_U]
+        desired = io[IO_ATT:IO_ATT + 3].copy()
     vertical_force = u["norm"] * _b3(*desired)[2]
     assert u["vertical"] * _b3(*att)[2] == pytest.approx(vertical_force, rel=1e-12)
     if att == (0.0, 0.0, 0.0):
@@ -195,9 +197,10 @@ def _adrc_on_reference(helix, t, mode):
         cs[adrc.CS_Z + 3 * i] = ref[REF_P + i]
         cs[adrc.CS_Z + 3 * i + 1] = ref[REF_V + i]
     aux = np.zeros(adrc.AUX_SIZE)
+    io = np.zeros(IO_SIZE)
     adrc_compute(np.zeros(6), ref, cs, ADRCGains(attitude_rate=mode).pack(), VP,
-                 np.full(4, 1e3), aux)
-    return aux[adrc.AUX_X4BAR:adrc.AUX_X4BAR + 3].copy(), aux[adrc.AUX_U + 1:adrc.AUX_U + 4].copy()
+                 np.full(4, 1e3), io, aux)
+    return io[IO_ATT:IO_ATT + 3].copy(), io[IO_U + 1:IO_U + 4].copy()
 
 
 def test_the_attitude_pd_takes_the_desired_attitudes_rate_along_the_reference(helix_reference):

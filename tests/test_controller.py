@@ -12,12 +12,12 @@ from quadtrack.actuation import input_limits
 from quadtrack.control.backstepping import (
     AUX_F,
     AUX_SIZE,
-    AUX_U,
     CS_SIZE,
     KIND_RA_BSC,
     KIND_RAS_BSC,
     controller_compute,
 )
+from quadtrack.control.spec import IO_SIZE, IO_U
 from quadtrack.errors import InputError
 from quadtrack.plant import plant_step
 from quadtrack.plant.thrust import thrust_direction
@@ -28,14 +28,17 @@ V = q.PAPER_VEHICLE
 VP = V.pack()
 G = q.BacksteppingGains()
 
+_F = IO_SIZE + AUX_F  # F of (33) in the block after the I/O block
+
+
 
 def _compute(kind, opts, y, xh, ref_p):
     ref = np.zeros(REF_SIZE)
     ref[REF_P:REF_P + 3] = ref_p
     ref[REF_V:REF_V + 3] = 0.0
-    aux = np.zeros(AUX_SIZE)
+    aux = np.zeros(IO_SIZE + AUX_SIZE)  # the I/O block, then the law's own
     controller_compute(kind, y, np.zeros(6), xh, ref, np.zeros(CS_SIZE), G.pack(), VP,
-                       input_limits(V, opts), opts.pack(), 0.0025, aux)
+                       input_limits(V, opts), opts.pack(), 0.0025, aux[:IO_SIZE], aux[IO_SIZE:])
     return aux
 
 
@@ -54,12 +57,12 @@ def test_f_solves_the_algebraic_loop_of_33(s, mode):
     opts = q.PaperOptions(delta_f=mode, algebraic_loop="solve")
     y = np.concatenate([pos, att])
     xh[9:12] = att
-    R = _compute(KIND_RA_BSC, opts, y, xh, np.zeros(3))[AUX_F:AUX_F + 3]
+    R = _compute(KIND_RA_BSC, opts, y, xh, np.zeros(3))[_F:_F + 3]
     aux = _compute(KIND_RAS_BSC, opts, y, xh, np.zeros(3))
-    F = aux[AUX_F:AUX_F + 3]
+    F = aux[_F:_F + 3]
     m, g, umax = V.mass, V.gravity, V.u_max[0]
     w = F + np.array([0, 0, g])
-    u1 = aux[AUX_U]
+    u1 = aux[IO_U]
     assert u1 == pytest.approx(m * np.linalg.norm(w), rel=1e-12)
     sat_u1 = min(u1, umax)
     if mode == "thrust":
@@ -76,8 +79,8 @@ def test_u2_solves_the_algebraic_loop_of_46(s, units):
     pos, att, xh = (np.array(a) for a in s)
     opts = q.PaperOptions(delta_u2_units=units, algebraic_loop="solve")
     y = np.concatenate([pos, att])
-    U_ra = _compute(KIND_RA_BSC, opts, y, xh, np.zeros(3))[AUX_U + 1:AUX_U + 4]
-    U = _compute(KIND_RAS_BSC, opts, y, xh, np.zeros(3))[AUX_U + 1:AUX_U + 4]
+    U_ra = _compute(KIND_RA_BSC, opts, y, xh, np.zeros(3))[IO_U + 1:IO_U + 4]
+    U = _compute(KIND_RAS_BSC, opts, y, xh, np.zeros(3))[IO_U + 1:IO_U + 4]
     b5 = V.B5
     lim = np.array(V.u_max[1:])
     kappa = b5 if units == "rate" else np.ones(3)

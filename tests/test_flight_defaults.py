@@ -18,14 +18,13 @@ from quadtrack.actuation import input_limits
 from quadtrack.control.backstepping import (
     AUX_F,
     AUX_SIZE,
-    AUX_U,
-    AUX_X4BAR,
     AUX_X4BARDOT,
     CS_SIZE,
     KIND_RA_BSC,
     KIND_RAS_BSC,
     controller_compute,
 )
+from quadtrack.control.spec import IO_ATT, IO_SIZE, IO_U
 from quadtrack.disturbance import SinusoidalDisturbance
 from quadtrack.reference.library import circle
 from quadtrack.reference.trajectory import (
@@ -36,6 +35,10 @@ from quadtrack.reference.trajectory import (
 from quadtrack.study.options_study import drops_printed_term
 
 CALM = SinusoidalDisturbance(onset=1e9)
+
+_F = IO_SIZE + AUX_F  # F of (33) in the block after the I/O block
+_X4BARDOT = IO_SIZE + AUX_X4BARDOT
+
 
 
 def _fly(options, trajectory, initial, duration):
@@ -91,16 +94,16 @@ def test_exclude_computes_f_without_the_saturation_deficit():
     out = {}
     for name, o in (("exclude", opts), ("solve", opts.replace(algebraic_loop="solve"))):
         for kind in (KIND_RA_BSC, KIND_RAS_BSC):
-            aux = np.zeros(AUX_SIZE)
+            aux = np.zeros(IO_SIZE + AUX_SIZE)  # the I/O block, then the law's own
             controller_compute(kind, y, np.zeros(6), xh, ref, np.zeros(CS_SIZE),
                                q.BacksteppingGains().pack(), V.pack(), input_limits(V, o),
-                               o.pack(), 0.0025, aux)
+                               o.pack(), 0.0025, aux[:IO_SIZE], aux[IO_SIZE:])
             out[name, kind] = aux.copy()
-    assert out["exclude", KIND_RAS_BSC][AUX_U] > input_limits(V, opts)[0]  # saturating
-    np.testing.assert_array_equal(out["exclude", KIND_RAS_BSC][AUX_F:AUX_F + 3],
-                                  out["exclude", KIND_RA_BSC][AUX_F:AUX_F + 3])
-    assert not np.allclose(out["solve", KIND_RAS_BSC][AUX_F:AUX_F + 3],
-                           out["solve", KIND_RA_BSC][AUX_F:AUX_F + 3])
+    assert out["exclude", KIND_RAS_BSC][IO_U] > input_limits(V, opts)[0]  # saturating
+    np.testing.assert_array_equal(out["exclude", KIND_RAS_BSC][_F:_F + 3],
+                                  out["exclude", KIND_RA_BSC][_F:_F + 3])
+    assert not np.allclose(out["solve", KIND_RAS_BSC][_F:_F + 3],
+                           out["solve", KIND_RA_BSC][_F:_F + 3])
 
 
 def test_reference_feedforward_uses_the_references_derivatives():
@@ -143,11 +146,11 @@ def test_reference_attitude_rate_is_the_derivative_of_35_along_the_reference(the
         xh[3:6] = ref[REF_V:REF_V + 3]
         y = np.zeros(6)
         y[0:3] = ref[REF_P:REF_P + 3]  # measured on the reference
-        aux = np.zeros(AUX_SIZE)
+        aux = np.zeros(IO_SIZE + AUX_SIZE)  # the I/O block, then the law's own
         controller_compute(KIND_RA_BSC, y, np.zeros(6), xh, ref, np.zeros(CS_SIZE),
                            q.BacksteppingGains().pack(), V.pack(), input_limits(V, opts),
-                           opts.pack(), 0.0025, aux)
-        return aux[AUX_X4BAR:AUX_X4BAR + 3].copy(), aux[AUX_X4BARDOT:AUX_X4BARDOT + 3].copy()
+                           opts.pack(), 0.0025, aux[:IO_SIZE], aux[IO_SIZE:])
+        return aux[IO_ATT:IO_ATT + 3].copy(), aux[_X4BARDOT:_X4BARDOT + 3].copy()
 
     h = 1e-4
     for t in (0.3, 2.1, 7.7, 12.4):

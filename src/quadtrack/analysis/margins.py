@@ -32,12 +32,13 @@ INDI (:mod:`quadtrack.control.indi`)
     (k_p + k_v s) T_a D_pos / s^2`` (z: ``A``). The synchronising filter only enters with a
     model error, which a hover linearisation does not have.
 
-The margins are python-control's :func:`control.stability_margins` of each ``L``: the gain margin
-is the factor by which the gain may rise before instability (a loop whose phase never crosses
--180 deg above the crossover has an infinite one), the phase margin the smallest over the gain
-crossovers, and ``stable`` whether ``1 + L`` has every closed-loop pole in the left half-plane.
-This is a linear certificate of the hover equilibrium only: it says nothing about the large
-manoeuvres, saturation and sensor noise the bench flies, which the tuner's "no failure on the
+Each model is its controller module's ``hover_loops`` (declared in its spec), built from
+:class:`Hover`. The margins are python-control's :func:`control.stability_margins` of each ``L``:
+the gain margin is the factor by which the gain may rise before instability (a loop whose phase
+never crosses -180 deg above the crossover has an infinite one), the phase margin the smallest over
+the gain crossovers, and ``stable`` whether ``1 + L`` has every closed-loop pole in the left
+half-plane. This is a linear certificate of the hover equilibrium only: it says nothing about the
+large manoeuvres, saturation and sensor noise the bench flies, which the tuner's "no failure on the
 training set" constraint covers.
 """
 
@@ -45,15 +46,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from quadtrack import _validate as v
+from quadtrack.control.registry import CONTROLLERS
 
-__all__ = ["MARGIN_CONTROLLERS", "LoopMargin", "MarginReport", "hover_loops", "hover_margins"]
+__all__ = ["MARGIN_CONTROLLERS", "Hover", "LoopMargin", "MarginReport", "hover_loops",
+           "hover_margins"]
 
-#: Controllers with a hover linearisation here.
-MARGIN_CONTROLLERS = ("SE3", "PID", "ADRC", "INDI")
+#: Controllers whose module gives a hover linearisation (their spec's ``hover_loops``).
+MARGIN_CONTROLLERS = tuple(c.name for c in CONTROLLERS if c.hover_loops is not None)
 
 
 @dataclass(frozen=True)
@@ -158,16 +162,36 @@ def _delays(scenario, measurements) -> tuple[float, float, float]:
     return late(s.ins, *rate), late(s.gps_position, *vel), late(s.baro, *vel)
 
 
+@dataclass(frozen=True)
+class Hover:
+    """What a controller's hover model (its spec's ``hover_loops``) is built from."""
+
+    ct: Any  #: python-control
+    s: Any  #: the Laplace variable
+    A: Any  #: the motor ``1 / (tau_m s + 1)`` (1 without a motor model)
+    d_att: Any  #: the attitude loop's delay (Pade)
+    d_hor: Any  #: the horizontal loops' delay
+    d_ver: Any  #: the vertical loop's delay
+    gravity: float
+
+    def closed(self, L):
+        """``L / (1 + L)``."""
+        return self.ct.feedback(L, 1)
+
+
 def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
     """The open loops of ``controller`` with ``gains`` at hover in ``scenario``, as
-    python-control transfer functions keyed by loop name (``"rate.rp"``, ``"pos.z"``, ...)."""
+    python-control transfer functions keyed by loop name (``"rate.rp"``, ``"pos.z"``, ...):
+    the controller module's own model (its spec's ``hover_loops``)."""
     import control as ct
 
+    from quadtrack.control.registry import controller_spec
+
     v.choice("controller", controller, MARGIN_CONTROLLERS)
+    spec = controller_spec(controller)
     s = ct.tf("s")
     tau = scenario.actuation.motor_time_constant if scenario.actuation.model == "rotors" else 0.0
     A = 1 / (tau * s + 1) if tau > 0 else ct.tf(1, 1)
-    g = scenario.vehicle.gravity
 
     def delay(t: float):
         if t <= 0:
@@ -175,95 +199,9 @@ def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
         num, den = ct.pade(t, 3)
         return ct.tf(num, den)
 
-    from quadtrack.control.registry import controller_spec
-
-    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario,
-                                                     controller_spec(controller).measurements))
-
-    def closed(L):
-        return ct.feedback(L, 1)
-
-    loops: dict[str, object] = {}
-    if controller == "PID":
-        for ax, i in (("rp", 0), ("yaw", 2)):
-            Lw = (gains.kw[i] + gains.kwi[i] / s) * A * d_att / s
-            ka = gains.ka[i] * (gains.yaw_weight if i == 2 else 1.0)
-            La = ka * closed(Lw) / s
-            loops[f"rate.{ax}"], loops[f"att.{ax}"] = Lw, La
-            if i == 0:
-                Ta = closed(La)
-        for ax, i in (("xy", 0), ("z", 2)):
-            inner = Ta if i == 0 else A
-            Lv = (gains.kv[i] + gains.kvi[i] / s) * inner * (d_hor if i == 0 else d_ver) / s
-            loops[f"vel.{ax}"] = Lv
-            loops[f"pos.{ax}"] = gains.kp[i] * closed(Lv) / s
-    elif controller == "SE3":
-        for ax, i in (("rp", 0), ("yaw", 2)):
-            LR = ((gains.kR[i] + gains.kW[i] * s) * (1 + gains.kI[i] / (gains.kW[i] * s))
-                  * A * d_att / s**2)
-            loops[f"att.{ax}"] = LR
-            if i == 0:
-                TR = closed(LR)
-        for ax, i in (("xy", 0), ("z", 2)):
-            inner = TR if i == 0 else A
-            loops[f"pos.{ax}"] = ((gains.kx[i] + gains.kv[i] * s)
-                                  * (1 + gains.ki[i] / (gains.kv[i] * s)) * inner
-                                  * (d_hor if i == 0 else d_ver) / s**2)
-    elif controller == "INDI":
-        for ax, i in (("rp", 0), ("yaw", 2)):
-            Lw = gains.kw[i] * A * d_att / s
-            La = gains.ka[i] * closed(Lw) / s
-            loops[f"rate.{ax}"], loops[f"att.{ax}"] = Lw, La
-            if i == 0:
-                Ta = closed(La)
-        for ax, i in (("xy", 0), ("z", 2)):
-            inner = Ta if i == 0 else A
-            loops[f"pos.{ax}"] = ((gains.kp[i] + gains.kv[i] * s) * inner
-                                  * (d_hor if i == 0 else d_ver) / s**2)
-    else:  # ADRC: channels x, y, z, phi, theta, psi; the attitude inside the position
-        Ao = np.array([[0.0, 1, 0], [0, 0, 1], [0, 0, 0]])
-        Bo = np.array([[0.0], [1], [0]])
-        C = np.array([[1.0, 0, 0]])
-
-        An = 1 / (gains.tau_m * s + 1) if gains.tau_m > 0 else ct.tf(1, 1)
-
-        def chain(d: float):
-            """The LESO's input delay: three lags of ``d / 3``, as the kernel has it."""
-            return 1 / (d / 3 * s + 1) ** 3 if d > 0 else ct.tf(1, 1)
-
-        def leso(wc: float, wo: float, lag):
-            """Gao's LESO + PD with b0 = 1 (the plant is scaled to b0): the LESO's transfer
-            functions ``K_zu``, ``K_zy`` from its input and from ``y`` to ``K z``, and the
-            controller ``u = C_r r + C_y y`` when the LESO is driven by ``lag u``."""
-            Lo = np.array([[3 * wo], [3 * wo**2], [wo**3]])
-            K = np.array([[wc**2, 2 * wc, 1.0]])
-            Ae = Ao - Lo @ C
-            Kzu = ct.ss2tf(ct.ss(Ae, Bo, K, 0))
-            Kzy = ct.ss2tf(ct.ss(Ae, Lo, K, 0))
-            # u = wc^2 r - K_zu lag u - K_zy y
-            Cy = ct.minreal(-Kzy / (1 + Kzu * lag), verbose=False)
-            Cr = ct.minreal(wc**2 / (1 + Kzu * lag), verbose=False)
-            return Kzu, Kzy, Cr, Cy
-
-        # attitude channels: the LESO is driven by the applied moment through the nominal
-        # rotors An and its delay chain, the plant answers through the motor A: broken at the
-        # plant input, L = -C_y P
-        for ax, c in (("rp", 3), ("yaw", 5)):
-            _, _, Cr, Cy = leso(gains.wc[c], gains.wo[c], An * chain(gains.delay_s[c]))
-            P = A * d_att / s**2
-            loops[f"att.{ax}"] = -Cy * P
-            if c == 3:
-                Tatt = ct.minreal(P * Cr / (1 - P * Cy), verbose=False)
-        # x, y: the LESO is driven by the acceleration the measured attitude produces, g theta
-        # = T_att a_c, through its delay chain, and the plant integrates it (the thrust's lag is
-        # second order at hover): broken at a_c, L = (K_zu chain + K_zy D / s^2) T_att; z:
-        # driven by the applied thrust through An and its chain, the plant answers through A
-        Kzu, Kzy, _, _ = leso(gains.wc[0], gains.wo[0], An)
-        loops["pos.xy"] = (Kzu * chain(gains.delay_s[0]) + Kzy * d_hor / s**2) * Tatt
-        _, _, _, Cy = leso(gains.wc[2], gains.wo[2], An * chain(gains.delay_s[2]))
-        loops["pos.z"] = -Cy * A * d_ver / s**2
-    del g
-    return loops
+    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario, spec.measurements))
+    return spec.hover_loops(gains, scenario, Hover(ct, s, A, d_att, d_hor, d_ver,
+                                                   scenario.vehicle.gravity))
 
 
 def _loop_margin(name: str, L) -> LoopMargin:

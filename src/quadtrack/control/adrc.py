@@ -70,13 +70,13 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
-from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
 from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES
 from quadtrack.control.setpoints import (
     attitude_rates_along_reference,
     limit_thrust_vector,
     vertical_thrust,
 )
+from quadtrack.control.spec import IO_ATT, IO_U, ControllerSpec
 from quadtrack.errors import InputError
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
@@ -94,18 +94,18 @@ D_VERTICAL = 20  # 1: u1 = m s_z / b3_z of the measured attitude, 0: u1 = m |s|
 D_ATT_RATE = 21  # 1: the attitude references' rates along the reference, 0: zero (Gao's form)
 D_SIZE = 22
 
-# State: six LESOs (z1, z2, z3 each), past RAS-BSC's diagnostic slots; started flag.
-CS_Z = 25  # channel c at CS_Z + 3 c (18)
-CS_STARTED = 43
-CS_UF = 44  # the nominal rotors' delivered u1..u4 (4)
-CS_DL = 48  # channel c's delay chain at CS_DL + 3 c (18)
-CS_FIRST_INPUT = 66  # 1 until the nominal rotors and the delay chains start at their input
-CS_SIZE = 67
-# Per-period outputs besides AUX_U and AUX_X4BAR.
+# State: six LESOs (z1, z2, z3 each); started flag.
+CS_Z = 0  # channel c at CS_Z + 3 c (18)
+CS_STARTED = 18
+CS_UF = 19  # the nominal rotors' delivered u1..u4 (4)
+CS_DL = 23  # channel c's delay chain at CS_DL + 3 c (18)
+CS_FIRST_INPUT = 41  # 1 until the nominal rotors and the delay chains start at their input
+CS_SIZE = 42
+# Per-period scratch (the command and the desired attitude go to the I/O block ``io``).
 A_Y = 0  # the measured outputs the LESOs are corrected with (6)
 A_B3 = 6  # R e3 of the measured attitude (3), from the compute for the commit
 A_UM = 12  # what the nominal rotors deliver this period, u1..u4 (4), scratch of the commit
-AUX_SIZE = 25
+AUX_SIZE = 16
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -177,9 +177,9 @@ class ADRCGains:
 
 
 @kernel
-def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
-    """The commanded ``u1..u4`` into ``aux[AUX_U:AUX_U+4]`` and the desired attitude into
-    ``aux[AUX_X4BAR:AUX_X4BAR+3]``."""
+def adrc_compute(y, ref, cs, gp, cvp, umax, io, aux):
+    """The commanded ``u1..u4`` into ``io[IO_U:IO_U+4]`` and the desired attitude into
+    ``io[IO_ATT:IO_ATT+3]``."""
     m = cvp[V_MASS]
     g = cvp[V_G]
     if cs[CS_STARTED] < 0.5:  # LESOs start at the first measurement, at rest
@@ -213,9 +213,9 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
     s0, s1, s2, n = limit_thrust_vector(ax, ay, az, g, gp[D_TILT_TAN], umax[0] / m)
     if gp[D_VERTICAL] != 0.0:
         # the vertical part of the thrust is m s_z whatever the attitude: u1 = m s_z / b3_z
-        aux[AUX_U] = vertical_thrust(m, s2, aux[A_B3 + 2])
+        io[IO_U] = vertical_thrust(m, s2, aux[A_B3 + 2])
     else:
-        aux[AUX_U] = m * n
+        io[IO_U] = m * n
     # desired roll and pitch from b3 = F/|F| and psi_d (ZYX)
     psi_d = ref[REF_PSI]
     sp, cp = math.sin(psi_d), math.cos(psi_d)
@@ -225,9 +225,9 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
         b0, b1, b2 = 0.0, 0.0, 1.0
     phi_d = math.asin(min(1.0, max(-1.0, b0 * sp - b1 * cp)))
     theta_d = math.atan2(b0 * cp + b1 * sp, b2)
-    aux[AUX_X4BAR] = phi_d
-    aux[AUX_X4BAR + 1] = theta_d
-    aux[AUX_X4BAR + 2] = psi_d
+    io[IO_ATT] = phi_d
+    io[IO_ATT + 1] = theta_d
+    io[IO_ATT + 2] = psi_d
     # the attitude references' rates: along the reference (s' = the reference's jerk, the
     # feedback part held), or zero (Gao's setpoint form)
     r0 = r1 = r2 = 0.0
@@ -240,12 +240,12 @@ def adrc_compute(y, ref, cs, gp, cvp, umax, aux):
         c = 3 + j
         wc = gp[D_WC + c]
         z1, z2, z3 = cs[CS_Z + 3 * c], cs[CS_Z + 3 * c + 1], cs[CS_Z + 3 * c + 2]
-        err = aux[AUX_X4BAR + j] - z1
+        err = io[IO_ATT + j] - z1
         if j == 2:
             err = wrap_angle(err)
         b0j = (cvp[V_CD] if j == 2 else cvp[V_ARM]) / cvp[V_J + j]
         rdot = r0 if j == 0 else (r1 if j == 1 else r2)
-        aux[AUX_U + 1 + j] = (wc * wc * err + 2.0 * wc * (rdot - z2) - z3) / b0j
+        io[IO_U + 1 + j] = (wc * wc * err + 2.0 * wc * (rdot - z2) - z3) / b0j
 
 
 @kernel(inline=True)
@@ -256,7 +256,7 @@ def _lag(x, u, r):
 
 
 @kernel
-def adrc_commit(u_app, cs, gp, cvp, aux, dt):
+def adrc_commit(u_app, cs, gp, cvp, io, aux, dt):
     """Advance the nominal rotors and the delay chains with what was applied (backward Euler),
     and the six LESOs with what they deliver (forward Euler). Reads what this period's
     ``adrc_compute`` left in ``aux``: the measurement (``A_Y``) and its body z-axis (``A_B3``)."""
@@ -308,3 +308,86 @@ SEARCH_SPACE: tuple[Dim, ...] = tuple(
 )
 SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "tau_m", "delay_s", "thrust",
                                  "attitude_rate")  # limits and models
+
+
+@kernel(inline=True)
+def adrc_diagnostics(cs, diag, before_commit):
+    """The recorded total-disturbance estimates z3 of the six LESOs (after the commit)."""
+    if not before_commit:
+        for c in range(6):
+            diag[c] = cs[CS_Z + 3 * c + 2]
+
+
+def hover_loops(gains: ADRCGains, scenario, hover) -> dict:
+    """ADRC's loops at hover (:mod:`quadtrack.analysis.margins`): per channel the LESO and PD
+    form one controller ``u = C_r(s) r + C_y(s) y`` (Gao 2003, r's derivatives zero for the
+    attitude) when the LESO is driven by the command through its nominal rotors ``A_n = 1 /
+    (tau_m s + 1)``: with ``K z = K (Z_u A_n C_d u + Z_y y)`` the LESO's feedback, ``C_y = -K
+    Z_y / (1 + K Z_u A_n C_d)`` with ``C_d = (d s / 3 + 1)^-3`` the LESO's delay chain of
+    ``delay_s`` (1 by default); attitude ``L = -C_y A D_att / s^2`` and z ``L = -C_y A D_pos /
+    s^2`` (b0 scaled out). The x, y LESOs are driven by the acceleration the measured attitude
+    produces, ``g theta = T_att a_c`` with ``T_att = P C_r / (1 - P C_y)``: broken at ``a_c``,
+    ``L = K (Z_u C_d + Z_y D_pos / s^2) T_att``. ADRC's loops read the INS, the GPS position and
+    the barometer only (no rates)."""
+    ct, s, A = hover.ct, hover.s, hover.A
+    d_att, d_hor, d_ver = hover.d_att, hover.d_hor, hover.d_ver
+    loops: dict = {}
+    Ao = np.array([[0.0, 1, 0], [0, 0, 1], [0, 0, 0]])
+    Bo = np.array([[0.0], [1], [0]])
+    C = np.array([[1.0, 0, 0]])
+
+    An = 1 / (gains.tau_m * s + 1) if gains.tau_m > 0 else ct.tf(1, 1)
+
+    def chain(d: float):
+        """The LESO's input delay: three lags of ``d / 3``, as the kernel has it."""
+        return 1 / (d / 3 * s + 1) ** 3 if d > 0 else ct.tf(1, 1)
+
+    def leso(wc: float, wo: float, lag):
+        """Gao's LESO + PD with b0 = 1 (the plant is scaled to b0): the LESO's transfer
+        functions ``K_zu``, ``K_zy`` from its input and from ``y`` to ``K z``, and the
+        controller ``u = C_r r + C_y y`` when the LESO is driven by ``lag u``."""
+        Lo = np.array([[3 * wo], [3 * wo**2], [wo**3]])
+        K = np.array([[wc**2, 2 * wc, 1.0]])
+        Ae = Ao - Lo @ C
+        Kzu = ct.ss2tf(ct.ss(Ae, Bo, K, 0))
+        Kzy = ct.ss2tf(ct.ss(Ae, Lo, K, 0))
+        # u = wc^2 r - K_zu lag u - K_zy y
+        Cy = ct.minreal(-Kzy / (1 + Kzu * lag), verbose=False)
+        Cr = ct.minreal(wc**2 / (1 + Kzu * lag), verbose=False)
+        return Kzu, Kzy, Cr, Cy
+
+    # attitude channels: the LESO is driven by the applied moment through the nominal
+    # rotors An and its delay chain, the plant answers through the motor A: broken at the
+    # plant input, L = -C_y P
+    for ax, c in (("rp", 3), ("yaw", 5)):
+        _, _, Cr, Cy = leso(gains.wc[c], gains.wo[c], An * chain(gains.delay_s[c]))
+        P = A * d_att / s**2
+        loops[f"att.{ax}"] = -Cy * P
+        if c == 3:
+            Tatt = ct.minreal(P * Cr / (1 - P * Cy), verbose=False)
+    # x, y: the LESO is driven by the acceleration the measured attitude produces, g theta
+    # = T_att a_c, through its delay chain, and the plant integrates it (the thrust's lag is
+    # second order at hover): broken at a_c, L = (K_zu chain + K_zy D / s^2) T_att; z:
+    # driven by the applied thrust through An and its chain, the plant answers through A
+    Kzu, Kzy, _, _ = leso(gains.wc[0], gains.wo[0], An)
+    loops["pos.xy"] = (Kzu * chain(gains.delay_s[0]) + Kzy * d_hor / s**2) * Tatt
+    _, _, _, Cy = leso(gains.wc[2], gains.wo[2], An * chain(gains.delay_s[2]))
+    loops["pos.z"] = -Cy * A * d_ver / s**2
+    return loops
+
+
+SPECS = (ControllerSpec(
+    name="ADRC", summary="linear ADRC (bandwidth-parameterised LESO + PD) in a position / "
+                         "attitude cascade",
+    source="Gao, Scaling and bandwidth-parameterization based controller tuning, ACC 2003",
+    defaults_source="the stated procedure (control/procedure.py); the observers at RAS-BSC's "
+                    "ESO bandwidths",
+    measurements=("position", "attitude"), uses_estimate=False,
+    gains=ADRCGains, state_size=CS_SIZE, aux_size=AUX_SIZE,
+    compute="adrc_compute(y, ref, cs, gp, cvp, umax, io, aux)",
+    commit="adrc_commit(u_app, cs, gp, cvp, io, aux, dt)",
+    diagnose="adrc_diagnostics(cs, diag, before_commit)",
+    diagnostics=(("f_x", "m/s^2"), ("f_y", "m/s^2"), ("f_z", "m/s^2"), ("f_phi", "rad/s^2"),
+                 ("f_theta", "rad/s^2"), ("f_psi", "rad/s^2")),
+    search_space=SEARCH_SPACE, search_fixed=SEARCH_FIXED, certificate="hover_margins",
+    hover_loops=hover_loops),)

@@ -40,6 +40,8 @@ import math
 from quadtrack._jit import kernel
 from quadtrack._math import wrap_angle
 from quadtrack.control.gains import (
+    BACKSTEPPING_FIXED,
+    BACKSTEPPING_SPACE,
     G_K1,
     G_K2,
     G_K3,
@@ -54,6 +56,7 @@ from quadtrack.control.gains import (
     G_TILT_TAN,
     THRUST_NORM,
     THRUST_VERTICAL,
+    BacksteppingGains,
 )
 from quadtrack.control.options import (
     ATT_RATE_DIFFERENCE,
@@ -71,6 +74,7 @@ from quadtrack.control.options import (
     O_LOOP,
 )
 from quadtrack.control.setpoints import attitude_rates_along_reference, vertical_thrust
+from quadtrack.control.spec import IO_ATT, IO_U, ControllerSpec
 from quadtrack.observer.eso import H_X1, H_X2, H_X3, H_X4, H_X5, H_X6
 from quadtrack.plant.thrust import thrust_direction_into
 from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
@@ -92,19 +96,18 @@ CS_X4BAR_PREV = 21  # last desired attitude (3)
 CS_STARTED = 24
 CS_SIZE = 25
 
-# Per-period outputs of controller_compute, read by controller_commit and the recorder.
+# Per-period outputs of controller_compute, read by controller_commit (the commanded
+# [u1, u2, u3, u4] and the desired attitude [phi_d, theta_d, psi_d] go to the I/O block ``io``).
 AUX_X2BAR = 0  # virtual velocity (25) (3)
 AUX_X2FDOT = 3  # X2f' (26) (3)
 AUX_F = 6  # virtual control F (33) (3)
-AUX_X4BAR = 9  # desired attitude [phi_d, theta_d, psi_d] (3)
-AUX_X4BARDOT = 12  # its derivative estimate (3)
-AUX_X5BAR = 15  # virtual angular rate (38) (3)
-AUX_X5FDOT = 18  # X5f' (40) (3)
-AUX_U = 21  # commanded [u1, u2, u3, u4] (4)
-AUX_THRUST_DIR = 25  # commanded thrust direction (F + g e3)/|F + g e3| (3)
-AUX_B1_MEASURED = 28  # B1 of the measured attitude, scratch for option delta_f = realized (3)
-AUX_WNORM = 31  # |F + g e3| of the commanded thrust vector (after the tilt limit)
-AUX_SIZE = 32
+AUX_X4BARDOT = 9  # the desired attitude's derivative estimate (3)
+AUX_X5BAR = 12  # virtual angular rate (38) (3)
+AUX_X5FDOT = 15  # X5f' (40) (3)
+AUX_THRUST_DIR = 18  # commanded thrust direction (F + g e3)/|F + g e3| (3)
+AUX_B1_MEASURED = 21  # B1 of the measured attitude, scratch for option delta_f = realized (3)
+AUX_WNORM = 24  # |F + g e3| of the commanded thrust vector (after the tilt limit)
+AUX_SIZE = 25
 
 _TINY = 1e-12
 
@@ -167,8 +170,8 @@ def _saturate_thrust_vector(w0, w1, w2, a, r):
 
 
 @kernel
-def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux):
-    """First half of a control period: the commanded input, written to ``aux[AUX_U:AUX_U+4]``.
+def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, io, aux):
+    """First half of a control period: the commanded input, written to ``io[IO_U:IO_U+4]``.
 
     Parameters
     ----------
@@ -188,8 +191,10 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
         Packed gains, the controller's vehicle model, its model of the input limits, options.
     dt : float
         Control period [s].
+    io : float64[IO_SIZE]
+        Output: the command and the desired attitude (the registry's I/O block).
     aux : float64[AUX_SIZE]
-        Output.
+        Output: the rest of this period's results, for the commit.
     """
     m = cvp[V_MASS]
     g = cvp[V_G]
@@ -314,9 +319,9 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
         theta_d = math.atan(num / w2)
     else:
         theta_d = math.copysign(0.5 * math.pi, num)
-    aux[AUX_X4BAR] = phi_d
-    aux[AUX_X4BAR + 1] = theta_d
-    aux[AUX_X4BAR + 2] = psi_d
+    io[IO_ATT] = phi_d
+    io[IO_ATT + 1] = theta_d
+    io[IO_ATT + 2] = psi_d
 
     # Derivative of the desired attitude for (38); psi_d' from the reference with
     # feedforward = "reference".
@@ -331,7 +336,7 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
         aux[AUX_X4BARDOT + 2] = dpsi
     else:
         for i in range(3):
-            xb = aux[AUX_X4BAR + i]
+            xb = io[IO_ATT + i]
             if i == 2 and ff_ref:
                 aux[AUX_X4BARDOT + i] = ref[REF_PSIDOT]
             elif mode == ATT_RATE_FILTER:
@@ -352,7 +357,7 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
     # (36)-(40): virtual angular rate and its filtered derivative.
     for i in range(3):
         att = y[3 + i] if bsc else xh[H_X4 + i]
-        e4 = att - aux[AUX_X4BAR + i]
+        e4 = att - io[IO_ATT + i]
         if i == 2:
             e4 = wrap_angle(e4)
         x5bar = -gp[G_K4 + i] * e4 + aux[AUX_X4BARDOT + i]
@@ -364,7 +369,7 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
 
     # (46): U2, with the algebraic loop through zeta2' solved or delayed.
     du2_rate = opts[O_DU2_RATE] != 0
-    aux[AUX_U] = u1
+    io[IO_U] = u1
     for i in range(3):
         J = cvp[V_J + i]
         b5 = (cvp[V_CD] if i == 2 else cvp[V_ARM]) / J
@@ -383,11 +388,11 @@ def controller_compute(kind, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, aux
                 u = (q + kappa * math.copysign(umax[1 + i], q)) / (b5 + kappa)
         else:
             u = q / b5
-        aux[AUX_U + 1 + i] = u
+        io[IO_U + 1 + i] = u
 
 
 @kernel
-def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
+def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, io, aux):
     """Second half of a control period: update ``cs`` in place with the *applied* input.
 
     Computes ``dF`` and ``dU2`` from ``u_app`` (kept in ``cs`` for all controllers, used by
@@ -399,7 +404,7 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
     if opts[O_DF_THRUST] != 0:
         # dF = (sat(u1) - u1)/m b + (w_cmd - w): the thrust lost to saturation along the
         # commanded direction b, plus what the tilt limit removed (zero without one).
-        a = (u_app[0] - aux[AUX_U]) / m + aux[AUX_WNORM]
+        a = (u_app[0] - io[IO_U]) / m + aux[AUX_WNORM]
         for i in range(3):
             cs[CS_DF + i] = a * aux[AUX_THRUST_DIR + i] - aux[AUX_F + i]
         cs[CS_DF + 2] -= g
@@ -410,7 +415,7 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
             cs[CS_DF + i] = aux[AUX_B1_MEASURED + i] * u_app[0] / m - aux[AUX_F + i]
         cs[CS_DF + 2] -= g
     for i in range(3):
-        cs[CS_DU2 + i] = u_app[1 + i] - aux[AUX_U + 1 + i]
+        cs[CS_DU2 + i] = u_app[1 + i] - io[IO_U + 1 + i]
 
     if ras:
         du2_rate = opts[O_DU2_RATE] != 0
@@ -427,7 +432,7 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
         if not started:
             # The filters' first value, as controller_compute assumed it.
             xb2 = aux[AUX_X2BAR + i] if init_measured else 0.0
-            xb4 = aux[AUX_X4BAR + i] if init_measured else 0.0
+            xb4 = io[IO_ATT + i] if init_measured else 0.0
             xb5 = aux[AUX_X5BAR + i] if init_measured else 0.0
             cs[CS_X2F + i] = xb2
             cs[CS_X4F + i] = xb4
@@ -436,5 +441,64 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, aux):
         cs[CS_X5F + i] += dt * aux[AUX_X5FDOT + i]
         if opts[O_ATT_RATE] == ATT_RATE_FILTER:
             cs[CS_X4F + i] += dt * aux[AUX_X4BARDOT + i]
-        cs[CS_X4BAR_PREV + i] = aux[AUX_X4BAR + i]
+        cs[CS_X4BAR_PREV + i] = io[IO_ATT + i]
     cs[CS_STARTED] = 1.0
+
+
+@kernel(inline=True)
+def diagnostics_into(cs, diag, before_commit):
+    """The recorded internals (``_DIAG``): zeta1, zeta2 of the period's start (before the
+    commit) and the deficits dF, dU2 the commit computed (after it)."""
+    if before_commit:
+        for i in range(3):
+            diag[6 + i] = cs[CS_ZETA1 + i]
+            diag[9 + i] = cs[CS_ZETA2 + i]
+    else:
+        for i in range(3):
+            diag[i] = cs[CS_DF + i]
+            diag[3 + i] = cs[CS_DU2 + i]
+
+
+# -- what the registry reads --------------------------------------------------------------------
+
+#: RAS-BSC's recorded internals: the saturation deficits and the auxiliary systems of (33), (46).
+_DIAG = (("dF_x", "m/s^2"), ("dF_y", "m/s^2"), ("dF_z", "m/s^2"), ("dU2_u2", "N"),
+         ("dU2_u3", "N"), ("dU2_u4", "N"), ("zeta1_x", "m/s"), ("zeta1_y", "m/s"),
+         ("zeta1_z", "m/s"), ("zeta2_phi", "rad/s"), ("zeta2_theta", "rad/s"),
+         ("zeta2_psi", "rad/s"))
+_PAPER = ("Xuan-Mung & Hong, Robust Backstepping Trajectory Tracking Control of a Quadrotor with "
+          "Input Saturation via Extended State Observer, Appl. Sci. 9 (2019)")
+
+
+def _pack(gains: BacksteppingGains, control):
+    return gains.pack(control)
+
+
+def _spec(name: str, variant: int, summary: str, source: str, measurements, est: bool,
+          certificate) -> ControllerSpec:
+    return ControllerSpec(
+        name=name, summary=summary, source=source,
+        defaults_source="Table 2 of Xuan-Mung & Hong (2019) (gains and ESO bandwidths)",
+        measurements=measurements, uses_estimate=est, gains=BacksteppingGains,
+        state_size=CS_SIZE, aux_size=AUX_SIZE,
+        compute=f"controller_compute({variant}, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, "
+                "io, aux)",
+        commit=f"controller_commit({variant}, y, u_app, cs, gp, cvp, opts, dt, io, aux)",
+        diagnose="diagnostics_into(cs, diag, before_commit)", diagnostics=_DIAG,
+        search_space=BACKSTEPPING_SPACE, search_fixed=BACKSTEPPING_FIXED,
+        certificate=certificate, pack=_pack)
+
+
+#: The three controllers of this module, in the registry's order.
+SPECS = (
+    _spec("BSC", KIND_BSC, "ablation of RAS-BSC: backstepping (25)-(46) without ESO terms",
+          f"{_PAPER}; the paper's BSC is Zuo (2010), not modelled",
+          ("position", "attitude", "velocity", "angular_rate"), False, None),
+    _spec("RA-BSC", KIND_RA_BSC,
+          "ablation of RAS-BSC: ESO-based backstepping without zeta1, zeta2",
+          f"{_PAPER}; the paper's RA-BSC is Shao, Liu & Wang (2018), not modelled",
+          ("position", "attitude"), True, "lyapunov"),
+    _spec("RAS-BSC", KIND_RAS_BSC,
+          "ESO-based backstepping with input-saturation compensation (23)-(46)", _PAPER,
+          ("position", "attitude"), True, "lyapunov"),
+)

@@ -72,9 +72,9 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import rotation_zyx
-from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
 from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES, integral_gain
 from quadtrack.control.setpoints import desired_axes
+from quadtrack.control.spec import IO_ATT, IO_U, ControllerSpec
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
@@ -95,20 +95,18 @@ S_EIRMAX = 27  # bound of |e_I|, I_max / k_I (0 where k_I = 0) [rad] (3)
 S_SIZE = 30
 
 # Controller state: the previous desired attitude (row-major 3x3) and whether there is one.
-# Offsets start past every slot the engine's recorder reads for RAS-BSC diagnostics, which stay 0.
-CS_RD_PREV = 25
-CS_HAVE_RD = 34
-CS_EI = 35  # position integral e_i [m] (3)
-CS_EIR = 38  # attitude integral e_I [rad] (3)
-CS_SIZE = 41
-# Per-period outputs and scratch. The engine reads every controller's command at AUX_U and its
-# desired attitude at AUX_X4BAR (the offsets RAS-BSC's layout defines); the rest is scratch.
+CS_RD_PREV = 0
+CS_HAVE_RD = 9
+CS_EI = 10  # position integral e_i [m] (3)
+CS_EIR = 13  # attitude integral e_I [rad] (3)
+CS_SIZE = 16
+# Per-period scratch (the command and the desired attitude go to the I/O block ``io``).
 A_R = 0  # measured attitude, row-major (9)
-A_RD = 27  # desired attitude R_d (9)
-A_E = 36  # R_d' R (9)
-A_EX = 45  # the position integrand e_v + c_1 e_x (3)
-A_ER = 48  # the attitude integrand e_W + c_2 e_R (3)
-AUX_SIZE = 51
+A_RD = 9  # desired attitude R_d (9)
+A_E = 18  # R_d' R (9)
+A_EX = 27  # the position integrand e_v + c_1 e_x (3)
+A_ER = 30  # the attitude integrand e_W + c_2 e_R (3)
+AUX_SIZE = 33
 
 
 def _diag(name, value):
@@ -198,9 +196,9 @@ def _rot_zyx(phi, theta, psi, R):
 
 
 @kernel
-def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
-    """The commanded ``u1..u4`` into ``aux[AUX_U:AUX_U+4]`` and the desired attitude (ZYX) into
-    ``aux[AUX_X4BAR:AUX_X4BAR+3]`` (layout ``A_*`` for the rest)."""
+def se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux):
+    """The commanded ``u1..u4`` into ``io[IO_U:IO_U+4]`` and the desired attitude (ZYX) into
+    ``io[IO_ATT:IO_ATT+3]`` (layout ``A_*`` for the rest)."""
     m = cvp[V_MASS]
     g = cvp[V_G]
     R = aux[A_R:A_R + 9]
@@ -278,18 +276,18 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, aux):
           + (w2 * J0 * w0 - w0 * J2 * w2) - J1 * (w2 * q0 - w0 * q2))
     M2 = (J2 * (-gp[S_KR + 2] * eR2 - gp[S_KW + 2] * eW2 - gp[S_KIR + 2] * cs[CS_EIR + 2])
           + (w0 * J1 * w1 - w1 * J0 * w0) - J2 * (w0 * q1 - w1 * q0))
-    aux[AUX_U] = f
-    aux[AUX_U + 1] = M0 / cvp[V_ARM]
-    aux[AUX_U + 2] = M1 / cvp[V_ARM]
-    aux[AUX_U + 3] = M2 / cvp[V_CD]
+    io[IO_U] = f
+    io[IO_U + 1] = M0 / cvp[V_ARM]
+    io[IO_U + 2] = M1 / cvp[V_ARM]
+    io[IO_U + 3] = M2 / cvp[V_CD]
     # desired attitude as ZYX angles, for the recorder
-    aux[AUX_X4BAR] = math.atan2(Rd[7], Rd[8])
-    aux[AUX_X4BAR + 1] = -math.asin(min(1.0, max(-1.0, Rd[6])))
-    aux[AUX_X4BAR + 2] = math.atan2(Rd[3], Rd[0])
+    io[IO_ATT] = math.atan2(Rd[7], Rd[8])
+    io[IO_ATT + 1] = -math.asin(min(1.0, max(-1.0, Rd[6])))
+    io[IO_ATT + 2] = math.atan2(Rd[3], Rd[0])
 
 
 @kernel
-def se3_commit(u_app, cs, gp, aux, dt):
+def se3_commit(u_app, cs, gp, io, aux, dt):
     """Keep this period's desired attitude for the next period's ``W_d``; advance the
     integrals, the position's while the thrust is delivered as commanded, each attitude axis's
     while its moment is, within their bounds."""
@@ -297,12 +295,12 @@ def se3_commit(u_app, cs, gp, aux, dt):
     for i in range(9):
         cs[CS_RD_PREV + i] = Rd[i]
     cs[CS_HAVE_RD] = 1.0
-    thrust_ok = u_app[0] == aux[AUX_U]
+    thrust_ok = u_app[0] == io[IO_U]
     for i in range(3):
         if thrust_ok:
             b = gp[S_EIMAX + i]  # |k_i e_i| <= i_max; 0 where the integral is off
             cs[CS_EI + i] = min(b, max(-b, cs[CS_EI + i] + dt * aux[A_EX + i]))
-        if u_app[1 + i] == aux[AUX_U + 1 + i]:
+        if u_app[1 + i] == io[IO_U + 1 + i]:
             b = gp[S_EIRMAX + i]
             cs[CS_EIR + i] = min(b, max(-b, cs[CS_EIR + i] + dt * aux[A_ER + i]))
 
@@ -346,3 +344,51 @@ SEARCH_SPACE: tuple[Dim, ...] = tuple(
 )
 #: The integrals' bounds are kept.
 SEARCH_FIXED: tuple[str, ...] = ("i_max", "I_max")
+
+
+@kernel(inline=True)
+def se3_diagnostics(cs, diag, before_commit):
+    """The recorded integrals e_i, e_I (after the commit)."""
+    if not before_commit:
+        for i in range(3):
+            diag[i] = cs[CS_EI + i]
+            diag[3 + i] = cs[CS_EIR + i]
+
+
+def hover_loops(gains: SE3Gains, scenario, hover) -> dict:
+    """SE3's loops at hover (:mod:`quadtrack.analysis.margins`): attitude ``L_R = (k_R + k_W s)
+    (1 + k_I / (k_W s)) A D_att / s^2``; position ``L_x = (k_x + k_v s) (1 + k_i / (k_v s))
+    T_R D_pos / s^2`` (z: ``A`` for ``T_R``): the integrals of Goodarzi et al.'s form, their
+    bounds and conditional integration inactive at hover."""
+    s, A, closed = hover.s, hover.A, hover.closed
+    loops: dict = {}
+    for ax, i in (("rp", 0), ("yaw", 2)):
+        LR = ((gains.kR[i] + gains.kW[i] * s) * (1 + gains.kI[i] / (gains.kW[i] * s))
+              * A * hover.d_att / s**2)
+        loops[f"att.{ax}"] = LR
+        if i == 0:
+            TR = closed(LR)
+    for ax, i in (("xy", 0), ("z", 2)):
+        inner = TR if i == 0 else A
+        loops[f"pos.{ax}"] = ((gains.kx[i] + gains.kv[i] * s)
+                              * (1 + gains.ki[i] / (gains.kv[i] * s)) * inner
+                              * (hover.d_hor if i == 0 else hover.d_ver) / s**2)
+    return loops
+
+
+SPECS = (ControllerSpec(
+    name="SE3", summary="geometric tracking control on SE(3)",
+    source="Lee, Leok & McClamroch, Geometric tracking control of a quadrotor UAV on SE(3), IEEE "
+           "CDC 2010; its integrals (off by default): Goodarzi, Lee & Lee, Geometric nonlinear "
+           "PID control of a quadrotor UAV on SE(3), ECC 2013",
+    defaults_source="the stated procedure (control/procedure.py): RAS-BSC's Table 2 position "
+                    "poles, attitude poles 5 and 10 times faster",
+    measurements=("position", "attitude", "velocity", "angular_rate"), uses_estimate=False,
+    gains=SE3Gains, state_size=CS_SIZE, aux_size=AUX_SIZE,
+    compute="se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux)",
+    commit="se3_commit(u_app, cs, gp, io, aux, dt)",
+    diagnose="se3_diagnostics(cs, diag, before_commit)",
+    diagnostics=(("int_x", "m"), ("int_y", "m"), ("int_z", "m"), ("int_R_x", "rad"),
+                 ("int_R_y", "rad"), ("int_R_z", "rad")),
+    search_space=SEARCH_SPACE, search_fixed=SEARCH_FIXED, certificate="hover_margins",
+    hover_loops=hover_loops),)

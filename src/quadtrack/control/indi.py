@@ -65,9 +65,9 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import rotation_zyx
-from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
 from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES
 from quadtrack.control.setpoints import desired_axes, limit_thrust_vector
+from quadtrack.control.spec import IO_ATT, IO_U, ControllerSpec
 from quadtrack.errors import InputError
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
@@ -102,9 +102,10 @@ CS_STARTED = CS_FD + N_F
 CS_FEXT = CS_STARTED + 1  # external specific force estimate f_e, world [m/s^2] (3)
 CS_DW = CS_FEXT + 3  # filtered angular acceleration w'_f [rad/s^2] (3)
 CS_SIZE = CS_DW + 3
-# Per-period outputs besides AUX_U (21..24) and AUX_X4BAR (9..11): this period's filter state.
+# Per-period scratch (the command and the desired attitude go to the I/O block ``io``): this
+# period's filter state.
 A_FEXT = 0  # (3)
-A_FX = 25  # (N_F)
+A_FX = 3  # (N_F)
 A_FD = A_FX + N_F  # (N_F)
 AUX_SIZE = A_FD + N_F
 
@@ -173,9 +174,9 @@ def _filter_channel(c, z, cs, gp, dt, aux):
 
 
 @kernel
-def indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, aux):
-    """The commanded ``u1..u4`` into ``aux[AUX_U:AUX_U+4]``, the desired attitude (ZYX) into
-    ``aux[AUX_X4BAR:AUX_X4BAR+3]`` and this period's filter state (``A_*``); ``imu`` has the
+def indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux):
+    """The commanded ``u1..u4`` into ``io[IO_U:IO_U+4]``, the desired attitude (ZYX) into
+    ``io[IO_ATT:IO_ATT+3]`` and this period's filter state (``A_*``); ``imu`` has the
     layout ``IMU_*``."""
     m = cvp[V_MASS]
     g = cvp[V_G]
@@ -223,7 +224,7 @@ def indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, aux):
     else:
         b30, b31, b32 = 0.0, 0.0, 1.0
     b10, b11, b12, b20, b21, b22 = desired_axes(b30, b31, b32, ref[REF_PSI], R01, R11, R21)
-    aux[AUX_U] = max(0.0, m * (s0 * R02 + s1 * R12 + s2 * R22))
+    io[IO_U] = max(0.0, m * (s0 * R02 + s1 * R12 + s2 * R22))
     # E = R_d' R, e_R = 1/2 vee(E - E'); R_d = [b1 b2 b3] (columns)
     E01 = b10 * R01 + b11 * R11 + b12 * R21
     E02 = b10 * R02 + b11 * R12 + b12 * R22
@@ -254,13 +255,13 @@ def indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, aux):
     M0 = arm * aux[A_FX + F_U + 1] + cvp[V_J] * (nu0 - aux[A_FD + F_W])
     M1 = arm * aux[A_FX + F_U + 2] + cvp[V_J + 1] * (nu1 - aux[A_FD + F_W + 1])
     M2 = cd * aux[A_FX + F_U + 3] + cvp[V_J + 2] * (nu2 - aux[A_FD + F_W + 2])
-    aux[AUX_U + 1] = M0 / arm
-    aux[AUX_U + 2] = M1 / arm
-    aux[AUX_U + 3] = M2 / cd
+    io[IO_U + 1] = M0 / arm
+    io[IO_U + 2] = M1 / arm
+    io[IO_U + 3] = M2 / cd
     # desired attitude as ZYX angles, for the recorder
-    aux[AUX_X4BAR] = math.atan2(b22, b32)
-    aux[AUX_X4BAR + 1] = -math.asin(min(1.0, max(-1.0, b12)))
-    aux[AUX_X4BAR + 2] = math.atan2(b11, b10)
+    io[IO_ATT] = math.atan2(b22, b32)
+    io[IO_ATT + 1] = -math.asin(min(1.0, max(-1.0, b12)))
+    io[IO_ATT + 2] = math.atan2(b11, b10)
 
 
 @kernel
@@ -287,3 +288,54 @@ _DIMS = [around(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
 _DIMS.append(Dim("filter_omega", "filter_omega", None, 15.0, 150.0, True, "rad/s"))
 SEARCH_SPACE: tuple[Dim, ...] = tuple(_DIMS)
 SEARCH_FIXED: tuple[str, ...] = ("filter_zeta", "tilt_max_deg")
+
+
+@kernel(inline=True)
+def indi_diagnostics(cs, diag, before_commit):
+    """The recorded external specific force and filtered angular acceleration (after the
+    commit)."""
+    if not before_commit:
+        for i in range(3):
+            diag[i] = cs[CS_FEXT + i]
+            diag[3 + i] = cs[CS_DW + i]
+
+
+def hover_loops(gains: INDIGains, scenario, hover) -> dict:
+    """INDI's loops at hover (:mod:`quadtrack.analysis.margins`): with the model exact the
+    increment cancels the filtered terms, so the commanded moment is ``J nu``: rate ``L_w = k_w
+    A D_att / s``, attitude ``L_a = k_a T_w / s``, position ``L_x = (k_p + k_v s) T_a D_pos /
+    s^2`` (z: ``A``). The synchronising filter only enters with a model error, which a hover
+    linearisation does not have."""
+    s, A, closed = hover.s, hover.A, hover.closed
+    loops: dict = {}
+    for ax, i in (("rp", 0), ("yaw", 2)):
+        Lw = gains.kw[i] * A * hover.d_att / s
+        La = gains.ka[i] * closed(Lw) / s
+        loops[f"rate.{ax}"], loops[f"att.{ax}"] = Lw, La
+        if i == 0:
+            Ta = closed(La)
+    for ax, i in (("xy", 0), ("z", 2)):
+        inner = Ta if i == 0 else A
+        loops[f"pos.{ax}"] = ((gains.kp[i] + gains.kv[i] * s) * inner
+                              * (hover.d_hor if i == 0 else hover.d_ver) / s**2)
+    return loops
+
+
+SPECS = (ControllerSpec(
+    name="INDI", summary="incremental nonlinear dynamic inversion: INDI thrust vector and "
+                         "moments from filtered specific force and angular acceleration",
+    source="Smeur, Chu & de Croon, Adaptive incremental nonlinear dynamic inversion for "
+           "attitude control of micro air vehicles, JGCD 2016; Tal & Karaman, Accurate "
+           "tracking of aggressive quadrotor trajectories using INDI and differential "
+           "flatness, IEEE TCST 2021",
+    defaults_source="the stated procedure (control/procedure.py); the filter: Smeur et al.",
+    measurements=("position", "attitude", "velocity", "angular_rate", "specific_force",
+                  "rotor_speeds"), uses_estimate=False,
+    gains=INDIGains, state_size=CS_SIZE, aux_size=AUX_SIZE,
+    compute="indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux)",
+    commit="indi_commit(cs, aux)",
+    diagnose="indi_diagnostics(cs, diag, before_commit)",
+    diagnostics=(("fext_x", "m/s^2"), ("fext_y", "m/s^2"), ("fext_z", "m/s^2"),
+                 ("dw_x", "rad/s^2"), ("dw_y", "rad/s^2"), ("dw_z", "rad/s^2")),
+    search_space=SEARCH_SPACE, search_fixed=SEARCH_FIXED, certificate="hover_margins",
+    hover_loops=hover_loops),)

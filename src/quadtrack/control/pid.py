@@ -45,9 +45,9 @@ import numpy as np
 
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
-from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
 from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES, integral_gain
 from quadtrack.control.setpoints import desired_axes, limit_thrust_vector
+from quadtrack.control.spec import IO_ATT, IO_U, ControllerSpec
 from quadtrack.errors import InputError
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
@@ -66,15 +66,15 @@ P_TILT_TAN = 18  # tan(tilt_max)
 P_YAW_W = 19  # yaw weight
 P_SIZE = 20
 
-# State (offsets past RAS-BSC's diagnostic slots, which stay 0).
-CS_VI = 25  # velocity-error integral (3)
-CS_WI = 28  # rate-error integral (3)
-CS_SIZE = 31
-# Per-period outputs besides AUX_U (command) and AUX_X4BAR (desired attitude).
+# State.
+CS_VI = 0  # velocity-error integral (3)
+CS_WI = 3  # rate-error integral (3)
+CS_SIZE = 6
+# Per-period scratch (the command and the desired attitude go to the I/O block ``io``).
 A_EV = 0  # velocity error (3)
 A_AW = 3  # a_sp removed by the limits, over K_v (3)
 A_EW = 6  # rate error (3)
-AUX_SIZE = 25
+AUX_SIZE = 9
 
 
 # The closed-loop poles per axis are the stated procedure's (control/procedure.py).
@@ -177,9 +177,9 @@ def _q_from_two_vectors(u0, u1, u2, w0, w1, w2):
 
 
 @kernel
-def pid_compute(y, rates, ref, cs, gp, cvp, umax, aux):
-    """The commanded ``u1..u4`` into ``aux[AUX_U:AUX_U+4]``, the desired attitude (ZYX) into
-    ``aux[AUX_X4BAR:AUX_X4BAR+3]`` and the errors the integrals need (``A_*``)."""
+def pid_compute(y, rates, ref, cs, gp, cvp, umax, io, aux):
+    """The commanded ``u1..u4`` into ``io[IO_U:IO_U+4]``, the desired attitude (ZYX) into
+    ``io[IO_ATT:IO_ATT+3]`` and the errors the integrals need (``A_*``)."""
     m = cvp[V_MASS]
     g = cvp[V_G]
     # position P, velocity PI with feed-forward
@@ -212,9 +212,9 @@ def pid_compute(y, rates, ref, cs, gp, cvp, umax, aux):
     phi_d = math.atan2(y2, b2)
     theta_d = -math.asin(min(1.0, max(-1.0, z2)))
     yaw_d = math.atan2(z1, z0)
-    aux[AUX_X4BAR] = phi_d
-    aux[AUX_X4BAR + 1] = theta_d
-    aux[AUX_X4BAR + 2] = yaw_d
+    io[IO_ATT] = phi_d
+    io[IO_ATT + 1] = theta_d
+    io[IO_ATT + 2] = yaw_d
     # attitude P (Brescianini et al. 2013): reduced attitude, then yaw with its weight
     q0, q1, q2, q3 = _quat_zyx(y[3], y[4], y[5])
     d0, d1, d2, d3 = _quat_zyx(phi_d, theta_d, yaw_d)
@@ -246,21 +246,21 @@ def pid_compute(y, rates, ref, cs, gp, cvp, umax, aux):
     ws = (2.0 * gp[P_KA] * sgn * g1, 2.0 * gp[P_KA + 1] * sgn * g2,
           2.0 * gp[P_KA + 2] * sgn * g3)
     wm = (w0, w1, w2)
-    aux[AUX_U] = u1
+    io[IO_U] = u1
     for i in range(3):
         ew = ws[i] - wm[i]
         aux[A_EW + i] = ew
         tau = cvp[V_J + i] * (gp[P_KW + i] * ew + gp[P_KWI + i] * cs[CS_WI + i])
-        aux[AUX_U + 1 + i] = tau / (cvp[V_CD] if i == 2 else cvp[V_ARM])
+        io[IO_U + 1 + i] = tau / (cvp[V_CD] if i == 2 else cvp[V_ARM])
 
 
 @kernel
-def pid_commit(u_app, cs, gp, aux, dt):
+def pid_commit(u_app, cs, gp, io, aux, dt):
     """Advance the integrals: velocity with back-calculation of what the limits removed, rates
     only on channels whose applied input equals the command (the allocator's report)."""
     for i in range(3):
         cs[CS_VI + i] += dt * (aux[A_EV + i] - aux[A_AW + i])
-        if u_app[1 + i] == aux[AUX_U + 1 + i]:
+        if u_app[1 + i] == io[IO_U + 1 + i]:
             cs[CS_WI + i] += dt * aux[A_EW + i]
 
 
@@ -292,3 +292,54 @@ SEARCH_SPACE: tuple[Dim, ...] = tuple(
 )
 #: Kept at PX4's defaults.
 SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "yaw_weight")
+
+
+@kernel(inline=True)
+def pid_diagnostics(cs, diag, before_commit):
+    """The recorded integrals of the velocity and rate errors (after the commit)."""
+    if not before_commit:
+        for i in range(3):
+            diag[i] = cs[CS_VI + i]
+            diag[3 + i] = cs[CS_WI + i]
+
+
+def hover_loops(gains: PIDGains, scenario, hover) -> dict:
+    """The PX4 cascade's loops at hover (:mod:`quadtrack.analysis.margins`): rate ``L_w = (k_w +
+    k_wi/s) A D_att / s``; attitude ``L_a = k_a T_w / s`` (the yaw's with ``yaw_weight k_a``);
+    velocity ``L_v = (k_v + k_vi/s) T_a D_pos / s`` (x, y: the tilt closes through the attitude
+    loop, ``a = g theta``); vertical velocity ``L_vz = (k_v + k_vi / s) A D_pos / s``; position
+    ``L_p = k_p T_v / s``."""
+    s, A, closed = hover.s, hover.A, hover.closed
+    loops: dict = {}
+    for ax, i in (("rp", 0), ("yaw", 2)):
+        Lw = (gains.kw[i] + gains.kwi[i] / s) * A * hover.d_att / s
+        ka = gains.ka[i] * (gains.yaw_weight if i == 2 else 1.0)
+        La = ka * closed(Lw) / s
+        loops[f"rate.{ax}"], loops[f"att.{ax}"] = Lw, La
+        if i == 0:
+            Ta = closed(La)
+    for ax, i in (("xy", 0), ("z", 2)):
+        inner = Ta if i == 0 else A
+        Lv = (gains.kv[i] + gains.kvi[i] / s) * inner * (hover.d_hor if i == 0
+                                                         else hover.d_ver) / s
+        loops[f"vel.{ax}"] = Lv
+        loops[f"pos.{ax}"] = gains.kp[i] * closed(Lv) / s
+    return loops
+
+
+SPECS = (ControllerSpec(
+    name="PID", summary="PX4-style cascade: position P, velocity PID, attitude P (reduced "
+                        "attitude first), rate PID",
+    source="PX4 multicopter control architecture; Brescianini, Hehn & D'Andrea, Nonlinear "
+           "quadrocopter attitude control, ETH Zurich 2013",
+    defaults_source="the stated procedure (control/procedure.py); PX4 v1.14's own defaults "
+                    "are PX4_DEFAULTS",
+    measurements=("position", "attitude", "velocity", "angular_rate"), uses_estimate=False,
+    gains=PIDGains, state_size=CS_SIZE, aux_size=AUX_SIZE,
+    compute="pid_compute(y, rates, ref, cs, gp, cvp, umax, io, aux)",
+    commit="pid_commit(u_app, cs, gp, io, aux, dt)",
+    diagnose="pid_diagnostics(cs, diag, before_commit)",
+    diagnostics=(("vel_int_x", "m"), ("vel_int_y", "m"), ("vel_int_z", "m"),
+                 ("rate_int_x", "rad"), ("rate_int_y", "rad"), ("rate_int_z", "rad")),
+    search_space=SEARCH_SPACE, search_fixed=SEARCH_FIXED, certificate="hover_margins",
+    hover_loops=hover_loops),)

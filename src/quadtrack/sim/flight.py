@@ -45,14 +45,8 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack.actuation.saturation import input_limits as table1_limits
-from quadtrack.control.backstepping import (
-    AUX_U,
-    AUX_X4BAR,
-    CS_DF,
-    CS_DU2,
-    CS_ZETA1,
-    CS_ZETA2,
-)
+from quadtrack.control._dispatch import uses_estimate
+from quadtrack.control.backstepping import CS_DF, CS_DU2, CS_ZETA1, CS_ZETA2
 from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
 from quadtrack.control.options import PaperOptions
 from quadtrack.control.registry import (
@@ -62,8 +56,8 @@ from quadtrack.control.registry import (
     IMU_F,
     IMU_U,
     controller_spec,
-    uses_estimate,
 )
+from quadtrack.control.spec import IO_ATT, IO_U
 from quadtrack.errors import InputError, NonFiniteCommand
 from quadtrack.observer.eso import (
     ESO_NAMES,
@@ -184,7 +178,7 @@ def flight_step(kind, buf, flags, period, gp, vp, ep, opts, limits, work):
     command(kind, per, law, period)
     ok = True
     for i in range(4):
-        u = per.aux[AUX_U + i]
+        u = per.aux[IO_U + i]
         out[_OUT_U + i] = u
         out[_OUT_SAT + i] = min(limits[i], max(-limits[i], u))
         ok = ok and math.isfinite(u)
@@ -463,7 +457,7 @@ class FlightController:
         self._have_cmd = True
         out = buf[B_OUT:B_OUT + 15].copy()
         return Command(t, out[0:4], out[8:12], out[4:8],
-                       buf[B_AUX + AUX_X4BAR:B_AUX + AUX_X4BAR + 3].copy(), float(out[0]),
+                       buf[B_AUX + IO_ATT:B_AUX + IO_ATT + 3].copy(), float(out[0]),
                        out[12:15])
 
     def apply(self, u_applied=None, *, u_delivered=None) -> None:

@@ -36,7 +36,7 @@ import numpy as np
 
 from quadtrack._jit import kernel
 from quadtrack.analysis.streaming import acc_reset
-from quadtrack.control.registry import uses_estimate, uses_specific_force
+from quadtrack.control._dispatch import uses_estimate, uses_specific_force
 from quadtrack.observer.eso import H_SIZE, WORK_ROWS
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.plant.integrate import WORK_ROWS as PLANT_WORK_ROWS

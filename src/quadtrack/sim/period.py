@@ -52,18 +52,10 @@ from quadtrack._math import body_from_world, wrap_angle
 from quadtrack.actuation.actuate import actuate_into
 from quadtrack.actuation.rotors import AC_KF
 from quadtrack.analysis.streaming import acc_update
-from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control._dispatch import controller_commit, controller_compute, diagnostics_into
 from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
-from quadtrack.control.registry import (
-    AUX_SIZE,
-    CS_SIZE,
-    IMU_F,
-    IMU_SIZE,
-    IMU_U,
-    controller_commit,
-    controller_compute,
-    diagnostics_into,
-)
+from quadtrack.control.registry import AUX_SIZE, CS_SIZE, IMU_F, IMU_SIZE, IMU_U
+from quadtrack.control.spec import IO_ATT, IO_U
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
 from quadtrack.observer.eso import H_SIZE, H_X1, H_X2, H_X4, eso_init_into, eso_step
 from quadtrack.plant.integrate import STATE_SIZE, plant_advance, specific_force_into
@@ -146,7 +138,7 @@ class Period(NamedTuple):
     ref: np.ndarray  #: the reference at ``t_k`` (``REF_*``)
     xh: np.ndarray  #: the ESO estimate (``H_*``)
     cs: np.ndarray  #: the controller's state (``CS_SIZE``)
-    aux: np.ndarray  #: the controller's per-period outputs (``AUX_SIZE``)
+    aux: np.ndarray  #: the I/O block (``spec.IO_*``) and the controller's scratch (``AUX_SIZE``)
     u_app: np.ndarray  #: the applied input ``u1..u4`` (4)
     u_plant: np.ndarray  #: what the plant is driven with: ``u_app`` or rotor-speed commands (4)
     F_alloc: np.ndarray  #: allocated rotor forces (4)
@@ -313,11 +305,11 @@ def sense(k, t, x, run, per, ring, need_f):
 
 @kernel(inline=True)
 def actuate(k, x, run, per, finite):
-    """4. The plant's actuation of the command ``aux[AUX_U:AUX_U+4]``: ``u_app`` and what the
+    """4. The plant's actuation of the command ``aux[IO_U:IO_U+4]``: ``u_app`` and what the
     plant is driven with (a non-finite command is never applied); the motors start spinning at
     the first command."""
     rotor_states = run.plant[PC_ROTORS] != 0.0
-    actuate_into(per.aux[AUX_U:AUX_U + 4], finite, run.actuation, run.umax_plant, rotor_states,
+    actuate_into(per.aux[IO_U:IO_U + 4], finite, run.actuation, run.umax_plant, rotor_states,
                  per.F_alloc, per.u_app, per.u_plant)
     if k == 0 and rotor_states:
         for i in range(4):
@@ -388,12 +380,12 @@ def measured_rates(rigid, per):
 @kernel(inline=True)
 def command(kind, per, law, dt):
     """3. The first half of controller ``kind``'s period: the commanded input into
-    ``aux[AUX_U:AUX_U+4]``; returns whether it is finite."""
+    ``aux[IO_U:IO_U+4]``; returns whether it is finite."""
     controller_compute(kind, per.y, per.rates, per.xh, per.ref, per.imu, per.cs, law.gains,
                        law.model, law.umax, law.options, dt, per.aux)
     finite = True
     for i in range(4):
-        if not math.isfinite(per.aux[AUX_U + i]):
+        if not math.isfinite(per.aux[IO_U + i]):
             finite = False
     return finite
 
@@ -412,7 +404,7 @@ def commit(kind, per, law, dt):
 def estimate(per, law, u_applied, dt, work):
     """7. The ESO to ``t + dt`` with ``y``, its validity and the input held: ``u_applied``, or
     the command with ``options.eso_input = "commanded"``."""
-    u = u_applied if law.options[O_ESO_APPLIED] != 0 else per.aux[AUX_U:AUX_U + 4]
+    u = u_applied if law.options[O_ESO_APPLIED] != 0 else per.aux[IO_U:IO_U + 4]
     eso_step(per.xh, per.y, per.valid[0:6], u, law.model, law.eso, law.options, dt, work)
 
 
@@ -430,7 +422,7 @@ def accumulate(acc, t, x, run, per, est):
         for i in range(3):
             ev2 += (per.xh[H_X2 + i] - truth[6 + i]) ** 2
     acc_update(acc, run.metrics, t, truth[0] - ref[REF_P], truth[1] - ref[REF_P + 1],
-               truth[2] - ref[REF_P + 2], hd, per.aux[AUX_U:AUX_U + 4], per.u_app,
+               truth[2] - ref[REF_P + 2], hd, per.aux[IO_U:IO_U + 4], per.u_app,
                math.acos(min(1.0, max(-1.0, tilt_cosine(x, run.plant)))), ev2)
 
 
@@ -447,12 +439,12 @@ def record(row, k, t, x, run, per):
         row[C_STATE + 9 + i] = state[3 + i]
         row[C_REF + i] = ref[REF_P + i]
     row[C_REF + 3] = ref[REF_PSI]
-    row[C_ATT_DES] = aux[AUX_X4BAR]
-    row[C_ATT_DES + 1] = aux[AUX_X4BAR + 1]
+    row[C_ATT_DES] = aux[IO_ATT]
+    row[C_ATT_DES + 1] = aux[IO_ATT + 1]
     for i in range(H_SIZE):
         row[C_ESO + i] = per.xh[i]
     for i in range(4):
-        row[C_UCMD + i] = aux[AUX_U + i]
+        row[C_UCMD + i] = aux[IO_U + i]
         row[C_UAPP + i] = per.u_app[i]
     for i in range(N_DIAG):
         row[C_DIAG + i] = per.diag[i]

@@ -19,9 +19,9 @@
 
 Every other block is the engine's own period kernel (:mod:`quadtrack.sim.period`: ``sense``,
 ``measured_rates``, the reference, then ``actuate``, ``record``, ``advance``), in two compiled
-calls per period around the controller, so a :class:`~quadtrack.FlightController` flown here reproduces
-:func:`quadtrack.simulate` exactly (a test). It is slower: about 20 µs per period plus the
-controller's own cost (``benchmarks/bench_python_controller.py``). Every period is recorded
+calls per period around the controller, so a :class:`~quadtrack.FlightController` flown here
+reproduces :func:`quadtrack.simulate` exactly (a test). It is slower: about 20-40 µs per period
+plus the controller's own cost (``benchmarks/bench_python_controller.py``). Every period is recorded
 (``simulation.record_every`` is not used); the ESO estimate columns and the diagnostic block
 (``diag_0..11``) are zero.
 """
@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from quadtrack._jit import kernel
-from quadtrack.control.backstepping import AUX_U, AUX_X4BAR
+from quadtrack.control.spec import IO_ATT, IO_U
 from quadtrack.errors import InputError
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.plant.rigid_body import PC_KIND, PLANT_RIGID
@@ -128,13 +128,13 @@ def simulate_python(scenario: Scenario, controller: Any, *, name: str = "python"
         out = controller.step(t, meas[0:3].copy() if valid[0] else None,
                               meas[3:6].copy() if valid[3] else None, reference, **kw)
         try:
-            aux[AUX_U:AUX_U + 4] = np.array(getattr(out, "u", out), dtype=float).reshape(4)
+            aux[IO_U:IO_U + 4] = np.array(getattr(out, "u", out), dtype=float).reshape(4)
         except (TypeError, ValueError):
             raise InputError("controller.step", type(out).__name__, f"returned {out!r:.80} at "
                              f"t = {t:g} s; it must return u1..u4, four numbers [N]") from None
         att_des = getattr(out, "desired_attitude", None)
-        aux[AUX_X4BAR:AUX_X4BAR + 2] = 0.0 if att_des is None else np.asarray(att_des)[0:2]
-        finite = bool(np.all(np.isfinite(aux[AUX_U:AUX_U + 4])))
+        aux[IO_ATT:IO_ATT + 2] = 0.0 if att_des is None else np.asarray(att_des)[0:2]
+        finite = bool(np.all(np.isfinite(aux[IO_U:IO_U + 4])))
         status = close_period(k, t, dt, n_sub, k == n, finite, x, run, buf, rec[k], takes_sf)
         if finite:
             controller.apply(per.u_app.copy())
@@ -170,7 +170,7 @@ def open_period(k, t, x, run, buf):
 
 @kernel
 def close_period(k, t, dt, n_sub, last, finite, x, run, buf, row, need_f):
-    """A period after the controller: actuation of ``aux[AUX_U:AUX_U+4]``, the row, and
+    """A period after the controller: actuation of ``aux[IO_U:IO_U+4]``, the row, and
     (unless it is the ``last`` or the command is not finite) the plant; returns a status."""
     per = period_views(buf.scratch)
     actuate(k, x, run, per, finite)

@@ -1,6 +1,8 @@
 """What a tuning trial must satisfy before it flies: each controller's stability certificate.
 
-RAS-BSC and RA-BSC (:mod:`quadtrack.analysis.stability`)
+Which one a controller carries is its spec's ``certificate``:
+
+``"lyapunov"``: RAS-BSC and RA-BSC (:mod:`quadtrack.analysis.stability`)
     Theorem 1 (``alpha > 0``: the ESO's error is ultimately bounded), the weighted Theorem 2
     certificate (a positive-definite ``Pi_w`` for searched block weights and ``c_j``: the
     closed loop is ultimately bounded, with the proof's gaps named there), and the ESO
@@ -8,10 +10,10 @@ RAS-BSC and RA-BSC (:mod:`quadtrack.analysis.stability`)
     ``omega1 > max(k1 + k2)`` and ``omega2 > max(k4 + k5)`` (the time-scale separation an
     ESO-based cascade relies on; Table 2 has 5 < 35, 1.18 < 5, 3 < 35). The ordering is this
     project's reading, the paper states none: Remark 1 only weighs accuracy against noise.
-SE3, PID, ADRC, INDI (:mod:`quadtrack.analysis.margins`)
-    gain margin >= 6 dB and phase margin >= 45 deg in every loop linearised at hover, with the
-    motor lag, the control period and the sensors' delays of the training scenario; every loop
-    stable.
+``"hover_margins"``: SE3, PID, ADRC, INDI (:mod:`quadtrack.analysis.margins`)
+    gain margin >= 6 dB and phase margin >= 45 deg in every loop of the module's hover model
+    (its spec's ``hover_loops``), with the motor lag, the control period and the sensors'
+    delays of the training scenario; every loop stable.
 
 A tuning certifies its gains on each design its training rungs perturb (:func:`configurations`
 of their families' base scenarios: the paper's plant with ideal actuation and sensors, the F450
@@ -28,8 +30,10 @@ from dataclasses import dataclass, field
 
 __all__ = ["TUNABLE", "Verdict", "certify"]
 
-#: Controllers ``quadtrack tune`` accepts.
-TUNABLE = ("RAS-BSC", "RA-BSC", "SE3", "PID", "ADRC", "INDI")
+from quadtrack.control.registry import CONTROLLERS, controller_spec
+
+#: Controllers ``quadtrack tune`` accepts: those whose spec names a certificate.
+TUNABLE = tuple(c.name for c in CONTROLLERS if c.certificate is not None)
 
 
 @dataclass(frozen=True)
@@ -122,7 +126,7 @@ def certify(controller: str, gains, eso, scenario) -> Verdict:
     from quadtrack import _validate as v
 
     v.choice("controller", controller, TUNABLE)
-    if controller in ("RAS-BSC", "RA-BSC"):
+    if controller_spec(controller).certificate == "lyapunov":
         return _backstepping(gains, eso, scenario)
     return _margins(controller, gains, scenario)
 
