@@ -69,6 +69,9 @@ SETUP = {
     "python3 -m venv .venv && . .venv/bin/activate && pip install '.[test]' && pytest",
 }
 SYNOPSIS_PREFIX = "quadtrack tune CONTROLLER [--suite quick]"
+#: Documented commands that are not the CLI's, and the test that runs each as written (the
+#: dispatch generator rewrites a source file: it runs on a copy of the package there).
+ELSEWHERE = {"python -m quadtrack.control.dispatchgen": "test_new_controller.py"}
 
 #: Quick flags per verb, appended to the documented command (each is in that verb's --help).
 QUICK = {
@@ -133,6 +136,9 @@ def test_every_documented_command_has_a_plan():
     assert len(cmds) >= 30
     for doc, cmd, _ in cmds:
         if cmd in SETUP or cmd.startswith(SYNOPSIS_PREFIX):
+            continue
+        if cmd in ELSEWHERE:
+            assert f'"{cmd}"' in (ROOT / "tests" / ELSEWHERE[cmd]).read_text(), cmd
             continue
         argv = shlex.split(cmd)
         assert argv[0] == "quadtrack", f"{doc}: no plan for {cmd!r}"
@@ -201,7 +207,7 @@ def test_every_documented_command_runs_and_prints_what_the_doc_shows(scratch, mo
         assert code == 0, printed
         order = sorted(documented(), key=lambda c: (" tune " not in f" {c[1]} "))
         for doc, cmd, shown in order:
-            if cmd in SETUP or cmd.startswith(SYNOPSIS_PREFIX):
+            if cmd in SETUP or cmd.startswith(SYNOPSIS_PREFIX) or cmd in ELSEWHERE:
                 continue
             argv = shlex.split(cmd)
             argv = [a.replace("DIR", "quadtrack-results/reproduce-matched") for a in argv]

@@ -216,6 +216,18 @@ def test_default_bench_folders_are_named_by_what_they_hold():
     assert default_folder(load_suite("standard", seeds=10)) == "bench-standard"  # its own
 
 
+def test_a_campaign_with_gains_files_has_a_folder_of_its_own():
+    """``campaign --gains FILE`` flies other gains than the campaign without: its default folder
+    carries the files' stems, so it never meets (and is never refused by) the one without."""
+    from quadtrack.campaign.runner import default_folder as campaign_folder
+    from quadtrack.campaign.spec import campaign_path, load_campaign_spec
+
+    spec = load_campaign_spec(campaign_path("robustness"))
+    assert campaign_folder(spec) == "campaign-robustness"
+    assert campaign_folder(spec, runs=3, gains=["tuned-RAS-BSC"]) == \
+        "campaign-robustness-3runs-tuned-RAS-BSC"
+
+
 def test_bench_gains_ranks_hand_against_tuned(tmp_path, capsys, monkeypatch):
     from quadtrack.control.gainsfile import TunedGains, write_gains_file
     from quadtrack.control.pid import PIDGains

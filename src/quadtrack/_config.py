@@ -39,7 +39,8 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
         where = f"{path}.{key}" if path else str(key)
         if key not in fields:
             raise InputError(where, value, "unknown key; expected one of " + ", ".join(fields))
-        hint = hints.get(key)
+        name = fields[key].name
+        hint = hints.get(name)
         sub = _dataclass_of(hint)
         if sub is not None and _is_tuple_of(hint):
             if not isinstance(value, list | tuple):
@@ -50,8 +51,8 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
             value = build(sub, value, where)
         elif sub is not None and not _admits_plain(hint, value):
             raise InputError(where, value, f"must be a [{where}] table")
-        kwargs[key] = value
-    missing = [n for n, f in fields.items() if n not in kwargs
+        kwargs[name] = value
+    missing = [n for n, f in fields.items() if f.name not in kwargs
                and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
     if missing:
         where = f"{path}.{missing[0]}" if path else missing[0]
@@ -79,7 +80,16 @@ def _admits_plain(hint: Any, value: Any) -> bool:
 
 @functools.cache
 def _schema(cls: type) -> tuple[dict[str, Any], dict[str, Any]]:
-    return ({f.name: f for f in dataclasses.fields(cls) if f.init}, typing.get_type_hints(cls))
+    """The fields of ``cls`` by the key a table spells them with (``metadata["key"]``, e.g. a
+    controller's name ``RAS-BSC`` for the field ``RAS_BSC``; else the field's name), and its
+    type hints."""
+    return ({key_of(f): f for f in dataclasses.fields(cls) if f.init},
+            typing.get_type_hints(cls))
+
+
+def key_of(f: dataclasses.Field) -> str:
+    """The key a table spells field ``f`` with."""
+    return f.metadata.get("key", f.name)
 
 
 def _is_tuple_of(hint: Any) -> bool:
@@ -98,7 +108,7 @@ def _dataclass_of(hint: Any) -> type | None:
 def to_dict(obj: Any) -> Any:
     """Plain-data (JSON/TOML-friendly) view of a dataclass tree."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {key_of(f): to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, tuple | list):
         return [to_dict(v) for v in obj]
     return obj
@@ -137,7 +147,8 @@ def toml_table(d: dict, prefix: str, out: list[str]) -> None:
         out.append(f"{k} = {toml_value(v)}")
     for k, v in d.items():
         if isinstance(v, dict):
-            out += ["", f"[{prefix}{k}]"]
+            if not v or any(not isinstance(x, dict) for x in v.values()):
+                out += ["", f"[{prefix}{k}]"]  # (a table of tables alone needs no header)
             toml_table(v, f"{prefix}{k}.", out)
         elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
             for item in v:

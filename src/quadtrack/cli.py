@@ -45,22 +45,13 @@ def _gains(files: Sequence[str] | None, say=None) -> dict:
     for f in files or ():
         tg = load_gains_file(f)
         if say is not None:
-            shared = (" (RAS-BSC, RA-BSC and BSC share them)" if table_of(tg) == "gains"
-                      else "")
-            say(f"gains: {tg.controller}'s from {f}{shared}")
-        table = table_of(tg)
-        if table in seen:
-            raise InputError("--gains", f, f"sets the same gains as {seen[table]}"
-                             + (" (RAS-BSC, RA-BSC and BSC share [gains] and [eso])"
-                                if table == "gains" else ""))
-        seen[table] = f
+            say(f"gains: {tg.controller}'s from {f}")
+        if tg.controller in seen:
+            raise InputError("--gains", f, f"sets {tg.controller}'s gains, as "
+                             f"{seen[tg.controller]} does")
+        seen[tg.controller] = f
         out |= tg.overrides()
     return out
-
-
-def table_of(tg) -> str:
-    """The scenario table a gains file sets: ``gains`` for the backstepping family."""
-    return "gains" if tg.controller in ("RAS-BSC", "RA-BSC", "BSC") else tg.controller
 
 
 def _names(text: str) -> list[str]:
@@ -111,6 +102,8 @@ def _engine_argument(p) -> None:
 
 
 def _cmd_campaign(args) -> int:
+    from pathlib import Path
+
     from quadtrack.campaign.runner import run_campaign
     from quadtrack.campaign.spec import campaign_path, load_campaign_spec
 
@@ -122,10 +115,11 @@ def _cmd_campaign(args) -> int:
             raise InputError("--runs", args.runs, "must be an integer >= 1")
         spec = load_campaign_spec({**spec.to_dict(), "runs": args.runs},
                                   base_data=spec.base.to_dict())
-        if out is None:
-            from quadtrack.campaign.runner import DEFAULT_OUT, default_folder
+    if out is None and (args.runs is not None or args.gains):
+        from quadtrack.campaign.runner import DEFAULT_OUT, default_folder
 
-            out = DEFAULT_OUT / default_folder(spec, args.engine, runs=args.runs)
+        out = DEFAULT_OUT / default_folder(spec, args.engine, runs=args.runs,
+                                           gains=[Path(f).stem for f in args.gains or ()])
     if args.gains:
         base = spec.base.with_overrides(_gains(args.gains, say=print), source="--gains")
         spec = load_campaign_spec(spec.to_dict(), base_data=base.to_dict())

@@ -195,15 +195,17 @@ def _invalid_draws_note(spec: CampaignSpec, sample: int = 50) -> str | None:
             f"scenario (run {i}: {err}); such runs are stored as 'invalid' and not flown")
 
 
-def default_folder(spec: CampaignSpec, engine: str | None = None, *, runs: int | None = None
-                   ) -> str:
+def default_folder(spec: CampaignSpec, engine: str | None = None, *, runs: int | None = None,
+                   gains: Sequence[str] = ()) -> str:
     """The default output folder of a campaign, named by what it holds: ``campaign-<name>``,
-    then ``-<N>runs`` for a campaign cut to its first ``runs`` (``--runs``) and the engine where
-    one is asked for (``--engine lanes``: a campaign resumes on the engine it started on, so
-    the two engines' results never share a folder)."""
+    then ``-<N>runs`` for a campaign cut to its first ``runs`` (``--runs``), the stems of the
+    gains files it flies (``--gains``) and the engine where one is asked for (``--engine
+    lanes``: a campaign resumes on the engine it started on, so the two engines' results never
+    share a folder)."""
     from quadtrack.campaign.batch import engine_choice
 
     name = f"campaign-{safe_name(spec.name)}" + (f"-{runs}runs" if runs is not None else "")
+    name += "".join(f"-{safe_name(g)}" for g in gains)
     choice = engine_choice(engine)
     return name + (f"-{choice}" if choice != "auto" else "")
 

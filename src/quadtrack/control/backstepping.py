@@ -486,7 +486,7 @@ def _spec(name: str, variant: int, summary: str, source: str, measurements, est:
         commit=f"controller_commit({variant}, y, u_app, cs, gp, cvp, opts, dt, io, aux)",
         diagnose="diagnostics_into(cs, diag, before_commit)", diagnostics=_DIAG,
         search_space=BACKSTEPPING_SPACE, search_fixed=BACKSTEPPING_FIXED,
-        certificate=certificate, pack=_pack)
+        certificate=certificate, paper_tables=True, pack=_pack)
 
 
 #: The three controllers of this module, in the registry's order.

@@ -58,6 +58,9 @@ class BacksteppingGains:
     tau4 : float
         Time constant of the filter giving the desired-attitude derivative in (38) when
         ``attitude_rate = "filter"`` [s] (the paper does not give one; ``tau2`` is reused).
+    eso : ESOParams, optional
+        The ESO bandwidths this controller flies with, where its own table
+        (``[controller_gains.RAS-BSC.eso]``) gives them; ``None``: the scenario's ``[eso]``.
     """
 
     k1: tuple[float, float, float] = (0.8, 0.8, 0.27)
@@ -69,8 +72,11 @@ class BacksteppingGains:
     tau2: float = 0.01
     tau4: float = 0.01
     tau5: float = 0.01
+    eso: ESOParams | None = None
 
     def __post_init__(self) -> None:
+        if self.eso is not None and not isinstance(self.eso, ESOParams):
+            raise InputError("eso", self.eso, "must be an [eso] table")
         for name in ("k1", "k2", "k3", "k4", "k5", "k6"):
             object.__setattr__(self, name, _diag(name, getattr(self, name)))
         for name in ("tau2", "tau4", "tau5"):
@@ -182,7 +188,8 @@ BACKSTEPPING_SPACE: tuple[Dim, ...] = tuple(
     for d in (around(f"{k}.xy", k, (0, 1), getattr(_BG, k)[0], "1/s"),
               around(f"{k}.z", k, (2,), getattr(_BG, k)[2], "1/s"))
 ) + tuple(around(t, t, None, getattr(_BG, t), "s") for t in ("tau2", "tau4", "tau5"))
-BACKSTEPPING_FIXED: tuple[str, ...] = ()
+#: Kept: a table's own ESO bandwidths (the tuner searches them in ``ESO_SPACE``, beside).
+BACKSTEPPING_FIXED: tuple[str, ...] = ("eso",)
 #: The ESO's bandwidths (8).
 ESO_SPACE: tuple[Dim, ...] = (Dim("omega1", "omega1", None, 1.0, 25.0, True, "rad/s"),
                               Dim("omega2", "omega2", None, 7.0, 175.0, True, "rad/s"))

@@ -8,13 +8,15 @@ The tables are those of a scenario file, so a gains file is also a valid overlay
     controller = "PID"
     certificate = "hover margins ..."
 
-    [controller_gains.PID]        # SE3, PID, ADRC, INDI
+    [controller_gains.PID]        # every controller has its own table
     kp = [0.27, 0.27, 0.16]
     ...
 
-For RAS-BSC and its ablations the gains are ``[gains]`` (and ``[eso]`` for the two that fly on the
-ESO). These tables are shared by the three backstepping controllers of a scenario: a RAS-BSC
-file applied to a campaign that also flies RA-BSC sets RA-BSC's gains too.
+For the controllers that fly on the ESO its bandwidths follow in ``[controller_gains.NAME.eso]``
+(``[controller_gains.RAS-BSC.eso]``). Each file sets one controller's table only, so any two
+files (a tuned RAS-BSC and a tuned RA-BSC, say) fly together. A file in the paper's tables,
+``[gains]`` and ``[eso]`` (what RAS-BSC, RA-BSC and BSC share when they have no table of their
+own), is read as the gains of ``[tuned].controller`` (RAS-BSC if it names none).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from quadtrack._config import build, to_dict, toml_table
-from quadtrack.control.gains import BacksteppingGains, ESOParams
+from quadtrack.control.gains import ESOParams
 from quadtrack.control.registry import CONTROLLER_NAMES, controller_spec
 from quadtrack.errors import InputError
 
@@ -53,16 +55,15 @@ class TunedGains:
     meta: dict[str, Any] = field(default_factory=dict)
 
     def overrides(self) -> dict[str, Any]:
-        """The scenario overrides (dotted keys) that fly these gains."""
-        out: dict[str, Any] = {}
-        table = ("gains" if isinstance(self.gains, BacksteppingGains)
-                 else f"controller_gains.{self.controller}")
-        for k, v in to_dict(self.gains).items():
-            out[f"{table}.{k}"] = v
+        """The scenario overrides (dotted keys) that fly these gains: the controller's own
+        ``controller_gains.NAME`` table, whole."""
+        return {f"controller_gains.{self.controller}": self._table()}
+
+    def _table(self) -> dict[str, Any]:
+        table = {k: v for k, v in to_dict(self.gains).items() if v is not None}
         if self.eso is not None:
-            for k, v in to_dict(self.eso).items():
-                out[f"eso.{k}"] = v
-        return out
+            table["eso"] = to_dict(self.eso)
+        return table
 
     def toml(self) -> str:
         """The file's text."""
@@ -70,14 +71,7 @@ class TunedGains:
         if self.meta:
             out += ["", "[tuned]"]
             toml_table({"controller": self.controller, **self.meta}, "tuned.", out)
-        data: dict[str, Any] = {}
-        if isinstance(self.gains, BacksteppingGains):
-            data["gains"] = to_dict(self.gains)
-        else:
-            data["controller_gains"] = {self.controller: to_dict(self.gains)}
-        if self.eso is not None:
-            data["eso"] = to_dict(self.eso)
-        toml_table(data, "", out)
+        toml_table({"controller_gains": {self.controller: self._table()}}, "", out)
         return "\n".join(out) + "\n"
 
 
@@ -119,16 +113,17 @@ def load_gains_file(path: str | Path, controller: str | None = None, *,
     if not isinstance(cg, Mapping) or len(cg) > 1:
         raise InputError(f"{where}: controller_gains", list(cg) if isinstance(cg, Mapping)
                          else cg, "must hold one controller's table")
-    if cg and "gains" in data:
+    if cg and ("gains" in data or "eso" in data):
         raise InputError(where, "[gains] and [controller_gains]",
-                         "a gains file is for one controller")
+                         "a gains file is for one controller: its [controller_gains.NAME] "
+                         "table (or the paper's [gains] and [eso])")
     if cg:
-        (name, table), = cg.items()
-        inferred = name
+        (inferred, table), = cg.items()
+        prefix = f"controller_gains.{inferred}"
     elif "gains" in data:
-        table, inferred = data["gains"], named or "RAS-BSC"
+        table, inferred, prefix = data["gains"], named or "RAS-BSC", "gains"
     else:
-        raise InputError(where, "no gains", "has neither [gains] nor [controller_gains.NAME]")
+        raise InputError(where, "no gains", "has neither [controller_gains.NAME] nor [gains]")
     if inferred not in CONTROLLER_NAMES:
         raise InputError(f"{where}: controller", inferred,
                          "is not a controller: " + ", ".join(CONTROLLER_NAMES))
@@ -138,10 +133,15 @@ def load_gains_file(path: str | Path, controller: str | None = None, *,
     if controller is not None and controller != inferred:
         raise InputError(field, str(path), f"holds {inferred}'s gains, not {controller}'s")
     spec = controller_spec(inferred)
-    prefix = "gains" if spec.gains is BacksteppingGains else f"controller_gains.{inferred}"
+    if spec.paper_tables is False and prefix == "gains":
+        raise InputError(f"{where}: gains", inferred, "[gains] is the paper's law's table; "
+                         f"{inferred}'s is [controller_gains.{inferred}]")
     try:
         gains = build(spec.gains, table, prefix)
         eso = build(ESOParams, data["eso"], "eso") if "eso" in data else None
     except InputError as err:
         raise err.from_source(str(path)) from None
+    own = getattr(gains, "eso", None)
+    if own is not None:  # the ESO rides beside the gains, as FlightController takes them
+        gains, eso = gains.replace(eso=None), own
     return TunedGains(inferred, gains, eso, meta)

@@ -67,7 +67,7 @@ from quadtrack._jit import kernel
 from quadtrack._math import rotation_zyx
 from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES
 from quadtrack.control.setpoints import desired_axes, limit_thrust_vector
-from quadtrack.control.spec import IO_ATT, IO_U, ControllerSpec
+from quadtrack.control.spec import IMU_F, IMU_U, IO_ATT, IO_U, ControllerSpec
 from quadtrack.errors import InputError
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
 from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
@@ -85,10 +85,6 @@ G_ZF = 13  # filter damping
 G_TILT_TAN = 14  # tan(tilt_max)
 G_SIZE = 15
 
-# Layout of the measurement block the engine hands the controllers that need it (``imu``).
-IMU_F = 0  # body specific force [m/s^2] (3)
-IMU_U = 3  # input the rotors deliver now, u1..u4 [N] (4)
-IMU_SIZE = 7
 
 # Filtered channels: body rate (3), specific force (3), delivered input (4).
 N_F = 10

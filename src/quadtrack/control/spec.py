@@ -22,11 +22,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ARGUMENTS", "IO_ATT", "IO_SIZE", "IO_U", "MEASUREMENTS", "ControllerSpec"]
+__all__ = ["ARGUMENTS", "IMU_F", "IMU_SIZE", "IMU_U", "IO_ATT", "IO_SIZE", "IO_U", "MEASUREMENTS",
+           "ControllerSpec"]
 
 IO_U = 0  # commanded [u1, u2, u3, u4] (4)
 IO_ATT = 4  # desired attitude [phi_d, theta_d, psi_d] (3)
 IO_SIZE = 7
+# The measurement block ``imu`` the engine fills for the controllers that measure the specific
+# force: body specific force [m/s^2] (3) and the input the rotors deliver now, u1..u4 [N] (4).
+IMU_F = 0
+IMU_U = 3
+IMU_SIZE = 7
 
 #: What a controller can ask the sensors for.
 MEASUREMENTS = ("position", "attitude", "velocity", "angular_rate", "specific_force",
@@ -92,6 +98,10 @@ class ControllerSpec:
         (its loops linearised at hover, keyed ``"rate.rp"``, ``"pos.z"``, ...); ``hover`` is a
         :class:`quadtrack.analysis.margins.Hover` (the Laplace variable, the motor, the
         sensors' delays).
+    paper_tables : bool
+        Whether its gains default to the scenario's ``[gains]`` and ``[eso]`` (the paper's
+        tables, shared by RAS-BSC, RA-BSC and BSC) where ``[controller_gains.NAME]`` gives none
+        of its own.
     pack : callable
         ``pack(gains, control)`` -> the packed gains (``control``: the scenario's
         :class:`~quadtrack.control.gains.ControlSettings`); default ``gains.pack()``.
@@ -118,6 +128,7 @@ class ControllerSpec:
     search_fixed: tuple[str, ...] = ()
     certificate: str | None = None
     hover_loops: Callable | None = None
+    paper_tables: bool = False
     pack: Callable[[Any, Any], Any] = _pack_plain
     module: str = ""
     kind: int = -1

@@ -207,9 +207,11 @@ class Scenario:
         Perfect measurement (the paper) or GPS / barometer / INS models.
     wind : WindSettings
     gains : BacksteppingGains
-        Gains of the paper's law (RAS-BSC and its ablations).
+        Gains of the paper's law: what RAS-BSC, RA-BSC and BSC fly unless their own
+        ``[controller_gains.NAME]`` table is given (the paper's table, kept as their alias).
     controller_gains : ControllerGains
-        Gains of the other controllers, one table each (``[controller_gains.SE3]``).
+        Every controller's gains, one table each (``[controller_gains.SE3]``,
+        ``[controller_gains.RAS-BSC]``).
     eso : ESOParams
     options : PaperOptions
         Readings of the paper's ambiguities (a preset name is accepted when built from data).
@@ -397,7 +399,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise InputError("--set", text, "must look like key=value, e.g. vehicle.mass=2.2")
     key, raw = text.split("=", 1)
     key = key.strip()
-    if not key or any(not part.isidentifier() for part in key.split(".")):
+    if not key or any(not part.replace("-", "_").isidentifier() for part in key.split(".")):
         raise InputError("--set", text, "the key must be a dotted name, e.g. eso.omega1")
     raw = raw.strip()
     from quadtrack._toml import MAX_BYTES, MAX_DEPTH, _depths

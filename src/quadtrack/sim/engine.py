@@ -12,7 +12,12 @@ import numpy as np
 from quadtrack import _validate as v
 from quadtrack.actuation.saturation import input_limits, rotor_input_box
 from quadtrack.analysis.streaming import ACC_SIZE, metric_settings_array, metrics_from_accumulator
-from quadtrack.control.registry import CONTROLLER_NAMES, controller_spec, pack_gains
+from quadtrack.control.registry import (
+    CONTROLLER_NAMES,
+    controller_spec,
+    pack_gains,
+    scenario_eso,
+)
 from quadtrack.errors import InputError
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario, SimulationSettings
@@ -175,7 +180,7 @@ def pack(scenario: Scenario, controller: str, *, recorded_rows: int = 0) -> Pack
         disturbance=scenario.disturbance.pack(),
         reference=scenario.trajectory.pack(),
         gains=pack_gains(controller, scenario),
-        eso=scenario.eso.pack(),
+        eso=scenario_eso(controller, scenario).pack(),
         bounds=bounds,
         plant=scenario.plant.pack(scenario.actuation, scenario.mismatch),
         actuation=scenario.actuation.pack(),
@@ -196,7 +201,8 @@ def with_controller(run: PackedRun, scenario: Scenario, controller: str) -> Pack
     with every controller, a tuning one training run with every trial's gains."""
     v.choice("controller", controller, CONTROLLER_NAMES)
     return replace(run, kind=CONTROLLER_NAMES.index(controller),
-                   gains=pack_gains(controller, scenario), eso=scenario.eso.pack())
+                   gains=pack_gains(controller, scenario),
+                   eso=scenario_eso(controller, scenario).pack())
 
 
 def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> SimResult:

@@ -47,7 +47,7 @@ from quadtrack._jit import kernel
 from quadtrack.actuation.saturation import input_limits as table1_limits
 from quadtrack.control._dispatch import uses_estimate
 from quadtrack.control.backstepping import CS_DF, CS_DU2, CS_ZETA1, CS_ZETA2
-from quadtrack.control.gains import BacksteppingGains, ControlSettings, ESOParams
+from quadtrack.control.gains import ControlSettings, ESOParams
 from quadtrack.control.options import PaperOptions
 from quadtrack.control.registry import (
     AUX_SIZE,
@@ -306,14 +306,13 @@ class FlightController:
         if not isinstance(self.gains, self._spec.gains):
             raise InputError("gains", type(self.gains).__name__,
                              f"{controller} takes {self._spec.gains.__name__}")
-        self.eso = eso or ESOParams()
+        self.eso = eso or getattr(self.gains, "eso", None) or ESOParams()
         self.options = options or PaperOptions()
         self.dt = v.positive("dt", dt)
         self.timing = v.choice("timing", timing, ("fixed", "measured"))
         self._kind = self._spec.kind
         self._vp = self.vehicle.pack()
-        self._gp = (self.gains.pack(control) if isinstance(self.gains, BacksteppingGains)
-                    else self.gains.pack())
+        self._gp = self._spec.pack(self.gains, control)
         self._ep = self.eso.pack()
         self._opts = self.options.pack()
         self._limits = (table1_limits(self.vehicle, self.options) if input_limits is None
@@ -323,7 +322,7 @@ class FlightController:
                              "of |u1..u4|)")
         # the paper's law reads the reference's derivatives only with feedforward = "reference"
         self._ff_reference = (self.options.feedforward == "reference"
-                              or not isinstance(self.gains, BacksteppingGains))
+                              or not self._spec.paper_tables)
         # the heading rate (and the jerk) also with attitude_rate = "reference"
         self._rate_reference = self._ff_reference or self.options.attitude_rate == "reference"
         self._warned_unused = False

@@ -99,12 +99,12 @@ def space_of(controller: str) -> tuple:
 
 def gains_of(controller: str, scenario) -> tuple[Any, Any]:
     """The (gains, eso) ``controller`` flies in ``scenario``."""
-    from quadtrack.control.gains import BacksteppingGains
-    from quadtrack.control.registry import controller_spec
+    from quadtrack.control.registry import scenario_eso, scenario_gains
 
-    if controller_spec(controller).gains is BacksteppingGains:
-        return scenario.gains, scenario.eso
-    return getattr(scenario.controller_gains, controller), scenario.eso
+    gains = scenario_gains(controller, scenario)
+    if getattr(gains, "eso", None) is not None:
+        gains = gains.replace(eso=None)
+    return gains, scenario_eso(controller, scenario)
 
 
 def apply_point(controller: str, scenario, point: dict[str, float]) -> tuple[Any, Any]:
@@ -139,13 +139,14 @@ def point_of_scenario(controller: str, scenario) -> dict[str, float]:
 
 
 def with_gains(controller: str, scenario, gains, eso):
-    """``scenario`` flying ``gains`` (and ``eso``) for ``controller``."""
-    from quadtrack.control.gains import BacksteppingGains
+    """``scenario`` flying ``gains`` (and, for a controller on the ESO, ``eso``) for
+    ``controller``: its own ``[controller_gains.NAME]`` table."""
+    from quadtrack.control.registry import attribute, controller_spec
 
-    if isinstance(gains, BacksteppingGains):
-        return scenario.replace(gains=gains, eso=eso)
+    if controller_spec(controller).uses_estimate:
+        gains = gains.replace(eso=eso)
     return scenario.replace(controller_gains=replace(scenario.controller_gains,
-                                                     **{controller: gains}))
+                                                     **{attribute(controller): gains}))
 
 
 # ---------------------------------------------------------------------------------------------
