@@ -2,7 +2,7 @@
 
     python benchmarks/bench_lanes.py [--sizes 8 64 1024] [--duration 10] [--controllers ...]
                                      [--scenarios paper f450-realistic] [--repeats 3]
-                                     [--lanes 4 8 16] [--backends llvm numba]
+                                     [--lanes 4 8 16]
 
 For each scenario and controller: M run-steps/s (control periods of all runs per second) of
 ``fly_batch(engine="lanes")`` and ``fly_batch(engine="scalar")`` for N runs (the plant's mass
@@ -16,9 +16,8 @@ lane 0 checked against the scalar C loop: what a hand-written program reaches he
 agreement of the two engines (largest relative difference of the final states and of the stored
 metrics), beside how much the scalar engine's own final states move when the plant's mass is one
 ulp larger (the closed loop's sensitivity: a floor for any agreement). ``--lanes`` compares
-block sizes (``$QUADTRACK_LANES``; default: the engine's choice, printed as L = one core / all);
-``--backends`` the lane program's printers (``$QUADTRACK_LANE_BACKEND``: LLVM IR, or a numba
-source), with their compile times.
+block sizes (``$QUADTRACK_LANES``; default: the engine's choice, printed as L = one core / all),
+with the time to have each program ready.
 """
 
 from __future__ import annotations
@@ -105,8 +104,7 @@ def agreement(runs) -> tuple[float, float, str]:
     return dx, worst, name
 
 
-def _set(backend: str, lanes: int | None) -> None:
-    os.environ["QUADTRACK_LANE_BACKEND"] = backend
+def _set(lanes: int | None) -> None:
     if lanes is None:  # the engine's choice (by group size and thread count)
         os.environ.pop("QUADTRACK_LANES", None)
     else:
@@ -122,11 +120,9 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--lanes", type=int, nargs="+", default=None,
                     help="lanes per block to compare (default: the engine's default)")
-    ap.add_argument("--backends", nargs="+", default=["llvm"], choices=["llvm", "numba"],
-                    help="lane program backends to compare (default llvm)")
     args = ap.parse_args()
     lane_counts = args.lanes or [None]
-    configs = [(b, n) for b in args.backends for n in lane_counts]
+    configs = lane_counts
     cores = numba.config.NUMBA_NUM_THREADS
     import llvmlite.binding as ll
 
@@ -140,21 +136,21 @@ def main() -> int:
             warm = runs_for(scenario, ctrl, 16, 1.0)
             rep: dict = {}
             ready = []
-            for be, lanes in configs:
-                _set(be, lanes)
+            for lanes in configs:
+                _set(lanes)
                 t0 = time.perf_counter()
                 fly_batch(warm, engine="lanes", report=rep)
                 fly_batch(warm[:4], engine="lanes")  # the default's narrow blocks too
-                ready.append(f"{be} {lanes or 'default'} lanes {time.perf_counter() - t0:.1f} s")
+                ready.append(f"{lanes or 'default'} lanes {time.perf_counter() - t0:.1f} s")
             fly_batch(warm[:2], engine="scalar")
             print(f"{scenario} / {ctrl}: programs ready (traced and compiled, or loaded): "
                   + ", ".join(ready)
                   + (f"; lane fallback: {rep['fallback']}" if rep["fallback"] else ""))
             twenty = runs_for(scenario, ctrl, 20, args.duration)
-            for be, lanes in configs:
-                _set(be, lanes)
+            for lanes in configs:
+                _set(lanes)
                 dx, da, worst = agreement(twenty)
-                print(f"  {be}, blocks of {lanes or 'default'} lanes vs scalar, 20 runs of "
+                print(f"  blocks of {lanes or 'default'} lanes vs scalar, 20 runs of "
                       f"{args.duration:g} s:"
                       f" final state max rel {dx:.2e}, stored metrics max rel {da:.2e} ({worst})")
             print(f"  scalar vs scalar with the mass one ulp off: {sensitivity(twenty):.2e}")
@@ -162,8 +158,8 @@ def main() -> int:
                 runs = runs_for(scenario, ctrl, n, args.duration)
                 scalar = {t: rate(runs, "scalar", t, args.repeats)[0]
                           for t in sorted({1, cores})}
-                for be, lanes in configs:
-                    _set(be, lanes)
+                for lanes in configs:
+                    _set(lanes)
                     cells = []
                     for threads, sr in scalar.items():
                         lr, lrep = rate(runs, "lanes", threads, args.repeats)
@@ -173,8 +169,6 @@ def main() -> int:
                             cells[-1] += f" [{lrep['scalar']} runs fell back]"
                     tag = (f"L = {default_lanes(n, threads=1)}/{default_lanes(n, threads=cores)}"
                            if lanes is None else f"L = {lanes:2d}")
-                    if len(configs) > 1:
-                        tag = f"{be}, {tag}"
                     print(f"  N = {n:5d}, {tag}  " + ";  ".join(cells) + "  M run-steps/s")
                 if clanes is not None and scenario == "paper" and ctrl == "RAS-BSC":
                     steps = round(args.duration * 400)

@@ -8,6 +8,7 @@ within 3 mm (backstepping), 5 mm (SE3), 37 mm (PID) on the paper plant and on th
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 import warnings
@@ -17,10 +18,14 @@ import pytest
 
 import quadtrack as q
 from quadtrack.actuation import input_limits
-from quadtrack.control.registry import CONTROLLERS, MEASUREMENTS, controller_spec
+from quadtrack.campaign.batch import fly_batch
+from quadtrack.control.registry import CONTROLLER_NAMES, CONTROLLERS, MEASUREMENTS, controller_spec
 from quadtrack.disturbance import SinusoidalDisturbance
 from quadtrack.plant import plant_step, specific_force
+from quadtrack.scenario.builtin import load_scenario
 from quadtrack.scenario.realism import PlantSettings
+from quadtrack.sim.engine import pack
+from quadtrack.vehicle.params import V_MASS
 
 NAMES = [c.name for c in CONTROLLERS]
 CALM = SinusoidalDisturbance(onset=1e9)
@@ -168,3 +173,33 @@ def test_the_search_space_covers_the_gains_and_holds_the_defaults(name):
     assert point_of(moved, space)[d.name] == d.high
     with pytest.raises(InputError):
         apply(g, space, {d.name: d.high * 1.01})
+
+
+# -- the lanes: every registered controller, both plants -------------------------------------
+
+@pytest.mark.parametrize("scenario", ["paper", "f450-realistic"])
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_the_lane_engine_flies_it_as_the_scalar_engine(name, scenario):
+    """Four runs (the plant's mass 0.9 to 1.05 of its value) on the lane engine and on the
+    scalar engine: the same statuses and periods, final states within 1e-9 and metrics within
+    1e-9 (the lanes agree to rounding: fused multiply-adds, vectorised transcendentals within
+    2 ulp). A controller whose kernels the tracer cannot read fails here, by name, instead of
+    quietly flying scalar."""
+    sc = load_scenario(scenario).with_overrides({"simulation.duration": 1.5})
+    base = pack(sc, name)
+    runs = []
+    for k in range(4):
+        vp = base.vehicle.copy()
+        vp[V_MASS] *= 0.9 + 0.05 * k
+        runs.append(dataclasses.replace(base, vehicle=vp))
+    fl: list = []
+    fs: list = []
+    rep: dict = {}
+    st, per, acc, _ = fly_batch(runs, fl, engine="lanes", report=rep)
+    st2, per2, acc2, _ = fly_batch(runs, fs, engine="scalar")
+    assert rep["lanes"] == 4 and not rep["fallback"], rep["fallback"]
+    np.testing.assert_array_equal(st, st2)
+    np.testing.assert_array_equal(per, per2)
+    for a, b in zip(fl, fs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(acc, acc2, rtol=1e-9, atol=1e-10, equal_nan=True)

@@ -18,7 +18,6 @@ from quadtrack._jit import kernel
 from quadtrack.analysis.streaming import G_SAT, metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
 from quadtrack.disturbance.sinusoid import D_PHASE
-from quadtrack.errors import InputError
 from quadtrack.lanes import trace as tr
 from quadtrack.lanes.engine import _Program, fly_lanes
 from quadtrack.scenario.builtin import load_scenario
@@ -460,29 +459,6 @@ def test_the_llvm_backend_computes_what_numba_computes(tmp_path):
     assert Mv[o + 3, 3] > 1e3 and Mv[o + 3, 0] < 1e3
 
 
-def test_the_numba_backend_flies_the_same_runs(monkeypatch):
-    """The numba backend (for what the LLVM backend does not print, and by choice) flies the
-    paper's runs to the same statuses and periods, within 1e-9 of the LLVM backend (one plant
-    substep per period: a smaller program for numba to compile, the same kernels)."""
-    runs = _paper_runs(duration=2.0, substeps=1)[:6]
-    fa: list = []
-    sa, pa, aa, _ = fly_batch(runs, fa, engine="lanes")
-    monkeypatch.setenv("QUADTRACK_LANE_BACKEND", "numba")
-    fb: list = []
-    rep: dict = {}
-    sb, pb, ab, _ = fly_batch(runs, fb, engine="lanes", report=rep)
-    assert rep["lanes"] == 6
-    np.testing.assert_array_equal(sa, sb)
-    np.testing.assert_array_equal(pa, pb)
-    # as for the scalar engine: the last-input entries are moments near 0 (an absolute floor)
-    np.testing.assert_allclose(aa, ab, rtol=1e-9, atol=1e-10, equal_nan=True)
-    for a, b in zip(fa, fb, strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
-    monkeypatch.setenv("QUADTRACK_LANE_BACKEND", "cuda")
-    with pytest.raises(InputError, match=r"\$QUADTRACK_LANE_BACKEND = 'cuda'"):
-        fly_batch(runs, engine="lanes")
-
-
 def test_a_later_process_loads_the_program_without_tracing(tmp_path, monkeypatch, caplog):
     """The LLVM backend records each program (guards, layout, object code) in the cache: a new
     process flies the same configuration without tracing, bit for bit; an entry whose object
@@ -551,15 +527,16 @@ def test_the_emission_order_is_the_depth_first_set_with_consumers_moved_up():
     """``_Emitter.order``: the same nodes as the plain depth-first order, each after its
     arguments, and a consumer that is the last use of an argument right behind it (which is
     what shortens the paper program's live ranges)."""
-    from quadtrack.lanes import codegen, llvmgen
+    from quadtrack.lanes import llvmgen
     from quadtrack.lanes.engine import _OUTPUTS, _trace_args
+    from quadtrack.lanes.layout import prepare
     from quadtrack.sim.loop import closed_loop
 
     run = pack(load_scenario("paper"), "RAS-BSC")
     t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS))
     tr._T = t
     try:
-        plan = codegen.prepare(t, _OUTPUTS, 4)
+        plan = prepare(t, _OUTPUTS, 4)
         em = llvmgen._Emitter(t, plan.layout)
         roots = [*plan.stores["body"].values(), plan.loop["alive_out"]]
         plain = em._depth_first(roots)
@@ -698,7 +675,7 @@ def test_a_small_batch_flies_the_wider_program_this_process_holds(monkeypatch, t
     narrow = le.default_lanes(3)  # one vector register: 4 with AVX2, 8 with AVX-512
 
     def held(*widths):
-        return {(le._key(run), w, le.backend()): [_Program(
+        return {(le._key(run), w): [_Program(
             key=(), guards=[], signature=(), layout=None, module=object())] for w in widths}
 
     monkeypatch.setattr(le, "_PROGRAMS", held(8))
@@ -854,7 +831,7 @@ def test_a_claim_goes_with_the_process_that_holds_it(tmp_path, monkeypatch):
 
     monkeypatch.setenv("QUADTRACK_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(le, "_HELD", set())
-    key = (("shape",), 8, "llvm")
+    key = (("shape",), 8)
     holder = subprocess.Popen(
         [sys.executable, "-c", "import fcntl, os, sys, time\n"
          "fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT)\n"
@@ -871,4 +848,3 @@ def test_a_claim_goes_with_the_process_that_holds_it(tmp_path, monkeypatch):
     assert le._claim(key) is None  # held here already: the trace goes on without a second
     le._release(key, fd)
     assert key not in le._HELD
-    assert le._claim((("shape",), 8, "numba")) is None  # no disk programs: nothing to claim

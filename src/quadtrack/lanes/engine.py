@@ -1,30 +1,27 @@
 """The lane-batched engine: runs of one configuration advance together in blocks of lanes.
 
-:func:`fly_lanes` takes packed runs (:class:`quadtrack.sim.engine.PackedRun`), groups them by
-what the traced program depends on (controller, period, substeps, array shapes, the values
-shared by a block: options, reference, sensor and metric settings; and the guards
-of the trace: the plant kind, the options and gains it branches on), and flies each group in
-blocks of :func:`default_lanes` lanes (one cache line of doubles, or one vector register for a
-small group) on all cores, one block per work item. The program of a group is traced from
-:func:`quadtrack.sim.loop.closed_loop` itself (:mod:`quadtrack.lanes.trace`), printed as LLVM IR
-(:mod:`quadtrack.lanes.llvmgen`; or as a numba kernel, :mod:`quadtrack.lanes.codegen`, with
-``$QUADTRACK_LANE_BACKEND=numba`` or for what the IR backend does not print) into the user's
-cache directory and compiled once per program and CPU (for the host CPU and its features: the
-widest vectors it has; a different CPU gets its own compile).
+:func:`fly_lanes` takes packed runs (:class:`quadtrack.sim.engine.PackedRun`), groups them by what
+the traced program depends on (controller, period, substeps, array shapes, the values shared by a
+block: options, reference, sensor and metric settings; and the guards of the trace: the plant kind,
+the options and gains it branches on), and flies each group in blocks of :func:`default_lanes` lanes
+(one cache line of doubles, or one vector register for a small group) on all cores, one block per
+work item. The program of a group is traced from :func:`quadtrack.sim.loop.closed_loop` itself
+(:mod:`quadtrack.lanes.trace`), printed as LLVM IR (:mod:`quadtrack.lanes.llvmgen`) into the user's
+cache directory and compiled once per program and CPU (for the host CPU and its features: the widest
+vectors it has; a different CPU gets its own compile).
 
-A group whose configuration cannot be traced is returned to the caller to fly on the scalar
-batch engine, with the reason (:attr:`LaneReport.fallback`).
+A group whose configuration cannot be traced, or whose trace holds an operation the printer
+does not write, is returned to the caller to fly on the scalar batch engine, with the reason
+(:attr:`LaneReport.fallback`).
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
-import importlib.util
 import json
 import logging
 import os
-import sys
 import threading
 import time
 from collections import Counter
@@ -43,9 +40,10 @@ except ImportError:  # not POSIX: each process builds what it needs
 
 from quadtrack.analysis.streaming import ACC_SIZE
 from quadtrack.errors import InputError
-from quadtrack.lanes import codegen, llvmgen
+from quadtrack.lanes import llvmgen
 from quadtrack.lanes import trace as tr
 from quadtrack.lanes.cachefiles import touch, write_atomic
+from quadtrack.lanes.layout import Layout
 from quadtrack.sensors.model import TRUTH_SIZE
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import (
@@ -89,7 +87,7 @@ def default_lanes(runs: int | None = None, threads: int | None = None) -> int:
     loop is bound by the latency of its dependency chains (the plant's 16 RK4 stages in a row),
     and blocks of 8 give every instruction two independent registers of work: 1.04-1.24x
     (median 1.12) the speed of blocks of 4 on one core (RAS-BSC, PID, ADRC, INDI on both
-    plants, N = 8 to 1024); blocks of 16 (numba backend) no faster, the F450's no longer
+    plants, N = 8 to 1024); blocks of 16 no faster, the F450's no longer
     fitting the L1 cache. A group too small to give every thread a block of 8 keeps blocks of
     4, so that both cores work."""
     text = os.environ.get("QUADTRACK_LANES")
@@ -128,7 +126,7 @@ class _Program:
     key: tuple
     guards: list
     signature: tuple
-    layout: codegen.Layout
+    layout: Layout
     module: object | None
     error: str | None = None
     inputs: list | None = None  #: what the guards read (trace.guard_inputs)
@@ -237,49 +235,13 @@ def _trace_args(run):
     return (int(run.kind), x, n, float(run.dt), int(run.substeps), arrays, acc, rec, 1, buf)
 
 
-def _load(src: str):
-    h = codegen.source_hash(src)
-    name = f"quadtrack_lanes_{h}"
-    if name in sys.modules:
-        return sys.modules[name]
-    path = cache_dir() / f"{name}.py"
-    if not path.exists() or path.read_text() != src:
-        write_atomic(path, src)
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-#: The backends that print a lane program (``$QUADTRACK_LANE_BACKEND``).
-BACKENDS = ("llvm", "numba")
-
-
-def backend() -> str:
-    """``$QUADTRACK_LANE_BACKEND`` or ``llvm``: the IR printed and compiled directly
-    (:mod:`quadtrack.lanes.llvmgen`, seconds per program) or a Python source compiled by numba
-    (:mod:`quadtrack.lanes.codegen`, 20-80 s per program)."""
-    b = os.environ.get("QUADTRACK_LANE_BACKEND") or "llvm"
-    if b not in BACKENDS:
-        raise InputError("$QUADTRACK_LANE_BACKEND", b, f"must be one of {', '.join(BACKENDS)}")
-    return b
-
-
 def _build(t, run, lanes: int):
-    """The program of trace ``t`` and its layout, on :func:`backend`: for the LLVM backend a
-    future of the compiled program (its compile runs while the caller goes on), for numba the
-    program; a program the LLVM backend does not print is printed for numba (traced again: a
-    fresh trace)."""
-    if backend() == "llvm":
-        try:
-            ir, lay = llvmgen.generate(t, _OUTPUTS, lanes)
-            return llvmgen.compile_async(ir, cache_dir()), lay
-        except llvmgen.Unsupported:
-            t = tr.trace(closed_loop, lambda: _trace_args(run), keep=frozenset(_OUTPUTS),
-                         code_cache=cache_dir())
-    src, lay = codegen.generate(t, _OUTPUTS, lanes)
-    return _load(src), lay
+    """The program of trace ``t`` and its layout: a future of the compiled program (its compile
+    runs while the caller goes on). A program the printer cannot write raises
+    :class:`~quadtrack.lanes.llvmgen.Unsupported` (a :class:`~quadtrack.lanes.trace.TraceError`):
+    that configuration flies the scalar engine, and the fallback names why."""
+    ir, lay = llvmgen.generate(t, _OUTPUTS, lanes)
+    return llvmgen.compile_async(ir, cache_dir()), lay
 
 
 # the disk cache of programs: what a trace gives (guards, layout, object code) by configuration,
@@ -310,9 +272,7 @@ def _disk_file(key) -> Path:
 
 
 def _from_disk(run, key) -> _Program | None:
-    """A program for ``run`` recorded by an earlier process (LLVM backend), or None."""
-    if key[2] != "llvm":
-        return None
+    """A program for ``run`` recorded by an earlier process, or None."""
     path = _disk_file(key)
     try:
         entries = json.loads(path.read_text())
@@ -327,7 +287,7 @@ def _from_disk(run, key) -> _Program | None:
             module = llvmgen.load_object(obj.read_bytes(), obj.stem)
         except (OSError, KeyError, IndexError, TypeError, ValueError):
             continue  # a stale or partial entry: trace instead
-        lay = codegen.Layout(**e["layout"])
+        lay = Layout(**e["layout"])
         touch(path, obj)  # used: the last files the cache's bound removes
         return _Program(key, e["guards"], tuple(e["signature"]), lay, module,
                         inputs=[tuple(i) for i in e["inputs"]])
@@ -396,7 +356,7 @@ def _prune_claims() -> None:
 def _to_disk(run, key, p: _Program) -> None:
     """Record an LLVM program for later processes (best effort: a read-only or shared cache
     folder that loses a concurrent entry only costs a trace)."""
-    if key[2] != "llvm" or not isinstance(p.module, llvmgen.IRProgram) or p.inputs is None:
+    if not isinstance(p.module, llvmgen.IRProgram) or p.inputs is None:
         return
     compact = tr.compact_guards(p.guards)
     if compact is None:
@@ -428,7 +388,7 @@ def program_for(run, lanes: int, wait: bool = True, shape_key: tuple | None = No
     started side by side) build each program once: a process about to trace a configuration
     claims it (:func:`_claim`); one that finds it claimed finishes its own compiles, waits
     for the claim's release (at most :data:`CLAIM_WAIT_S`) and loads what the other wrote."""
-    key = (shape_key if shape_key is not None else _key(run), lanes, backend())
+    key = (shape_key if shape_key is not None else _key(run), lanes)
     waited = False
     while True:
         with _LOCK:
@@ -458,11 +418,11 @@ def _claim_path(key) -> Path:
 
 def _claim(key):
     """Claim the building of ``key``'s programs for this process (under ``_LOCK``): an open,
-    exclusively locked (``flock``) descriptor of its lock file; ``None`` when there is nothing
-    to claim (the numba backend, no ``flock``, a folder that takes no file, or a key this
-    process already holds); :data:`_BUSY` when another process holds it. The lock goes with
-    the process: one that dies releases it."""
-    if key[2] != "llvm" or fcntl is None or key in _HELD:
+    exclusively locked (``flock``) descriptor of its lock file; ``None`` when there is nothing to
+    claim (no ``flock``, a folder that takes no file, or a key this process already holds);
+    :data:`_BUSY` when another process holds it. The lock goes with the process: one that dies
+    releases it."""
+    if fcntl is None or key in _HELD:
         return None
     try:
         fd = os.open(_claim_path(key), os.O_RDWR | os.O_CREAT, 0o666)
@@ -624,7 +584,7 @@ def _built_width(run, lanes: int, shape_key: tuple) -> int:
 
     def held(w: int) -> bool:
         with _LOCK:
-            return _lookup(run, (shape_key, w, backend())) is not None
+            return _lookup(run, (shape_key, w)) is not None
 
     return other if not held(lanes) and held(other) else lanes
 
@@ -763,14 +723,8 @@ def fly_lanes(runs: Sequence, lanes: int | None = None, final: list | None = Non
         for name, ub in lay.s_ubase.items():
             U[ub] = sbase[name]
         packed.append((p, blocks, Ms))
-        if isinstance(p.module, llvmgen.IRProgram):
-            cost = float(rep0.n_steps) * int(rep0.substeps)
-            items += [(cost, p.module, Ms[b], None, U, Rs[b], pack[b]) for b in range(nb)]
-        else:  # the numba backend: its own parallel loop over the group's blocks
-            Ss = np.stack([f() for f in pack])
-            with numba.parallel_chunksize(1):
-                p.module.blocks(Ms, Ss, U, Rs)
-            del Ss
+        cost = float(rep0.n_steps) * int(rep0.substeps)
+        items += [(cost, p.module, Ms[b], None, U, Rs[b], pack[b]) for b in range(nb)]
         rep.blocks += nb
         rep.lanes += len(idx)
     items.sort(key=lambda it: -it[0])  # stable: a group's blocks stay in order

@@ -1,28 +1,26 @@
 """Print a traced closed loop (:mod:`quadtrack.lanes.trace`) as LLVM IR over one vector of
 lanes, and compile it with llvmlite.
 
-The numba backend (:mod:`quadtrack.lanes.codegen`) prints the trace as Python and lets numba
-type and compile it: numba's type inference of 4,000-7,000 generated statements takes 20-80 s
-per program (measured: three quarters of the compile), LLVM the rest. This backend writes the
-IR itself, with explicit vectors: every lane value is a ``<W x double>`` (``<W x i1>`` for a
-condition, ``<W x i64>`` for an integer), every value shared by the block a scalar, one
+The IR is written with explicit vectors: every lane value is a ``<W x double>`` (``<W x i1>``
+for a condition, ``<W x i64>`` for an integer), every value shared by the block a scalar, one
 function ``block(M, S, U, R)`` per program, no loop over lanes to vectorise. The memory layout
-is the numba backend's (lane ``l`` of slot ``s`` at ``M[s * W + l]``), so the engine packs and
-reads back blocks the same way.
+is :mod:`quadtrack.lanes.layout`'s (lane ``l`` of slot ``s`` at ``M[s * W + l]``). Printing and
+compiling a program takes 1-2 s (a numba source of the same trace, this module's predecessor,
+took 20-80 s: numba's type inference of 4,000-7,000 generated statements).
 
 What each operation computes is what numba compiles for the scalar kernels, written out:
-IEEE ``fadd`` / ``fsub`` / ``fmul`` / ``fdiv`` (the first three with the ``contract`` flag, as
-``kernel(fma=True)``), ordered comparisons (``!=`` unordered, as Python), integer ``//`` and
-``%`` with Python's floor semantics, ``min`` / ``max`` as numba's selects, ``x ** n`` for a
-constant integer ``n`` as numba's square-and-multiply, ``int`` truncating, ``floor`` /
-``sqrt`` / ``fabs`` / ``copysign`` as LLVM intrinsics, libm for the transcendentals of shared
-values (the symbols numba calls). The transcendentals of lane values are
-:mod:`quadtrack._vmath`'s kernels, traced into the program (the same Python source numba
-compiles for the numba backend, so one definition serves both). A construct this backend does
-not print raises :class:`Unsupported` and the engine uses the numba backend for that program.
+IEEE ``fadd`` / ``fsub`` / ``fmul`` / ``fdiv`` (the first three with the ``contract`` flag: a
+product and a sum may fuse into one rounding), ordered comparisons (``!=`` unordered, as
+Python), integer ``//`` and ``%`` with Python's floor semantics, ``min`` / ``max`` as numba's
+selects, ``x ** n`` for a constant integer ``n`` as numba's square-and-multiply, ``int``
+truncating, ``floor`` / ``sqrt`` / ``fabs`` / ``copysign`` as LLVM intrinsics, libm for the
+transcendentals of shared values (the symbols numba calls). The transcendentals of lane values
+are :mod:`quadtrack._vmath`'s kernels, traced into the program. A construct this printer does
+not write raises :class:`Unsupported` (a :class:`~quadtrack.lanes.trace.TraceError`): the
+engine flies that configuration on the scalar engine and names the construct.
 
-The object code is cached beside the numba backend's sources, named by the hash of the IR and
-of the CPU it is compiled for (``$NUMBA_CPU_NAME`` / ``$NUMBA_CPU_FEATURES`` if set, as numba).
+The object code is cached in the lane cache folder, named by the hash of the IR and of the CPU
+it is compiled for (``$NUMBA_CPU_NAME`` / ``$NUMBA_CPU_FEATURES`` if set, as numba).
 """
 
 from __future__ import annotations
@@ -37,8 +35,9 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
-from quadtrack.lanes import _objcode, codegen
+from quadtrack.lanes import _objcode
 from quadtrack.lanes import trace as tr
+from quadtrack.lanes.layout import Layout, prepare
 
 __all__ = ["IRProgram", "Unsupported", "compile_async", "compile_ir", "generate", "load_object"]
 
@@ -68,7 +67,7 @@ def _kind(x) -> str:
 
 
 class _Emitter:
-    def __init__(self, t: tr.Tracer, lay: codegen.Layout):
+    def __init__(self, t: tr.Tracer, lay: Layout):
         self.t = t
         self.lay = lay
         self.W = lay.lanes
@@ -537,7 +536,7 @@ def _ident(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name)
 
 
-def generate(t: tr.Tracer, outputs: set[str], lanes: int) -> tuple[str, codegen.Layout]:
+def generate(t: tr.Tracer, outputs: set[str], lanes: int) -> tuple[str, Layout]:
     """LLVM IR of ``void block(double *M, double *S, double *U, double *R)`` for the trace
     ``t`` over ``lanes`` lanes (one vector); raises :class:`Unsupported`."""
     tr._T = t
@@ -548,7 +547,7 @@ def generate(t: tr.Tracer, outputs: set[str], lanes: int) -> tuple[str, codegen.
 
 
 def _generate(t, outputs, W):
-    plan = codegen.prepare(t, outputs, W)
+    plan = prepare(t, outputs, W)
     lay, lp = plan.layout, plan.loop
     em = _Emitter(t, lay)
     VF = em.ty("f", True)

@@ -4,7 +4,7 @@ The scalar kernels (plain Python compiled by numba) are executed here *in Python
 values: every array a kernel reads is a :class:`TArray` whose elements are :class:`Node` s, every
 operation builds a node, and the result is the straight-line program of one closed-loop period
 of one run, with no function call, no loop over array elements and no data-dependent branch
-left. :mod:`quadtrack.lanes.codegen` prints that program as the body of a loop over a block of
+left. :mod:`quadtrack.lanes.llvmgen` prints that program as the body of a loop over a block of
 lanes, which LLVM vectorises. Nothing of the physics or of a controller is written twice: what
 runs batched is what the scalar kernels say.
 
