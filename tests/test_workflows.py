@@ -428,3 +428,24 @@ def test_the_readmes_python_controller_is_benched_as_the_readme_says(tmp_path, m
     assert main(["bench", "--suite", "tiny.toml", "--python-controller", "mypd:MyPD",
                  "--controllers", "RAS-BSC", "--no-figures"]) == 0
     assert "MyPD (Python)" in capsys.readouterr().out
+
+
+def test_a_store_of_a_newer_schema_is_refused_in_one_line_and_left_alone(tmp_path):
+    """A store carries its schema version (SQLite's ``user_version``): one written by a newer
+    quadtrack (another table layout) is refused in one line and never replaced, even where stale
+    results would be (a bench's rungs)."""
+    from quadtrack.campaign.store import SCHEMA_VERSION
+
+    spec = load_campaign_spec({"name": "c", "scenario": "paper", "controllers": ["BSC"],
+                               "runs": 1, "overrides": {"simulation.duration": 0.5}})
+    run_campaign(spec, tmp_path / "c", figures=False, progress=False, echo=None)
+    db = tmp_path / "c" / "campaign.sqlite"
+    with sqlite3.connect(db) as con:
+        assert con.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+        con.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
+    before = db.read_bytes()
+    for stale in ("refuse", "replace"):
+        with pytest.raises(q.InputError, match="newer quadtrack") as err:
+            ResultStore(db, spec, stale=stale)
+        assert "\n" not in str(err.value) and f"schema {SCHEMA_VERSION + 1}" in str(err.value)
+    assert db.read_bytes() == before

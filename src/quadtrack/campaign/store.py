@@ -20,7 +20,8 @@ from typing import Any
 
 from quadtrack.errors import InputError
 
-__all__ = ["METRIC_COLUMNS", "ResultStore", "code_digest", "flatten_metrics", "load_results"]
+__all__ = ["METRIC_COLUMNS", "SCHEMA_VERSION", "ResultStore", "code_digest", "flatten_metrics",
+           "load_results"]
 
 _CODE_DIGEST: str | None = None
 
@@ -56,6 +57,10 @@ def code_digest() -> str:
 _AXES = ("x", "y", "z", "heading")
 _UNITS = ("x_m", "y_m", "z_m", "heading_deg")
 #: Metric columns of the ``runs`` table, with where they come from in a metrics dict.
+#: The layout of a store's tables (``runs``, ``meta``), recorded in SQLite's ``user_version``:
+#: a store of a newer layout is refused in one line. (0: a store from before it was recorded,
+#: of this layout.)
+SCHEMA_VERSION = 1
 METRIC_COLUMNS: dict[str, tuple[str, str]] = {
     **{f"conv_{a}_s": ("convergence_time_s", a) for a in _AXES},
     **{f"p2p_{u}": ("peak_to_peak", u) for u in _UNITS},
@@ -103,6 +108,7 @@ class ResultStore:
         fresh = not self.path.exists()
         try:
             self.db = sqlite3.connect(self.path, timeout=60)
+            self._check_schema()  # before anything writes to it
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=FULL")
             self._create(spec, stale)
@@ -114,7 +120,17 @@ class ResultStore:
         #: Why stored results were dropped (``stale="replace"``), or None.
         self.replaced: str | None = getattr(self, "_replaced", None)
 
+    def _check_schema(self) -> None:
+        version = self.db.execute("PRAGMA user_version").fetchone()[0]
+        if version > SCHEMA_VERSION:  # another layout: never read, never replaced
+            self.db.close()
+            raise InputError("--out", str(self.path.parent),
+                             f"holds a campaign.sqlite of a newer quadtrack (store schema "
+                             f"{version}; this one reads {SCHEMA_VERSION}); upgrade quadtrack or "
+                             "choose another folder")
+
     def _create(self, spec, stale: str) -> None:
+        version = self.db.execute("PRAGMA user_version").fetchone()[0]
         cols = ", ".join(f'"{c}" REAL' for c in METRIC_COLUMNS)
         self.db.executescript(f"""
             CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -142,6 +158,8 @@ class ResultStore:
             self.db.close()
             raise InputError("--out", str(self.path.parent),
                              f"holds {why}; choose another folder, or remove it to fly again")
+        if version != SCHEMA_VERSION:  # new, or from before stores carried their schema
+            self.db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         if "digest" not in meta:
             with self.db:
                 self.db.executemany("INSERT INTO meta VALUES (?, ?)", [
