@@ -224,6 +224,30 @@ def test_a_tuning_on_the_lane_engine_matches_the_scalar_one_and_keeps_its_engine
         _tune(suite, tmp_path / "l", engine="scalar", **dict(kw, trials=12))
 
 
+def test_a_tuning_says_once_why_runs_fell_back_to_the_scalar_engine(suite, tmp_path,
+                                                                     monkeypatch):
+    """Training runs the lane engine cannot fly go to the scalar engine, and the tuning says so
+    on its output, one line per reason (as a campaign does)."""
+    from quadtrack.lanes import engine as le
+    from quadtrack.lanes import trace as tr
+    from quadtrack.tune import tuner
+
+    def refuse(*a, **k):
+        raise tr.TraceError("np.sign in smc_compute (smc.py:1)")
+
+    monkeypatch.setattr(le.tr, "trace", refuse)
+    monkeypatch.setattr(le, "_PROGRAMS", {})
+    monkeypatch.setattr(tuner, "FALLBACKS", {})
+    monkeypatch.setenv("QUADTRACK_CACHE_DIR", str(tmp_path / "cache"))
+    said: list[str] = []
+    run_tune("PID", suite=suite, train=["hover-0"], train_seeds=2, trials=8, batch=4,
+             out=tmp_path / "t", echo=said.append, engine="lanes", validate=False,
+             figures=False)
+    lines = [s for s in said if "flown on the scalar engine" in s]
+    assert lines == ["lane engine: training runs flown on the scalar engine (np.sign in "
+                     "smc_compute (smc.py:1))"]
+
+
 def test_auto_counts_the_tunings_periods_and_a_resume_keeps_its_engine(suite, tmp_path,
                                                                        monkeypatch):
     """``auto`` flies a tuning's trials in lanes when they hold AUTO_LANES_PERIODS control

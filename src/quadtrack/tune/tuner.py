@@ -198,6 +198,11 @@ def training_set(suite="quick", keys: Sequence[str] = DEFAULT_TRAINING, seeds: i
                        tuple(designs.items()))
 
 
+#: Why runs this process flew for a tuning went to the scalar engine (reason -> runs), said
+#: once per reason on the command line.
+FALLBACKS: dict[str, int] = {}
+
+
 def _fly_packed(packed: Sequence[Any], engine: str | None = None
                 ) -> list[dict[str, float | str]]:
     """Fly packed runs on the batch engine; per run its status and the metrics tuning uses."""
@@ -206,7 +211,10 @@ def _fly_packed(packed: Sequence[Any], engine: str | None = None
     from quadtrack.campaign.store import flatten_metrics
     from quadtrack.sim.status import STATUS_NAMES
 
-    status, _, accs, _ = fly_batch(packed, engine=engine)
+    rep: dict = {}
+    status, _, accs, _ = fly_batch(packed, engine=engine, report=rep)
+    for why, n in rep.get("fallback", {}).items():
+        FALLBACKS[why] = FALLBACKS.get(why, 0) + n
     out = []
     for k, p in enumerate(packed):
         st = STATUS_NAMES[int(status[k])]
@@ -514,6 +522,7 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     t0 = time.perf_counter()
     flown = 0
+    said: set[str] = set()  # fallback reasons already said
     with folder_lock(out_dir, "tune"):
         from quadtrack.campaign.store import check_database
 
@@ -603,6 +612,9 @@ def run_tune(controller: str, *, suite="quick", train: Sequence[str] = DEFAULT_T
                                pareto)
             if ref is None:
                 ref = study.user_attrs.get("reference")
+            for why in FALLBACKS.keys() - said:
+                said.add(why)
+                say(f"lane engine: training runs flown on the scalar engine ({why})")
             n = len([t for t in study.get_trials(deepcopy=False) if t.state.is_finished()])
             best = _best(study, pareto)
             note = ("best " + (f"{best['values'][0]:.3f} (trial {best['number']}"
