@@ -1,4 +1,6 @@
-"""Controllers: gains, the paper's options, and the backstepping laws."""
+"""Controllers: one module per law (each declares itself, :mod:`quadtrack.control.spec`), the
+registry that lists them, their gains and the paper's options. :class:`~quadtrack.FlightController`,
+which flies one period at a time, is :mod:`quadtrack.sim.flight` (it runs the engine's period)."""
 
 from quadtrack.control.gains import (
     PAPER_ESO,
@@ -25,12 +27,3 @@ __all__ = [
     "preset",
 ]
 
-
-def __getattr__(name: str):
-    """``Command`` and ``FlightController`` moved to :mod:`quadtrack.sim.flight` (they fly the
-    engine's period); still reachable here."""
-    if name in ("Command", "FlightController"):
-        from quadtrack.sim import flight
-
-        return getattr(flight, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
