@@ -52,7 +52,7 @@ def _batch(kinds, x0s, n_steps, dts, n_subs, runs, accs, recs, bufs, ring_lens, 
                         runs.options[r], runs.disturbance[r], runs.reference[r], runs.gains[r],
                         runs.eso[r], runs.bounds[r], runs.plant[r], runs.actuation[r],
                         runs.sensors[r], runs.faults[r], runs.noise[r], runs.wind[r],
-                        runs.metrics[r])
+                        runs.metrics[r], runs.nav[r])
         buf = Buffers(bufs.scratch[r], bufs.plant[r], bufs.eso[r], bufs.ring[r, :ring_lens[r]])
         st, _, per = closed_loop(kinds[r], x0s[r], n_steps[r], dts[r], n_subs[r], run, accs[r],
                                  recs[r], n_steps[r] + 1, buf)

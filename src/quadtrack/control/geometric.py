@@ -384,6 +384,7 @@ SPECS = (ControllerSpec(
     defaults_source="the stated procedure (control/procedure.py): RAS-BSC's Table 2 position "
                     "poles, attitude poles 5 and 10 times faster",
     measurements=("position", "attitude", "velocity", "angular_rate"), uses_estimate=False,
+    navigation="ekf",
     gains=SE3Gains, state_size=CS_SIZE, aux_size=AUX_SIZE,
     compute="se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux)",
     commit="se3_commit(u_app, cs, gp, io, aux, dt)",

@@ -326,7 +326,7 @@ SPECS = (ControllerSpec(
            "flatness, IEEE TCST 2021",
     defaults_source="the stated procedure (control/procedure.py); the filter: Smeur et al.",
     measurements=("position", "attitude", "velocity", "angular_rate", "specific_force",
-                  "rotor_speeds"), uses_estimate=False,
+                  "rotor_speeds"), uses_estimate=False, navigation="ekf",
     gains=INDIGains, state_size=CS_SIZE, aux_size=AUX_SIZE,
     compute="indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux)",
     commit="indi_commit(cs, aux)",

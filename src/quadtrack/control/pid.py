@@ -335,6 +335,7 @@ SPECS = (ControllerSpec(
     defaults_source="the stated procedure (control/procedure.py); PX4 v1.14's own defaults "
                     "are PX4_DEFAULTS",
     measurements=("position", "attitude", "velocity", "angular_rate"), uses_estimate=False,
+    navigation="ekf",
     gains=PIDGains, state_size=CS_SIZE, aux_size=AUX_SIZE,
     compute="pid_compute(y, rates, ref, cs, gp, cvp, umax, io, aux)",
     commit="pid_commit(u_app, cs, gp, io, aux, dt)",

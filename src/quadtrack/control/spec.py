@@ -74,6 +74,10 @@ class ControllerSpec:
     uses_estimate : bool
         Whether it flies on the paper's ESO estimate (a missing measurement is then replaced by
         the ESO's prediction); ``False``: on the measurements alone.
+    navigation : {"ekf", "none"}
+        What its source assumes it flies on where the scenario does not say
+        (``[estimation] kind = "auto"``): a navigation filter's state estimate, or the
+        measurements (and its own observer).
     gains : type
         Its gains dataclass (frozen, with ``pack()``).
     state_size, aux_size : int
@@ -129,6 +133,7 @@ class ControllerSpec:
     certificate: str | None = None
     hover_loops: Callable | None = None
     paper_tables: bool = False
+    navigation: str = "none"
     pack: Callable[[Any, Any], Any] = _pack_plain
     module: str = ""
     kind: int = -1
@@ -137,6 +142,9 @@ class ControllerSpec:
         bad = [m for m in self.measurements if m not in MEASUREMENTS]
         if bad:
             raise ValueError(f"{self.name}: unknown measurements {bad}; expected {MEASUREMENTS}")
+        if self.navigation not in ("ekf", "none"):
+            raise ValueError(f"{self.name}: navigation {self.navigation!r} is not 'ekf' or "
+                             "'none'")
         if len(self.diagnostics) > 12:
             raise ValueError(f"{self.name}: at most 12 diagnostics")
         if self.certificate not in (None, *CERTIFICATES):

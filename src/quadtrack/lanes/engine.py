@@ -40,11 +40,11 @@ except ImportError:  # not POSIX: each process builds what it needs
 
 from quadtrack.analysis.streaming import ACC_SIZE
 from quadtrack.errors import InputError
+from quadtrack.estimation.ekf import RING_WIDTH
 from quadtrack.lanes import llvmgen
 from quadtrack.lanes import trace as tr
 from quadtrack.lanes.cachefiles import touch, write_atomic
 from quadtrack.lanes.layout import Layout
-from quadtrack.sensors.model import TRUTH_SIZE
 from quadtrack.sim.layout import N_COLUMNS
 from quadtrack.sim.loop import (
     ESO_WORK_SHAPE,
@@ -115,7 +115,7 @@ ROLES = {"vehicle": "param", "model": "param", "umax_plant": "param", "umax_mode
          "options": "uniform", "disturbance": "param", "reference": "uniform",
          "gains": "param", "eso": "param", "bounds": "param", "plant": "param",
          "actuation": "param", "sensors": "uniform", "faults": "param", "noise": "stream",
-         "wind": "stream", "metrics": "uniform"}
+         "wind": "stream", "metrics": "uniform", "nav": "param"}
 _UNIFORM = [f for f in RunArrays._fields if ROLES[f] == "uniform"]
 STREAMS = [f for f in RunArrays._fields if ROLES[f] == "stream"]
 _OUTPUTS = {"x", "acc"}
@@ -230,7 +230,7 @@ def _trace_args(run):
     buf = Buffers(tr.TArray.of("scratch", "state", np.zeros(SCRATCH_SIZE)),
                   tr.TArray.of("work_p", "state", np.zeros(PLANT_WORK_SHAPE)),
                   tr.TArray.of("work_e", "state", np.zeros(ESO_WORK_SHAPE)),
-                  tr.TArray.of("ring", "ring", np.zeros((max(1, run.ring_len), TRUTH_SIZE))))
+                  tr.TArray.of("ring", "ring", np.zeros((max(1, run.ring_len), RING_WIDTH))))
     n = n_steps[0]
     return (int(run.kind), x, n, float(run.dt), int(run.substeps), arrays, acc, rec, 1, buf)
 

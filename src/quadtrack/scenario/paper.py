@@ -23,6 +23,7 @@ from quadtrack.control.registry import CONTROLLER_NAMES, ControllerGains
 from quadtrack.disturbance.sinusoid import SinusoidalDisturbance
 from quadtrack.disturbance.wind import WindSettings
 from quadtrack.errors import InputError
+from quadtrack.estimation.ekf import EstimationSettings
 from quadtrack.reference.library import trajectory_from_dict, trajectory_to_dict
 from quadtrack.reference.min_snap import MinSnapTrajectory
 from quadtrack.reference.trajectory import SinusoidalTrajectory
@@ -205,6 +206,9 @@ class Scenario:
         Per-channel saturation or rotor-level allocation with motor dynamics.
     sensors : SensorSettings
         Perfect measurement (the paper) or GPS / barometer / INS models.
+    estimation : EstimationSettings
+        What each controller flies on: the navigation filter or the raw measurements (each
+        controller's source's choice by default).
     wind : WindSettings
     gains : BacksteppingGains
         Gains of the paper's law: what RAS-BSC, RA-BSC and BSC fly unless their own
@@ -232,6 +236,7 @@ class Scenario:
     plant: PlantSettings = field(default_factory=PlantSettings)
     actuation: ActuationSettings = field(default_factory=ActuationSettings)
     sensors: SensorSettings = field(default_factory=SensorSettings)
+    estimation: EstimationSettings = field(default_factory=EstimationSettings)
     wind: WindSettings = field(default_factory=WindSettings)
     gains: BacksteppingGains = field(default_factory=BacksteppingGains)
     controller_gains: ControllerGains = field(default_factory=ControllerGains)
@@ -251,7 +256,8 @@ class Scenario:
             raise InputError("name", self.name, "must be a string")
         sections = {"vehicle": VehicleParams, "mismatch": MismatchSettings,
                     "plant": PlantSettings, "actuation": ActuationSettings,
-                    "sensors": SensorSettings, "wind": WindSettings,
+                    "sensors": SensorSettings, "estimation": EstimationSettings,
+                    "wind": WindSettings,
                     "gains": BacksteppingGains, "controller_gains": ControllerGains,
                     "eso": ESOParams, "options": PaperOptions,
                     "control": ControlSettings, "disturbance": SinusoidalDisturbance,
@@ -284,6 +290,8 @@ class Scenario:
         for c in ctrl:
             v.choice("controllers", c, CONTROLLER_NAMES)
         object.__setattr__(self, "controllers", ctrl)
+        for c in self.estimation.controllers:
+            v.choice("estimation.controllers", c, CONTROLLER_NAMES)
 
     @property
     def model(self) -> VehicleParams:

@@ -59,11 +59,13 @@ N_CH = 15
 _N_CH_V02 = 12
 FAULT_KINDS = ("dropout", "freeze", "bias_jump")
 
-# Packed configuration ``sc``: per group (stride 4) then per channel (stride 2).
+# Packed configuration ``sc``: per group (stride 4) then per channel (stride 2), then per
+# channel the bias's random walk per sample.
 SC_ENABLED = 0  # 1: sensor model on, 0: perfect measurement of every channel
 SC_GROUP = 1  # per group: period [s], latency [steps], first channel, number of channels
 SC_CH = SC_GROUP + 4 * len(SENSORS)  # per channel: sigma, bias
-SC_SIZE = SC_CH + 2 * N_CH
+SC_WALK = SC_CH + 2 * N_CH  # per channel: bias_walk sqrt(period) (0: a constant bias)
+SC_SIZE = SC_WALK + N_CH
 # Fault table rows: group, kind, t_start, t_end, magnitude (3).
 F_COLS = 7
 
@@ -83,12 +85,21 @@ class SensorSpec:
         Constant offset per channel.
     latency_s : float
         Delay of every sample [s], rounded to whole control periods.
+    bias_walk : tuple of 3 floats
+        Random walk of the bias per channel [unit/sqrt(s)]: at every sample the bias moves by
+        ``bias_walk sqrt(1 / rate_hz)`` times a standard-normal draw (a gyro's or an
+        accelerometer's bias instability; a GPS's slow wander).
+    vibration_std : tuple of 3 floats
+        White noise the airframe's vibration adds per channel (1 sigma, after the sensor's
+        anti-aliasing filter), on top of ``noise_std``: the two add in variance.
     """
 
     rate_hz: float = 10.0
     noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
     bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
     latency_s: float = 0.0
+    bias_walk: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vibration_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "rate_hz", v.positive("rate_hz", self.rate_hz))
@@ -96,6 +107,15 @@ class SensorSpec:
                                                        v.nonnegative))
         object.__setattr__(self, "bias", v.vector("bias", self.bias, 3))
         object.__setattr__(self, "latency_s", v.nonnegative("latency_s", self.latency_s))
+        object.__setattr__(self, "bias_walk", v.vector("bias_walk", self.bias_walk, 3,
+                                                       v.nonnegative))
+        object.__setattr__(self, "vibration_std", v.vector("vibration_std", self.vibration_std,
+                                                           3, v.nonnegative))
+
+    def sigma(self, j: int) -> float:
+        """Standard deviation of channel ``j``'s white noise: the sensor's and the
+        vibration's, added in variance."""
+        return math.hypot(self.noise_std[j], self.vibration_std[j])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -189,8 +209,9 @@ class SensorSettings:
             sc[SC_GROUP + 4 * g + 2] = CHANNELS[name][0]
             sc[SC_GROUP + 4 * g + 3] = len(CHANNELS[name])
             for j, ch in enumerate(CHANNELS[name]):
-                sc[SC_CH + 2 * ch] = spec.noise_std[j]
+                sc[SC_CH + 2 * ch] = spec.sigma(j)
                 sc[SC_CH + 2 * ch + 1] = spec.bias[j]
+                sc[SC_WALK + ch] = spec.bias_walk[j] * math.sqrt(1.0 / spec.rate_hz)
         ft = np.zeros((max(1, len(self.faults)), F_COLS))
         ft[:, 0] = -1  # unused row
         for i, f in enumerate(self.faults):
@@ -198,14 +219,23 @@ class SensorSettings:
                      min(f.end, 1e300), *f.magnitude)
         return sc, ft
 
+    @property
+    def walks(self) -> bool:
+        """Whether some sensor's bias walks (its draws then follow the white noise's)."""
+        return self.enabled and any(any(getattr(self, n).bias_walk) for n in SENSORS)
+
     def noise(self, n_steps: int) -> np.ndarray:
-        """Standard-normal draws, one per control instant and channel (``(n_steps + 1, 15)``);
-        the first twelve channels are drawn first, as before the accelerometer existed."""
+        """Standard-normal draws, one per control instant and channel (``(n_steps + 1, 15)``,
+        ``(n_steps + 1, 30)`` when a bias walks: the walks' draws follow); the first twelve
+        channels are drawn first, as before the accelerometer existed."""
         if not self.enabled:
             return np.zeros((1, N_CH))
         rng = np.random.default_rng(self.seed)
         first = rng.standard_normal((n_steps + 1, _N_CH_V02))
-        return np.hstack([first, rng.standard_normal((n_steps + 1, N_CH - _N_CH_V02))])
+        blocks = [first, rng.standard_normal((n_steps + 1, N_CH - _N_CH_V02))]
+        if self.walks:
+            blocks.append(rng.standard_normal((n_steps + 1, N_CH)))
+        return np.hstack(blocks)
 
     def max_latency_steps(self, dt: float) -> int:
         """Longest latency in control periods."""
@@ -213,11 +243,13 @@ class SensorSettings:
 
 
 # Sensor state layout inside the scratch buffer (``ss``): per group next sample time, valid,
-# then per channel the held value.
+# fresh (a sample taken at this instant), then per channel the held value and the bias's walk.
 SS_NEXT = 0
 SS_VALID = len(SENSORS)
-SS_HELD = 2 * len(SENSORS)
-SS_SIZE = SS_HELD + N_CH
+SS_FRESH = 2 * len(SENSORS)
+SS_HELD = 3 * len(SENSORS)
+SS_WALK = SS_HELD + N_CH
+SS_SIZE = SS_WALK + N_CH
 
 
 @kernel
@@ -225,17 +257,20 @@ def sensors_init(ss):
     for g in range(len(SENSORS)):
         ss[SS_NEXT + g] = 0.0
         ss[SS_VALID + g] = 0.0
+        ss[SS_FRESH + g] = 0.0
     for c in range(N_CH):
         ss[SS_HELD + c] = 0.0
+        ss[SS_WALK + c] = 0.0
 
 
 @kernel
 def sensors_update(k, t, ring, ring_len, sc, noise, faults, ss, meas, valid):
     """Sample every sensor that is due at instant ``k`` and write what the controller sees.
 
-    ``ring`` (``ring_len`` x ``TRUTH_SIZE``) holds the true state of the last instants (row
-    ``k % ring_len`` is now). ``meas`` (``N_CH``) receives the held values, ``valid`` (``N_CH``)
-    1.0/0.0 per channel.
+    ``ring`` (``ring_len`` rows, the true state of the last instants in its first
+    ``TRUTH_SIZE`` columns; row ``k % ring_len`` is now) is the history. ``meas`` (``N_CH``)
+    receives the held values, ``valid`` (``N_CH``) 1.0/0.0 per channel; ``ss[SS_FRESH + g]`` is
+    1.0 where group ``g`` took a sample now (a frozen sensor's repeats its last value).
     """
     now = k % ring_len
     if sc[SC_ENABLED] == 0.0:
@@ -263,10 +298,17 @@ def sensors_update(k, t, ring, ring_len, sc, noise, faults, ss, meas, valid):
                     jump1 += faults[r, 5]
                     jump2 += faults[r, 6]
         period = sc[SC_GROUP + 4 * g]
+        ss[SS_FRESH + g] = 0.0
         if t + 1e-12 >= ss[SS_NEXT + g]:
             ss[SS_NEXT + g] += period
             if ss[SS_NEXT + g] < t:  # catch up after a long step
                 ss[SS_NEXT + g] = t + period
+            for j in range(nc):  # the bias walks at the sensor's rate
+                c = c0 + j
+                if sc[SC_WALK + c] != 0.0:
+                    ss[SS_WALK + c] += sc[SC_WALK + c] * noise[k, N_CH + c]
+            if not dropout:
+                ss[SS_FRESH + g] = 1.0
             if not dropout and not frozen:
                 lat = int(sc[SC_GROUP + 4 * g + 1])
                 if lat > k:
@@ -277,6 +319,8 @@ def sensors_update(k, t, ring, ring_len, sc, noise, faults, ss, meas, valid):
                     jump = jump0 if j == 0 else (jump1 if j == 1 else jump2)
                     val = (ring[row, c] + sc[SC_CH + 2 * c + 1] + jump
                            + sc[SC_CH + 2 * c] * noise[k, c])
+                    if sc[SC_WALK + c] != 0.0:
+                        val += ss[SS_WALK + c]
                     ss[SS_HELD + c] = val
                 ss[SS_VALID + g] = 1.0
         if dropout:

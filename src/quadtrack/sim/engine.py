@@ -19,17 +19,18 @@ from quadtrack.control.registry import (
     scenario_eso,
 )
 from quadtrack.errors import InputError
+from quadtrack.estimation.ekf import RING_WIDTH
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.scenario.paper import Scenario, SimulationSettings
-from quadtrack.sensors.model import N_CH, TRUTH_SIZE
+from quadtrack.sensors.model import N_CH
 from quadtrack.sensors.model import SENSORS as SENSOR_NAMES
 from quadtrack.sim.layout import N_COLUMNS, controller_columns, controller_units
 from quadtrack.sim.loop import B_SIZE, Buffers, RunArrays, buffers, closed_loop, run_message
 from quadtrack.sim.result import SimResult
 from quadtrack.sim.status import STATUS_NAMES, flight_status
 
-__all__ = ["PackedRun", "controller_input_limits", "finish", "pack", "simulate",
-           "with_controller"]
+__all__ = ["PackedRun", "controller_input_limits", "finish", "flies_on_filter", "navigation",
+           "pack", "simulate", "with_controller"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,7 @@ class PackedRun:
     noise: np.ndarray
     wind: np.ndarray
     metrics: np.ndarray
+    nav: np.ndarray
     ring_len: int
 
     def arrays(self) -> RunArrays:
@@ -113,11 +115,11 @@ def run_memory(scenario: Scenario, recorded_rows: int = 0) -> int:
     n = sim.n_steps + 1
     b = 8 * (recorded_rows * N_COLUMNS)
     if scenario.sensors.enabled:
-        b += 8 * n * N_CH
+        b += 8 * n * N_CH * (2 if scenario.sensors.walks else 1)
     if not scenario.wind.calm:
         b += 8 * n * 3 * 4  # the series and the turbulence filter's work arrays
     lat = max(getattr(scenario.sensors, name).latency_s for name in SENSOR_NAMES)
-    b += 8 * TRUTH_SIZE * (lat / sim.dt + 2)
+    b += 8 * RING_WIDTH * (lat / sim.dt + 2)
     return int(b)
 
 
@@ -129,7 +131,7 @@ def check_memory(scenario: Scenario, recorded_rows: int = 0) -> None:
     sim = scenario.simulation
     lat_name = max(SENSOR_NAMES, key=lambda n: getattr(scenario.sensors, n).latency_s)
     lat = getattr(scenario.sensors, lat_name).latency_s
-    if 8 * TRUTH_SIZE * lat / sim.dt > need / 2:
+    if 8 * RING_WIDTH * lat / sim.dt > need / 2:
         field, value, what = f"sensors.{lat_name}.latency_s", lat, f"{lat / sim.dt:.3g} periods"
     else:
         field, value = "simulation.duration", sim.duration
@@ -189,6 +191,7 @@ def pack(scenario: Scenario, controller: str, *, recorded_rows: int = 0) -> Pack
         noise=scenario.sensors.noise(n),
         wind=wind,
         metrics=metric_settings_array(scenario.metrics),
+        nav=navigation(scenario, controller),
         ring_len=scenario.sensors.max_latency_steps(sim.dt) + 1,
     )
 
@@ -202,7 +205,20 @@ def with_controller(run: PackedRun, scenario: Scenario, controller: str) -> Pack
     v.choice("controller", controller, CONTROLLER_NAMES)
     return replace(run, kind=CONTROLLER_NAMES.index(controller),
                    gains=pack_gains(controller, scenario),
-                   eso=scenario_eso(controller, scenario).pack())
+                   eso=scenario_eso(controller, scenario).pack(),
+                   nav=navigation(scenario, controller))
+
+
+def flies_on_filter(scenario: Scenario, controller: str) -> bool:
+    """Whether ``controller`` flies on the navigation filter in ``scenario``
+    (``[estimation]``, its source's choice by default; never with perfect sensors)."""
+    kind = scenario.estimation.kind_for(controller, controller_spec(controller).navigation)
+    return kind == "ekf" and scenario.sensors.enabled
+
+
+def navigation(scenario: Scenario, controller: str) -> np.ndarray:
+    """The navigation filter's packed configuration for ``controller`` in ``scenario``."""
+    return scenario.estimation.pack(scenario.sensors, flies_on_filter(scenario, controller))
 
 
 def simulate(scenario: Scenario | None = None, controller: str = "RAS-BSC") -> SimResult:

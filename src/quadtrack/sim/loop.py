@@ -5,6 +5,8 @@ The period's steps are the kernels of :mod:`quadtrack.sim.period`, called here i
 Per control period ``k`` (``t_k = k dt``, 400 Hz in the paper):
 
 1. sensors: sample what is due from the true state (perfect in the paper model) and hold it;
+   for a controller that flies on it, the navigation filter propagates with the IMU and fuses
+   what was sampled (:mod:`quadtrack.estimation.ekf`): the controller reads its estimates;
 2. reference at ``t_k``;
 3. controller, first half: commanded ``u`` from the measurement, the ESO estimate and the
    reference (a channel without a valid measurement is replaced by the ESO's prediction); the
@@ -37,12 +39,12 @@ import numpy as np
 from quadtrack._jit import kernel
 from quadtrack.analysis.streaming import acc_reset
 from quadtrack.control._dispatch import uses_estimate, uses_specific_force
+from quadtrack.estimation.ekf import NV_ON, RING_WIDTH
 from quadtrack.observer.eso import H_SIZE, WORK_ROWS
 from quadtrack.plant.integrate import STATE_SIZE
 from quadtrack.plant.integrate import WORK_ROWS as PLANT_WORK_ROWS
 from quadtrack.plant.rigid_body import PC_BOX_MAX, PC_BOX_MIN, PC_CRASH_COS, PC_KIND, PLANT_RIGID
 from quadtrack.reference.trajectory import reference_into
-from quadtrack.sensors.model import TRUTH_SIZE
 from quadtrack.sim.period import (
     B_POSITION,
     B_RATE,
@@ -58,6 +60,7 @@ from quadtrack.sim.period import (
     law_of,
     measured_output,
     measured_rates,
+    navigate,
     period_views,
     record,
     sense,
@@ -92,6 +95,7 @@ class RunArrays(NamedTuple):
     noise: np.ndarray  #: standard-normal draws (``n_steps + 1`` x ``N_CH``), 2-D
     wind: np.ndarray  #: wind velocity per instant (rows x 3), 2-D
     metrics: np.ndarray  #: metric settings of the streamed accumulator (``MS_*``)
+    nav: np.ndarray  #: the navigation filter's configuration (``NV_*``)
 
 
 class Buffers(NamedTuple):
@@ -100,7 +104,7 @@ class Buffers(NamedTuple):
     scratch: np.ndarray  #: ``SCRATCH_SIZE``
     plant: np.ndarray  #: the plant integrator's work rows (``PLANT_WORK_SHAPE``)
     eso: np.ndarray  #: the ESO's work rows (``ESO_WORK_SHAPE``)
-    ring: np.ndarray  #: sensor history, ``ring_len`` x ``TRUTH_SIZE``
+    ring: np.ndarray  #: history, ``ring_len`` x ``RING_WIDTH`` (sensors' truth, filter)
 
 
 #: Shapes of the work buffers, declared once.
@@ -121,7 +125,7 @@ def buffers(ring_len: int = 1, runs: int | None = None) -> Buffers:
     lead = () if runs is None else (runs,)
     return Buffers(np.zeros((*lead, SCRATCH_SIZE)), np.zeros((*lead, *PLANT_WORK_SHAPE)),
                    np.zeros((*lead, *ESO_WORK_SHAPE)),
-                   np.zeros((*lead, max(1, ring_len), TRUTH_SIZE)))
+                   np.zeros((*lead, max(1, ring_len), RING_WIDTH)))
 
 
 def crash_reason(x: np.ndarray, pc: np.ndarray) -> str:
@@ -162,7 +166,8 @@ def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
         acc_reset(acc)
     rigid = run.plant[PC_KIND] == PLANT_RIGID
     est = uses_estimate(kind)
-    need_f = uses_specific_force(kind)
+    nav_on = run.nav[NV_ON] != 0.0
+    need_f = uses_specific_force(kind) or nav_on
     start(x, dt, n_sub, run, per, need_f)
     status = OK
     n_rec = 0
@@ -170,14 +175,17 @@ def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
     for k in range(n_steps + 1):
         t = k * dt
         sense(k, t, x, run, per, buf.ring, need_f)  # 1. sensors
-        measured_output(k == 0, est, per, run.options)
-        measured_rates(rigid, per)
+        if nav_on:  # the navigation filter
+            navigate(k, k == 0, rigid, run, per, buf.ring, dt)
+        else:
+            measured_output(k == 0, est, per, run.options)
+            measured_rates(rigid, per)
         reference_into(t, run.reference, per.ref)  # 2. reference
         finite = command(kind, per, law, dt)  # 3. controller, first half
         actuate(k, x, run, per, finite)  # 4. actuation
         commit(kind, per, law, dt)  # 5. controller, second half
         if streaming:  # 6. record
-            accumulate(acc, t, x, run, per, est)
+            accumulate(acc, t, x, run, per, est, nav_on)
         if recording and k % rec_every == 0 and n_rec < rec.shape[0]:
             record(rec[n_rec], k, t, x, run, per)
             n_rec += 1

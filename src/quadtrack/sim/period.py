@@ -6,11 +6,15 @@ A period ``k`` (``t_k = k dt``) is, in this order:
     the true state into the sensor history; every sensor that is due sampled and held
     (``meas``, ``valid``); for the controllers that read it, the accelerometer's specific force
     and the input the rotors deliver now (``imu``);
-``measured_output``
+``navigate`` (a controller that flies on the navigation filter)
+    the filter (:mod:`quadtrack.estimation.ekf`) propagated with the IMU and corrected with
+    what the sensors sampled; ``y``, the rates and the specific force are its estimates (the
+    ESO, for a controller that has one, is started from its first);
+``measured_output`` (the others)
     the controller's ``y = [P, Theta]``: the held measurement, a channel without a valid
     sample replaced by the ESO's prediction for the controllers that fly on it (the ESO is
     started from the first measurement);
-``measured_rates``
+``measured_rates`` (the others)
     ``[P', Theta']`` (Euler-angle rates of the measured body rates);
 ``command``
     the controller's first half: ``u`` from ``y``, the rates, the ESO estimate and the
@@ -57,6 +61,7 @@ from quadtrack.control.options import O_D2_ACCEL, O_ESO_APPLIED
 from quadtrack.control.registry import AUX_SIZE, CS_SIZE, IMU_F, IMU_SIZE, IMU_U
 from quadtrack.control.spec import IO_ATT, IO_U
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
+from quadtrack.estimation.ekf import N_V, NAV_SIZE, nav_output, nav_step
 from quadtrack.observer.eso import H_SIZE, H_X1, H_X2, H_X4, eso_init_into, eso_step
 from quadtrack.plant.integrate import STATE_SIZE, plant_advance, specific_force_into
 from quadtrack.plant.rigid_body import (
@@ -126,7 +131,9 @@ _S_WA = _S_SS + SS_SIZE
 _S_WB = _S_WA + 3
 _S_STATE = _S_WB + 3  # Euler angles and rates of the true state (6)
 _S_IMU = _S_STATE + 6
-SCRATCH_SIZE = _S_IMU + IMU_SIZE
+_S_YV = _S_IMU + IMU_SIZE
+_S_NAV = _S_YV + 6
+SCRATCH_SIZE = _S_NAV + NAV_SIZE
 
 
 class Period(NamedTuple):
@@ -154,6 +161,8 @@ class Period(NamedTuple):
     wb: np.ndarray  #: wind at its end (3)
     state: np.ndarray  #: Euler angles and their rates of the true state (6)
     imu: np.ndarray  #: specific force and delivered input (``IMU_*``)
+    yv: np.ndarray  #: 1.0 where ``y`` holds a measurement or an estimate (6)
+    nav: np.ndarray  #: the navigation filter's state (``NAV_SIZE``)
 
 
 class Law(NamedTuple):
@@ -179,7 +188,8 @@ def period_views(scratch):
                   scratch[_S_MEAS:_S_MEAS + N_CH], scratch[_S_VALID:_S_VALID + N_CH],
                   scratch[_S_SS:_S_SS + SS_SIZE], scratch[_S_WA:_S_WA + 3],
                   scratch[_S_WB:_S_WB + 3], scratch[_S_STATE:_S_STATE + 6],
-                  scratch[_S_IMU:_S_IMU + IMU_SIZE])
+                  scratch[_S_IMU:_S_IMU + IMU_SIZE], scratch[_S_YV:_S_YV + 6],
+                  scratch[_S_NAV:_S_NAV + NAV_SIZE])
 
 
 @kernel(inline=True)
@@ -353,6 +363,7 @@ def measured_output(init, est, per, opts):
     y, xh, valid = per.y, per.xh, per.valid
     for i in range(6):
         y[i] = per.meas[i]
+        per.yv[i] = valid[i]
     if init:
         eso_init_into(y, opts, xh)
     if est:
@@ -361,6 +372,19 @@ def measured_output(init, est, per, opts):
                 y[i] = xh[H_X1 + i]
             if valid[3 + i] == 0.0:
                 y[3 + i] = xh[H_X4 + i]
+
+
+@kernel(inline=True)
+def navigate(k, init, rigid, run, per, ring, dt):
+    """2. The navigation filter at instant ``k`` (``run.nav``; its history in the columns of
+    ``ring`` after the sensors' truth): ``y``, the rates and ``imu``'s specific force are its
+    estimates, all valid; with ``init``, the ESO started from them."""
+    nav_step(k, per.nav, per.meas, per.ss, run.sensors, run.nav, ring, run.model[V_G], dt)
+    nav_output(per.nav, per.meas, rigid, per.y, per.rates, per.imu[IMU_F:IMU_F + 3])
+    for i in range(6):
+        per.yv[i] = 1.0
+    if init:
+        eso_init_into(per.y, run.options, per.xh)
 
 
 @kernel(inline=True)
@@ -405,15 +429,16 @@ def estimate(per, law, u_applied, dt, work):
     """7. The ESO to ``t + dt`` with ``y``, its validity and the input held: ``u_applied``, or
     the command with ``options.eso_input = "commanded"``."""
     u = u_applied if law.options[O_ESO_APPLIED] != 0 else per.aux[IO_U:IO_U + 4]
-    eso_step(per.xh, per.y, per.valid[0:6], u, law.model, law.eso, law.options, dt, work)
+    eso_step(per.xh, per.y, per.yv, u, law.model, law.eso, law.options, dt, work)
 
 
 # -- what a period leaves ----------------------------------------------------------------------
 
 
 @kernel(inline=True)
-def accumulate(acc, t, x, run, per, est):
-    """6. The streamed metrics of instant ``t`` into ``acc``."""
+def accumulate(acc, t, x, run, per, est, nav_on):
+    """6. The streamed metrics of instant ``t`` into ``acc``; the velocity estimate's error is
+    the ESO's, else the navigation filter's."""
     hd = wrap_angle(per.state[2] - per.ref[REF_PSI]) * (180.0 / math.pi)
     truth, ref = per.truth, per.ref
     ev2 = -1.0
@@ -421,6 +446,10 @@ def accumulate(acc, t, x, run, per, est):
         ev2 = 0.0
         for i in range(3):
             ev2 += (per.xh[H_X2 + i] - truth[6 + i]) ** 2
+    elif nav_on:
+        ev2 = 0.0
+        for i in range(3):
+            ev2 += (per.nav[N_V + i] - truth[6 + i]) ** 2
     acc_update(acc, run.metrics, t, truth[0] - ref[REF_P], truth[1] - ref[REF_P + 1],
                truth[2] - ref[REF_P + 2], hd, per.aux[IO_U:IO_U + 4], per.u_app,
                math.acos(min(1.0, max(-1.0, tilt_cosine(x, run.plant)))), ev2)
