@@ -184,8 +184,14 @@ def test_the_lane_engine_flies_it_as_the_scalar_engine(name, scenario):
     scalar engine: the same statuses and periods, final states within 1e-9 and metrics within
     1e-9 (the lanes agree to rounding: fused multiply-adds, vectorised transcendentals within
     2 ulp). A controller whose kernels the tracer cannot read fails here, by name, instead of
-    quietly flying scalar."""
-    sc = load_scenario(scenario).with_overrides({"simulation.duration": 1.5})
+    quietly flying scalar. The F450 starts 1 m above its take-off level: on the ground, lift-off
+    is a comparison of thrust and weight that the engines' rounding can tip either way
+    (docs/kernels.md), and BSC's start on the raw, vibrating gyro tips it in one run of four
+    (final states 1e-7 apart; started in the air, 2e-13)."""
+    over = {"simulation.duration": 1.5}
+    if scenario != "paper":
+        over["initial.position"] = [-5.0, 3.0, 1.0]
+    sc = load_scenario(scenario).with_overrides(over)
     base = pack(sc, name)
     runs = []
     for k in range(4):

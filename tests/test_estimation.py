@@ -176,3 +176,20 @@ def test_on_the_filter_the_baselines_velocity_error_is_small():
     r = qt.simulate(sc, "INDI")
     assert r.status == "ok"
     assert r.streamed_metrics["estimate_rmse_mps"] < 0.1
+
+
+def test_a_filter_past_its_gate_resets_to_the_measurements():
+    """The vehicle stops dead at 1 s (an impact the IMU does not see, as a ground contact in
+    the plant): every GPS sample is then past the 5-sigma gate. After ``reset_after_s`` (1 s)
+    of rejections the velocity, then the position, are reset to the GPS (measured: 0.05 m/s at
+    2.1 s, 0.02 m at 2.5 s); without the reset the estimate would run away at 3 m/s."""
+    t = np.arange(2401) * DT
+    truth = np.zeros((t.size, 15))
+    truth[:, 14] = G
+    truth[:, 0] = np.where(t < 1.0, 3.0 * t, 3.0)
+    truth[:, 6] = np.where(t < 1.0, 3.0, 0.0)
+    est, _ = replay(truth, SensorSettings(enabled=True, seed=1), dt=DT)
+    assert abs(est[np.searchsorted(t, 1.5), 3]) > 2.0  # still rejected half a second on
+    after = t > 3.0
+    assert np.max(np.abs(est[after, 3])) < 0.2
+    assert np.max(np.abs(est[after, 0] - 3.0)) < 0.2

@@ -17,6 +17,7 @@ import pytest
 from quadtrack._jit import kernel
 from quadtrack.analysis.streaming import G_SAT, metrics_from_accumulator
 from quadtrack.campaign.batch import fly_batch
+from quadtrack.control.geometric import SE3Gains
 from quadtrack.disturbance.sinusoid import D_PHASE
 from quadtrack.lanes import trace as tr
 from quadtrack.lanes.engine import _Program, fly_lanes
@@ -305,8 +306,17 @@ def test_lane_engine_agrees_on_the_realistic_f450():
     np.testing.assert_array_equal(acc[:, sat], acc2[:, sat])
 
 
+#: SE3's equal-bandwidth position loop (its defaults are PX4's, stiffer: with them the lightest
+#: run saturates too, and its saturated moments meet ties that rounding tips)
+_SLOW = {"controller_gains.SE3.kx": list(SE3Gains.procedure().kx),
+         "controller_gains.SE3.kv": list(SE3Gains.procedure().kv)}
+
+
 def test_se3s_integrals_fly_in_lanes():
-    """SE3 with its integrals on (they are off by default; a tuning searches them): lanes agree
+    """SE3 with both its integrals on (the attitude's is off by default; a tuning searches it),
+    without its thrust vector's limits (Lee et al.'s law), on the raw sensors and with the
+    equal-bandwidth position loop (with PX4's stiffer one the lightest run saturates as well,
+    and its saturated moments meet ties that rounding tips: 1e-7 apart after 3 s): lanes agree
     with the scalar engine on the F450, 0.9 to 1.4 of its model's mass, where the integrals
     carry the weight the model lacks or has too much and, from 1.2, the rotors saturate while
     the integrals hold (conditional integration; measured: final states 3.8e-12 relative).
@@ -314,7 +324,8 @@ def test_se3s_integrals_fly_in_lanes():
     whether a saturated period integrated (the lanes ended tens of per cent away after 3 s, as
     did the scalar engine with the mass one ulp larger); the logic is tested in test_se3.py."""
     over = {"simulation.duration": 3.0, "controller_gains.SE3.ki": [0.4, 0.4, 2.0],
-            "controller_gains.SE3.kI": [4.8, 4.8, 1.2]}
+            "controller_gains.SE3.kI": [4.8, 4.8, 1.2], "controller_gains.SE3.tilt_max_deg": 90.0,
+            "estimation.kind": "none", **_SLOW}
     sc = load_scenario("f450-bench").with_overrides(over)
     runs = _mass_sweep(sc, "SE3", 6, 0.9, 0.1)
     (st, per, acc, fl), (st2, per2, acc2, fs), rep = _both_engines(runs)
@@ -325,7 +336,10 @@ def test_se3s_integrals_fly_in_lanes():
     for a, b in zip(fl, fs, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(acc, acc2, rtol=1e-9, atol=1e-10)
-    off = load_scenario("f450-bench").with_overrides({"simulation.duration": 3.0})
+    off = load_scenario("f450-bench").with_overrides({
+        "simulation.duration": 3.0, "controller_gains.SE3.ki": [0.0, 0.0, 0.0],
+        "controller_gains.SE3.kI": [0.0, 0.0, 0.0], "controller_gains.SE3.tilt_max_deg": 90.0,
+        "estimation.kind": "none", **_SLOW})
     plain = [dataclasses.replace(r, gains=pack(off, "SE3").gains) for r in runs]
     fo: list = []
     fly_batch(plain, fo, engine="scalar")

@@ -104,7 +104,10 @@ r = q.simulate(sc, "SMC")
 def err(r):
     e = q.run_metrics(r)["rmse"]
     return float(np.sqrt(e["x_m"] ** 2 + e["y_m"] ** 2 + e["z_m"] ** 2))
-ratio = err(r) / err(q.simulate(sc, "SE3"))
+from quadtrack._config import to_dict
+from quadtrack.control.geometric import SE3Gains
+proc = {f"controller_gains.SE3.{k}": v for k, v in to_dict(SE3Gains.procedure()).items()}
+ratio = err(r) / err(q.simulate(sc.with_overrides(proc), "SE3"))
 fc = q.FlightController("SMC", gains=sc.controller_gains.of("SMC"))
 cmd = fc.step(0.0, [0, 0, 0], [0, 0, 0], {"position": [0, 0, 0], "velocity": [0, 0, 0],
               "heading": 0.0}, velocity=[0, 0, 0], angular_rate=[0, 0, 0])
@@ -114,8 +117,8 @@ print(r.status, ratio, hover, v.holds, v.figures["worst_pm_deg"])
 """, with_smc).splitlines()[-1].split()
     status, ratio, hover, holds, pm = out
     assert status == "ok"
-    # the paper's 20 s, from its start: measured 1.4 times SE3's error (the other cascade on
-    # measured velocity and rates)
+    # the paper's 20 s, from its start: measured 1.4 times the error of SE3 at the same
+    # equal-bandwidth procedure (the other cascade on measured velocity and rates)
     assert float(ratio) < 2.0
     assert float(hover) == pytest.approx(1.0, rel=1e-12)  # at rest on the reference: m g
     assert holds == "True" and float(pm) >= 45.0

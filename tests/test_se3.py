@@ -12,8 +12,10 @@ from quadtrack.control.geometric import PX4_DEFAULTS, SEARCH_SPACE, SE3Gains
 from quadtrack.disturbance import SinusoidalDisturbance
 
 CALM = SinusoidalDisturbance(onset=1e9)
-#: A position loop near PX4's (poles about -0.2 and a damped pair), fast enough to settle in 40 s.
-FAST = {"kx": (1.0, 1.0, 1.0), "kv": (2.0, 2.0, 2.0), "ki": (0.5, 0.5, 0.5)}
+#: A position loop near PX4's (poles about -0.2 and a damped pair), fast enough to settle in 40 s;
+#: Lee et al.'s law without the thrust vector's limits, so that the actuation clips.
+FAST = {"kx": (1.0, 1.0, 1.0), "kv": (2.0, 2.0, 2.0), "ki": (0.5, 0.5, 0.5),
+        "tilt_max_deg": 90.0}
 
 
 def _hover(mass: float, duration: float, z0: float = 2.0, **gains) -> q.SimResult:
@@ -31,6 +33,7 @@ def _hover_scenario(mass: float, duration: float, z0: float = 2.0, **gains) -> q
     sc = sc.with_overrides({f"controller_gains.SE3.{k}": list(v) for k, v in
                             [("kx", g.kx), ("kv", g.kv), ("ki", g.ki), ("kI", g.kI),
                              ("i_max", g.i_max)]})
+    sc = sc.with_overrides({"controller_gains.SE3.tilt_max_deg": g.tilt_max_deg})
     return sc
 
 
@@ -68,8 +71,14 @@ def test_the_integral_does_not_wind_up_while_the_thrust_is_saturated():
     assert np.all(dz[held] == 0.0) and np.any(dz[~held] != 0.0)
 
 
-def test_the_default_is_lee_et_als_law_and_the_space_reaches_px4():
-    for g in (SE3Gains(), SE3Gains.lee2010()):
+def test_the_default_is_px4s_stiffness_and_the_space_reaches_it():
+    """The defaults: PX4's position loop in Lee et al.'s form with Goodarzi et al.'s position
+    integral (PX4's velocity integral), no attitude integral; Lee et al.'s own gains and their
+    law as printed have no integrals."""
+    g = SE3Gains()
+    assert g.kx == pytest.approx((0.95 * 1.8, 0.95 * 1.8, 4.0)) and g.kv == (1.8, 1.8, 4.0)
+    assert g.ki == (0.4, 0.4, 2.0) and g.kI == (0.0, 0.0, 0.0)
+    for g in (SE3Gains.lee2010(), SE3Gains.lee2010_structure(), SE3Gains.procedure()):
         assert g.ki == (0.0, 0.0, 0.0) and g.kI == (0.0, 0.0, 0.0)
     dims = {d.name: d for d in SEARCH_SPACE}
     for name, px4 in PX4_DEFAULTS.items():

@@ -4,14 +4,15 @@ At hover with the controller's model exact (small angles, zero yaw), every basel
 into single-input loops per axis, each closed around the loops inside it. With ``A(s) = 1 /
 (tau_m s + 1)`` the motor (1 when the actuation has no motor model) and ``D(s)`` a delay (a
 third-order Padé approximant) of half a control period (the zero-order hold) plus the latency
-and half the sample interval of the sensor the loop reads, the open loops broken at the plant
-input are (moments and accelerations normalised by ``J`` and ``m``; ``T = L / (1 + L)``):
+and half the sample interval of the sensor the loop reads (on the navigation filter: the
+IMU's), the open loops broken at the plant input are (moments and accelerations normalised by
+``J`` and ``m``; ``T = L / (1 + L)``):
 
 PID (PX4 cascade, :mod:`quadtrack.control.pid`)
-    rate ``L_w = (k_w + k_wi/s) A D_att / s``; attitude ``L_a = k_a T_w / s`` (the yaw's with
-    ``yaw_weight k_a``); velocity ``L_v = (k_v + k_vi/s) T_a D_pos / s`` (x, y: the tilt
-    closes through the attitude loop, ``a = g theta``); vertical velocity ``L_vz = (k_v + k_vi
-    / s) A D_pos / s``; position ``L_p = k_p T_v / s``.
+    rate ``L_w = (k_w + k_wi/s + k_wd s w_c / (s + w_c)) A D_att / s``; attitude ``L_a = k_a
+    T_w / s`` (the yaw's too: PX4 divides its gain by the yaw weight); velocity ``L_v = (k_v +
+    k_vi/s) T_a D_pos / s`` (x, y: the tilt closes through the attitude loop, ``a = g theta``);
+    vertical velocity ``L_vz = (k_v + k_vi / s) A D_pos / s``; position ``L_p = k_p T_v / s``.
 ADRC (:mod:`quadtrack.control.adrc`)
     per channel the LESO and PD form one controller ``u = C_r(s) r + C_y(s) y`` (Gao 2003,
     r's derivatives zero for the attitude) when the LESO is driven by the command through its
@@ -147,15 +148,22 @@ def _sensor_delay(spec, enabled: bool) -> float:
     return spec.latency_s + 0.5 / spec.rate_hz
 
 
-def _delays(scenario, measurements) -> tuple[float, float, float]:
+def _delays(scenario, measurements, on_filter: bool = False) -> tuple[float, float, float]:
     """(attitude, horizontal, vertical) loop delays [s] in ``scenario`` of a controller that
     reads ``measurements`` (its registry entry's): the slowest sensor each loop reads, the
-    rates' (gyro, GPS velocity) only where it reads them."""
+    rates' (gyro, GPS velocity) only where it reads them. On the navigation filter
+    (``on_filter``) every loop reads the filter's estimate, whose fast part is the IMU's:
+    the gyro's and the accelerometer's delay (the GPS's and the barometer's latency only
+    reach it through their slow corrections)."""
     s = scenario.sensors
     half = 0.5 * scenario.simulation.dt
 
     def late(*specs):
         return half + max(_sensor_delay(x, s.enabled) for x in specs)
+
+    if on_filter and s.enabled:
+        imu = late(s.gyro, s.accel)
+        return imu, imu, imu
 
     rate = (s.gyro,) if "angular_rate" in measurements else ()
     vel = (s.gps_velocity,) if "velocity" in measurements else ()
@@ -199,7 +207,8 @@ def hover_loops(controller: str, gains, scenario) -> dict[str, object]:
         num, den = ct.pade(t, 3)
         return ct.tf(num, den)
 
-    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario, spec.measurements))
+    on_filter = scenario.estimation.kind_for(controller, spec.navigation) == "ekf"
+    d_att, d_hor, d_ver = (delay(t) for t in _delays(scenario, spec.measurements, on_filter))
     return spec.hover_loops(gains, scenario, Hover(ct, s, A, d_att, d_hor, d_ver,
                                                    scenario.vehicle.gravity))
 

@@ -20,7 +20,7 @@ def uses_estimate(kind):
 @kernel(inline=True)
 def uses_specific_force(kind):
     """Whether controller ``kind`` reads the accelerometer and the delivered input (``imu``)."""
-    return kind == 6
+    return kind == 4 or kind == 6
 
 
 @kernel(inline=True)
@@ -36,9 +36,9 @@ def controller_compute(kind, y, rates, xh, ref, imu, cs, gp, cvp, umax, opts, dt
     elif kind == 2:  # RAS-BSC
         backstepping.controller_compute(2, y, rates, xh, ref, cs, gp, cvp, umax, opts, dt, io, aux)
     elif kind == 3:  # SE3
-        geometric.se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux)
+        geometric.se3_compute(y, rates, ref, cs, gp, cvp, umax, dt, io, aux)
     elif kind == 4:  # PID
-        pid.pid_compute(y, rates, ref, cs, gp, cvp, umax, io, aux)
+        pid.pid_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux)
     elif kind == 5:  # ADRC
         adrc.adrc_compute(y, ref, cs, gp, cvp, umax, io, aux)
     elif kind == 6:  # INDI

@@ -34,32 +34,47 @@ conditional integration on the actuation's report, as PID's rate integral).
 
 Departures from the source, and why:
 
-- ``W_d`` (the desired angular velocity) is the backward difference of ``R_d`` over one control
-  period, ``hat(W_d) = R_d'(R_d - R_d,prev)/dt`` (its skew part), and ``Wdot_d`` is taken as zero:
-  the paper obtains both from the derivatives of ``F_d``, which need the reference's jerk and snap
-  and the measured acceleration; quadtrack's references give position, velocity and acceleration.
-- The first period has no previous ``R_d``: ``W_d = 0`` there.
-- Thrust is never negative (``u1 = max(f, 0)``), as rotors cannot pull.
+- ``W_d`` (the desired angular velocity): the paper differentiates ``R_d``, whose ``b3_d = F_d
+  / |F_d|`` moves with ``F_d' = m (-k_x e_v - k_v e_a + j_d)``: the feedback part needs the
+  measured acceleration. The default (``attitude_rate = "difference"``) differentiates ``R_d``
+  numerically, ``hat(W_d) = R_d'(R_d - R_d,prev)/dt`` (its skew part), with ``Wdot_d = 0``: on
+  the navigation filter's estimate (the state estimate Lee et al. assume) this is smooth. On
+  the raw sensors a 400 Hz velocity would carry its noise into ``W_d``. ``attitude_rate =
+  "reference"`` keeps the reference's part only (as Mellinger & Kumar, ICRA 2011, eq. (7)):
+  ``b3_d' = (F' - (F'.b3_d) b3_d) / |F_d|`` with ``F' = m j_d``, ``W_d = (-b3_d'.b2_d,
+  b3_d'.b1_d, psi_d' b3_d.e3)`` in the desired body axes and ``Wdot_d`` its backward
+  difference (a function of the reference alone, no sensor noise; the paper's needs the snap).
+  Measured, it loses the lead the feedback part gives the attitude loop: on ``f450-realistic``
+  the position loop drifts into a slow x oscillation and loses track (4.6 m stage-2 RMSE
+  against 0.07 m).
+- The first period has no previous ``W_d`` (``R_d``): ``Wdot_d = 0`` (``W_d = 0``) there.
+- Thrust is never negative (``u1 = max(f, 0)``), as rotors cannot pull. ``thrust =
+  "vertical"`` (an option; Lee et al. project ``F_d`` on ``b3``, the default ``"projected"``)
+  holds the vertical force instead: ``u1 = F_d,z / b3_z``, as RAS-BSC and ADRC fly.
 
 Measurements: position, velocity, attitude and body angular velocity (the engine hands it the
 measured velocity and Euler-angle rates; ``W`` is computed from them with the ZYX kinematics). It
 does not use the ESO.
 
-Gains (:class:`SE3Gains`), by the stated procedure of ``docs/controllers.md``: the linearised
-translational error dynamics ``e'' = -k_x/m e - k_v/m e'`` get the closed-loop poles of RAS-BSC's
-position loop under Table 2 (``-k1``, ``-k2``): ``k_x/m = k1 k2``, ``k_v/m = k1 + k2``; the
-attitude loop gets poles ``-4, -8`` (roll, pitch) and ``-2, -4`` (yaw) rad/s, five and ten times
-the fastest position pole, as a cascade needs (with RAS-BSC's attitude poles, -2 and -1, the
-circle lags by 20 cm): ``k_R/J = a b``, ``k_W/J = a + b``. The position loops have equal
-bandwidth, so the comparison is one of structure, not of gain. The integrals are off by
-default (``ki = kI = 0``: Lee et al.'s law). PID's rule for them, a pole ten times below the
-slower pole of its loop (``k_i = 0.1 min(a, b)(a + b)``: 0.045 in x and y, 0.018 in z; ``k_I``
-4.8 and 1.2), was measured and not kept: it takes the ``f450-realistic`` flight's altitude
-offset (the F450 is 10 % heavier than its controller believes) from 9.8 m to 1.0 m over its
-last 50 s and the standard bench's score from 1.27 to 1.23, but so slow an integrator unwinds
-the start's transient for tens of seconds: the paper study's error at the end of stage 1 grows
-from 5 to 63 mm (docs/controllers.md). A tuning searches both integrals from zero
-(``SEARCH_SPACE``).
+Gains (:class:`SE3Gains`): Lee et al.'s structure at the stiffness of the vehicle's flight
+stack, by a stated rule. Their own gains, normalised by their 4.34 kg vehicle's mass and inertia
+(:meth:`SE3Gains.lee2010`), put a position loop of 4 rad/s over an attitude loop whose slow pole
+is at -3.9 rad/s on the F450: it crashes on ``f450-realistic`` and on the paper's study. At hover
+the law's position PD is PX4's position-velocity cascade (``k_x = K_p K_v``, ``k_v = K_v``, and
+Goodarzi et al.'s integral ``k_i = K_vi``), so the default position loop is PX4 v1.14's
+defaults in that form: ``k_x = (1.71, 1.71, 4.0)``, ``k_v = (1.8, 1.8, 4.0)``, ``k_i = (0.4,
+0.4, 2.0)``. PX4's attitude cascade in the same form (``k_R = K_a K_w`` = 136, ``k_W = K_w`` =
+20.9) has a 29 deg phase margin at hover with the F450's 40 ms motors (PX4 damps it with the
+rate D, for which Lee's PD has no place), below the certificate's 45 deg: the attitude keeps
+the procedure's poles, -4, -8 rad/s (roll, pitch) and -2, -4 (yaw) (``k_R/J = a b``, ``k_W/J =
+a + b``: 49 and 62 deg). No attitude integral, as Lee et al. The thrust vector is limited as
+PID's (tilt 45 deg, vertical priority with a 0.3 horizontal margin).
+:meth:`SE3Gains.procedure` is the equal-bandwidth set of ``docs/controllers.md`` (``--gains
+procedure``): the linearised translational error dynamics ``e'' = -k_x/m e - k_v/m e'`` get the
+closed-loop poles of RAS-BSC's position loop under Table 2 (``-k1``, ``-k2``): ``k_x/m = k1
+k2``, ``k_v/m = k1 + k2``; the attitude loop gets poles ``-4, -8`` (roll, pitch) and ``-2, -4``
+(yaw) rad/s: ``k_R/J = a b``, ``k_W/J = a + b``; no integrals. A tuning searches both integrals
+from zero (``SEARCH_SPACE``).
 """
 
 from __future__ import annotations
@@ -73,10 +88,11 @@ from quadtrack import _validate as v
 from quadtrack._jit import kernel
 from quadtrack._math import rotation_zyx
 from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES, integral_gain
-from quadtrack.control.setpoints import desired_axes
+from quadtrack.control.setpoints import desired_axes, limit_thrust_priority, vertical_thrust
 from quadtrack.control.spec import IO_ATT, IO_U, ControllerSpec
+from quadtrack.errors import InputError
 from quadtrack.plant.rigid_body import body_rates_from_euler_rates
-from quadtrack.reference.trajectory import REF_A, REF_P, REF_PSI, REF_V
+from quadtrack.reference.trajectory import REF_A, REF_J, REF_P, REF_PSI, REF_PSIDOT, REF_V
 from quadtrack.vehicle.params import V_ARM, V_CD, V_G, V_J, V_MASS
 
 __all__ = ["SE3Gains"]
@@ -92,21 +108,33 @@ S_C1 = 18  # c_1 = k_x / k_v per axis [1/s] (3)
 S_C2 = 21  # c_2 = k_R / k_W per axis [1/s] (3)
 S_EIMAX = 24  # bound of |e_i|, i_max / k_i (0 where k_i = 0) [m] (3)
 S_EIRMAX = 27  # bound of |e_I|, I_max / k_I (0 where k_I = 0) [rad] (3)
-S_SIZE = 30
+S_WMODE = 30  # W_d: 0 from the reference's jerk, 1 the backward difference of R_d
+S_THRUST = 31  # 0: F_d . R e3 (Lee et al.), 1: the vertical force F_d,z / b3_z
+S_TILT_TAN = 32  # tan of the largest tilt of F_d (< 0: none)
+S_XY_MARG = 33  # horizontal thrust margin, a fraction of the maximum
+S_SIZE = 34
 
 # Controller state: the previous desired attitude (row-major 3x3) and whether there is one.
 CS_RD_PREV = 0
 CS_HAVE_RD = 9
 CS_EI = 10  # position integral e_i [m] (3)
 CS_EIR = 13  # attitude integral e_I [rad] (3)
-CS_SIZE = 16
+CS_WD = 16  # the previous period's W_d (3)
+CS_HAVE_WD = 19
+CS_SIZE = 20
 # Per-period scratch (the command and the desired attitude go to the I/O block ``io``).
 A_R = 0  # measured attitude, row-major (9)
 A_RD = 9  # desired attitude R_d (9)
 A_E = 18  # R_d' R (9)
 A_EX = 27  # the position integrand e_v + c_1 e_x (3)
 A_ER = 30  # the attitude integrand e_W + c_2 e_R (3)
-AUX_SIZE = 33
+A_WD = 33  # this period's W_d (3)
+A_CUT = 36  # 1: the tilt or thrust limit shortened F_d
+AUX_SIZE = 37
+
+
+ATTITUDE_RATES = ("reference", "difference")
+THRUSTS = ("projected", "vertical")
 
 
 def _diag(name, value):
@@ -137,25 +165,68 @@ class SE3Gains:
         Bound of the position integral's term ``|k_i e_i|`` per world axis [m/s^2].
     I_max : tuple of 3 floats
         Bound of the attitude integral's term ``|k_I e_I|`` per body axis [rad/s^2].
+    attitude_rate : {"reference", "difference"}
+        ``W_d`` and ``Wdot_d`` from the reference's jerk, or the backward difference of
+        ``R_d`` (module docstring).
+    thrust : {"projected", "vertical"}
+        ``u1 = F_d . R e3`` (Lee et al.) or the thrust that holds the vertical force.
+    tilt_max_deg : float
+        Largest tilt of ``F_d`` [deg] (its vertical part kept, the horizontal shortened, as
+        PX4's ``MPC_TILTMAX_AIR``), then ``|F_d|`` within the thrust limit with the vertical
+        demand first, keeping ``xy_margin`` of the maximum for the horizontal (PX4's
+        ``MPC_THR_XY_MARG``, :func:`~quadtrack.control.setpoints.limit_thrust_priority`); 90:
+        neither (Lee et al.'s law has no limits).
+    xy_margin : float
+        The horizontal margin, in [0, 1).
 
-    The defaults place the position poles of RAS-BSC's Table 2 (``kx = k1 k2``, ``kv = k1 +
-    k2``) and attitude poles at -4, -8 (roll, pitch), -2, -4 rad/s (yaw), with the integrals
-    off (module docstring). The bounds: 3 m/s^2
+    The defaults are PX4 v1.14's position stiffness in this law's form with the procedure's
+    attitude poles (module docstring);
+    :meth:`procedure` places the position poles of RAS-BSC's Table 2 (``kx = k1 k2``, ``kv =
+    k1 + k2``) and attitude poles at -4, -8 (roll, pitch), -2, -4 rad/s (yaw), with the
+    integrals off. The bounds: 3 m/s^2
     horizontally (the drag of a 10 m/s wind on the F450 is 2), 5 m/s^2 vertically (a vehicle
     half again as heavy as its model); 30 rad/s^2 in roll and pitch and 5 in yaw (a rotor of
     the F450 losing 30 % of its hover thrust needs 27 and 3.3).
     """
 
-    kx: tuple[float, float, float] = tuple(a * b for a, b in POSITION_POLES)
-    kv: tuple[float, float, float] = tuple(a + b for a, b in POSITION_POLES)
+    kx: tuple[float, float, float] = (0.95 * 1.8, 0.95 * 1.8, 1.0 * 4.0)
+    kv: tuple[float, float, float] = (1.8, 1.8, 4.0)
     kR: tuple[float, float, float] = tuple(a * b for a, b in ATTITUDE_POLES)
     kW: tuple[float, float, float] = tuple(a + b for a, b in ATTITUDE_POLES)
-    ki: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ki: tuple[float, float, float] = (0.4, 0.4, 2.0)
     kI: tuple[float, float, float] = (0.0, 0.0, 0.0)
     i_max: tuple[float, float, float] = (3.0, 3.0, 5.0)
     I_max: tuple[float, float, float] = (30.0, 30.0, 5.0)
+    attitude_rate: str = "difference"
+    thrust: str = "projected"
+    tilt_max_deg: float = 45.0
+    xy_margin: float = 0.3
+
+    @classmethod
+    def procedure(cls) -> SE3Gains:
+        """The stated equal-bandwidth procedure's gains (module docstring), no integrals."""
+        return cls(kx=tuple(a * b for a, b in POSITION_POLES),
+                   kv=tuple(a + b for a, b in POSITION_POLES),
+                   kR=tuple(a * b for a, b in ATTITUDE_POLES),
+                   kW=tuple(a + b for a, b in ATTITUDE_POLES), ki=(0.0,) * 3)
+
+    @classmethod
+    def lee2010_structure(cls) -> SE3Gains:
+        """Lee et al.'s law as printed: the defaults' gains without the position integral and
+        the limits."""
+        return cls(ki=(0.0,) * 3, tilt_max_deg=90.0)
 
     def __post_init__(self) -> None:
+        v.choice("attitude_rate", self.attitude_rate, ATTITUDE_RATES)
+        v.choice("thrust", self.thrust, THRUSTS)
+        t = v.positive("tilt_max_deg", self.tilt_max_deg)
+        if t > 90.0:
+            raise InputError("tilt_max_deg", t, "must be at most 90")
+        object.__setattr__(self, "tilt_max_deg", t)
+        mg = v.nonnegative("xy_margin", self.xy_margin)
+        if not mg < 1.0:
+            raise InputError("xy_margin", mg, "must be below 1")
+        object.__setattr__(self, "xy_margin", mg)
         for name in ("kx", "kv", "kR", "kW", "i_max", "I_max"):
             object.__setattr__(self, name, _diag(name, getattr(self, name)))
         for name in ("ki", "kI"):
@@ -186,7 +257,11 @@ class SE3Gains:
         return np.array([*self.kx, *self.kv, *self.kR, *self.kW, *self.ki, *self.kI,
                          *(x / v for x, v in zip(self.kx, self.kv, strict=True)),
                          *(r / w for r, w in zip(self.kR, self.kW, strict=True)),
-                         *bound(self.i_max, self.ki), *bound(self.I_max, self.kI)])
+                         *bound(self.i_max, self.ki), *bound(self.I_max, self.kI),
+                         float(ATTITUDE_RATES.index(self.attitude_rate)),
+                         float(THRUSTS.index(self.thrust)),
+                         math.tan(math.radians(self.tilt_max_deg))
+                         if self.tilt_max_deg < 90.0 else -1.0, self.xy_margin])
 
 
 @kernel(inline=True)
@@ -196,7 +271,7 @@ def _rot_zyx(phi, theta, psi, R):
 
 
 @kernel
-def se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux):
+def se3_compute(y, rates, ref, cs, gp, cvp, umax, dt, io, aux):
     """The commanded ``u1..u4`` into ``io[IO_U:IO_U+4]`` and the desired attitude (ZYX) into
     ``io[IO_ATT:IO_ATT+3]`` (layout ``A_*`` for the rest)."""
     m = cvp[V_MASS]
@@ -217,6 +292,13 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux):
     F2 = m * (-gp[S_KX + 2] * (y[2] - ref[REF_P + 2])
               - gp[S_KV + 2] * (rates[2] - ref[REF_V + 2]) - gp[S_KI + 2] * cs[CS_EI + 2]
               + g + ref[REF_A + 2])
+    aux[A_CUT] = 0.0
+    if gp[S_TILT_TAN] >= 0.0:  # the tilt and thrust limits (vertical kept)
+        s0, s1, s2, _n, cut = limit_thrust_priority(F0 / m, F1 / m, F2 / m - g, g,
+                                                    gp[S_TILT_TAN], umax[0] / m, gp[S_XY_MARG])
+        if cut:
+            aux[A_CUT] = 1.0
+            F0, F1, F2 = m * s0, m * s1, m * s2
     nF = math.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
     if nF > 1e-9:
         b30, b31, b32 = F0 / nF, F1 / nF, F2 / nF
@@ -227,10 +309,29 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux):
     Rd[0], Rd[1], Rd[2] = b10, b20, b30
     Rd[3], Rd[4], Rd[5] = b11, b21, b31
     Rd[6], Rd[7], Rd[8] = b12, b22, b32
-    f = max(0.0, F0 * R[2] + F1 * R[5] + F2 * R[8])  # F_d . R e3
-    # W_d from the backward difference of R_d (skew part of R_d' dR_d/dt)
+    if gp[S_THRUST] == 0.0:
+        f = max(0.0, F0 * R[2] + F1 * R[5] + F2 * R[8])  # F_d . R e3
+    else:  # the vertical force F_d,z along b3
+        f = vertical_thrust(1.0, F2, R[8])
     wd0 = wd1 = wd2 = 0.0
-    if cs[CS_HAVE_RD] > 0.5 and dt > 0.0:
+    dd0 = dd1 = dd2 = 0.0  # Wdot_d
+    if gp[S_WMODE] == 0.0:
+        # W_d from the reference's jerk: b3_d' = (F' - (F'.b3_d) b3_d) / |F_d|, F' = m j_d
+        if nF > 1e-9:
+            j0, j1, j2 = m * ref[REF_J], m * ref[REF_J + 1], m * ref[REF_J + 2]
+            jb = j0 * b30 + j1 * b31 + j2 * b32
+            h0 = (j0 - jb * b30) / nF
+            h1 = (j1 - jb * b31) / nF
+            h2 = (j2 - jb * b32) / nF
+            wd0 = -(h0 * b20 + h1 * b21 + h2 * b22)
+            wd1 = h0 * b10 + h1 * b11 + h2 * b12
+            wd2 = ref[REF_PSIDOT] * b32
+        if cs[CS_HAVE_WD] > 0.5 and dt > 0.0:
+            dd0 = (wd0 - cs[CS_WD]) / dt
+            dd1 = (wd1 - cs[CS_WD + 1]) / dt
+            dd2 = (wd2 - cs[CS_WD + 2]) / dt
+    elif cs[CS_HAVE_RD] > 0.5 and dt > 0.0:
+        # W_d from the backward difference of R_d (skew part of R_d' dR_d/dt)
         # hat(W_d) ~ R_d' (R_d - R_prev) / dt ; vee of its skew part
         P = cs[CS_RD_PREV:CS_RD_PREV + 9]
         s21 = s02 = s10 = 0.0
@@ -259,23 +360,29 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux):
     eR0 = 0.5 * (E[7] - E[5])
     eR1 = 0.5 * (E[2] - E[6])
     eR2 = 0.5 * (E[3] - E[1])
-    # R' R_d W_d = E' W_d
+    aux[A_WD] = wd0
+    aux[A_WD + 1] = wd1
+    aux[A_WD + 2] = wd2
+    # R' R_d W_d = E' W_d, R' R_d Wdot_d = E' Wdot_d
     q0 = E[0] * wd0 + E[3] * wd1 + E[6] * wd2
     q1 = E[1] * wd0 + E[4] * wd1 + E[7] * wd2
     q2 = E[2] * wd0 + E[5] * wd1 + E[8] * wd2
+    r0 = E[0] * dd0 + E[3] * dd1 + E[6] * dd2
+    r1 = E[1] * dd0 + E[4] * dd1 + E[7] * dd2
+    r2 = E[2] * dd0 + E[5] * dd1 + E[8] * dd2
     eW0, eW1, eW2 = w0 - q0, w1 - q1, w2 - q2
     # the integrand of e_I: e_W + c2 e_R with c2 = kR / kW
     aux[A_ER] = eW0 + gp[S_C2] * eR0
     aux[A_ER + 1] = eW1 + gp[S_C2 + 1] * eR1
     aux[A_ER + 2] = eW2 + gp[S_C2 + 2] * eR2
     J0, J1, J2 = cvp[V_J], cvp[V_J + 1], cvp[V_J + 2]
-    # M = -kR eR - kW eW - kI e_I + W x J W - J (W x q)      (Wdot_d = 0)
+    # M = -kR eR - kW eW - kI e_I + W x J W - J (W x q - r)      (q = R'R_d W_d, r = its rate)
     M0 = (J0 * (-gp[S_KR] * eR0 - gp[S_KW] * eW0 - gp[S_KIR] * cs[CS_EIR])
-          + (w1 * J2 * w2 - w2 * J1 * w1) - J0 * (w1 * q2 - w2 * q1))
+          + (w1 * J2 * w2 - w2 * J1 * w1) - J0 * (w1 * q2 - w2 * q1 - r0))
     M1 = (J1 * (-gp[S_KR + 1] * eR1 - gp[S_KW + 1] * eW1 - gp[S_KIR + 1] * cs[CS_EIR + 1])
-          + (w2 * J0 * w0 - w0 * J2 * w2) - J1 * (w2 * q0 - w0 * q2))
+          + (w2 * J0 * w0 - w0 * J2 * w2) - J1 * (w2 * q0 - w0 * q2 - r1))
     M2 = (J2 * (-gp[S_KR + 2] * eR2 - gp[S_KW + 2] * eW2 - gp[S_KIR + 2] * cs[CS_EIR + 2])
-          + (w0 * J1 * w1 - w1 * J0 * w0) - J2 * (w0 * q1 - w1 * q0))
+          + (w0 * J1 * w1 - w1 * J0 * w0) - J2 * (w0 * q1 - w1 * q0 - r2))
     io[IO_U] = f
     io[IO_U + 1] = M0 / cvp[V_ARM]
     io[IO_U + 2] = M1 / cvp[V_ARM]
@@ -289,13 +396,16 @@ def se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux):
 @kernel
 def se3_commit(u_app, cs, gp, io, aux, dt):
     """Keep this period's desired attitude for the next period's ``W_d``; advance the
-    integrals, the position's while the thrust is delivered as commanded, each attitude axis's
-    while its moment is, within their bounds."""
+    integrals, the position's while the thrust is delivered as commanded and the limits left
+    ``F_d`` whole, each attitude axis's while its moment is, within their bounds."""
     Rd = aux[A_RD:A_RD + 9]
     for i in range(9):
         cs[CS_RD_PREV + i] = Rd[i]
     cs[CS_HAVE_RD] = 1.0
-    thrust_ok = u_app[0] == io[IO_U]
+    for i in range(3):
+        cs[CS_WD + i] = aux[A_WD + i]
+    cs[CS_HAVE_WD] = 1.0
+    thrust_ok = u_app[0] == io[IO_U] and aux[A_CUT] == 0.0
     for i in range(3):
         if thrust_ok:
             b = gp[S_EIMAX + i]  # |k_i e_i| <= i_max; 0 where the integral is off
@@ -334,7 +444,7 @@ def _dim(name: str, field: str, comp: tuple[int, ...], value: float, unit: str) 
     return spanning(around(name, field, comp, value, unit), PX4_DEFAULTS.get(name))
 
 
-_G = SE3Gains()
+_G = SE3Gains.procedure()
 SEARCH_SPACE: tuple[Dim, ...] = tuple(
     _dim(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
     for k, unit in (("kx", "1/s^2"), ("kv", "1/s"), ("ki", "1/s^2"), ("kR", "1/s^2"),
@@ -343,7 +453,8 @@ SEARCH_SPACE: tuple[Dim, ...] = tuple(
                        else (("rp", (0, 1)), ("yaw", (2,))))
 )
 #: The integrals' bounds are kept.
-SEARCH_FIXED: tuple[str, ...] = ("i_max", "I_max")
+SEARCH_FIXED: tuple[str, ...] = ("i_max", "I_max", "attitude_rate", "thrust", "tilt_max_deg",
+                                 "xy_margin")
 
 
 @kernel(inline=True)
@@ -386,7 +497,7 @@ SPECS = (ControllerSpec(
     measurements=("position", "attitude", "velocity", "angular_rate"), uses_estimate=False,
     navigation="ekf",
     gains=SE3Gains, state_size=CS_SIZE, aux_size=AUX_SIZE,
-    compute="se3_compute(y, rates, ref, cs, gp, cvp, dt, io, aux)",
+    compute="se3_compute(y, rates, ref, cs, gp, cvp, umax, dt, io, aux)",
     commit="se3_commit(u_app, cs, gp, io, aux, dt)",
     diagnose="se3_diagnostics(cs, diag, before_commit)",
     diagnostics=(("int_x", "m"), ("int_y", "m"), ("int_z", "m"), ("int_R_x", "rad"),

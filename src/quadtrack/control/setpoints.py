@@ -39,6 +39,38 @@ def limit_thrust_vector(a0, a1, a2, g, tilt_tan, tmax):
 
 
 @kernel(inline=True)
+def limit_thrust_priority(a0, a1, a2, g, tilt_tan, tmax, margin):
+    """``F/m = a + g e3`` with its tilt at most ``atan(tilt_tan)`` (vertical part kept, the
+    horizontal shortened, never downward), then within ``tmax`` as PX4's position controller
+    limits it (``PositionControl::_accelerationControl``, ``MPC_THR_XY_MARG``): the vertical
+    part keeps priority up to what leaves ``min(|horizontal|, margin tmax)`` for the
+    horizontal, which then gets what remains; returns ``(s0, s1, s2, |s|, cut)``, ``cut``
+    whether a limit shortened it."""
+    s0, s1, s2 = a0, a1, max(a2 + g, 0.0)
+    cut = a2 + g < 0.0
+    h = math.sqrt(s0 * s0 + s1 * s1)
+    lim = tilt_tan * s2
+    if h > lim:
+        k = lim / h if h > 0.0 else 0.0
+        s0 *= k
+        s1 *= k
+        h = lim
+        cut = True
+    kept = min(h, margin * tmax)
+    zmax = math.sqrt(max(tmax * tmax - kept * kept, 0.0))
+    if s2 > zmax:
+        s2 = zmax
+        cut = True
+    hmax = math.sqrt(max(tmax * tmax - s2 * s2, 0.0))
+    if h > hmax:
+        k = hmax / h
+        s0 *= k
+        s1 *= k
+        cut = True
+    return s0, s1, s2, math.sqrt(s0 * s0 + s1 * s1 + s2 * s2), cut
+
+
+@kernel(inline=True)
 def desired_axes(b30, b31, b32, psi, f0, f1, f2):
     """Body x and y axes of the desired attitude whose z axis is the unit vector ``b3`` and whose
     heading is ``psi``: ``b2 = b3 x b1_c / |b3 x b1_c|`` with ``b1_c = (cos psi, sin psi, 0)``,

@@ -87,7 +87,8 @@ NV_WA = 10  # accelerometer bias walk (3) [m/s^2/sqrt(s)]
 NV_WG = 13  # gyro bias walk (3) [rad/s/sqrt(s)]
 NV_P0 = 16  # initial sigma of position, velocity, attitude, accel bias, gyro bias (5)
 NV_R = 21  # measurement sigma of channels 0..8 (GPS x, y, baro z, INS phi, theta, psi, GPS v)
-NV_SIZE = 30
+NV_RESET = 30  # samples rejected in a row before a reset: GPS position, baro, GPS velocity, INS
+NV_SIZE = 34
 
 # The filter's state (``nav``, in the period's scratch).
 N_P = 0  # position (3)
@@ -101,7 +102,8 @@ N_CT = 22
 N_DX = 25  # this period's error-state estimate (15)
 N_ROT = 40  # the rotation matrix of q, row by row (9)
 N_ROW = 49  # a row of P (15)
-N_COV = 64  # P, 15 x 15, row by row
+N_REJ = 64  # samples rejected in a row, per measured error coordinate dp, dv, dtheta (9)
+N_COV = 73  # P, 15 x 15, row by row
 N_TMP = N_COV + 225  # F P (15 x 15)
 NAV_SIZE = N_TMP + 225
 NX = 15
@@ -137,6 +139,10 @@ class EstimationSettings:
         A late measurement fused against the estimate of its time, or as if current.
     gate_sigma : float
         Innovation gate [standard deviations] (PX4 EKF2: 5); 0 fuses every sample.
+    reset_after_s : float
+        A measured coordinate whose every sample the gate rejected for this long is reset to
+        the measurement (PX4 EKF2 resets after ``reset_timeout_max``, 7 s, of failed fusion: a
+        filter that has drifted past its gate never recovers otherwise).
     initial_std : tuple of 5 floats
         Initial standard deviation of position [m], velocity [m/s], attitude [rad],
         accelerometer bias [m/s^2] and gyro bias [rad/s] (PX4: ``EKF2_ABIAS_INIT`` 0.2,
@@ -148,6 +154,7 @@ class EstimationSettings:
     attitude: str = "ins"
     latency: str = "compensate"
     gate_sigma: float = 5.0
+    reset_after_s: float = 1.0
     initial_std: tuple[float, float, float, float, float] = (0.5, 0.5, 0.05, 0.2, 0.1)
 
     def __post_init__(self) -> None:
@@ -161,12 +168,14 @@ class EstimationSettings:
         v.choice("attitude", self.attitude, ATTITUDE_AIDS)
         v.choice("latency", self.latency, LATENCY)
         object.__setattr__(self, "gate_sigma", v.nonnegative("gate_sigma", self.gate_sigma))
+        object.__setattr__(self, "reset_after_s", v.positive("reset_after_s",
+                                                             self.reset_after_s))
         object.__setattr__(self, "initial_std", v.vector("initial_std", self.initial_std, 5,
                                                          v.positive))
 
     def __hash__(self) -> int:
         return hash((self.kind, tuple(sorted(self.controllers.items())), self.attitude,
-                     self.latency, self.gate_sigma, self.initial_std))
+                     self.latency, self.gate_sigma, self.reset_after_s, self.initial_std))
 
     def kind_for(self, controller: str, default: str) -> str:
         """``"ekf"`` or ``"none"``: what ``controller`` (whose source's choice is ``default``)
@@ -193,6 +202,9 @@ class EstimationSettings:
             spec = getattr(sensors, name)
             for j, c in enumerate(chans):
                 nv[NV_R + c] = max(spec.sigma(j), 1e-4)
+        for k, name in enumerate(("gps_position", "baro", "gps_velocity", "ins")):
+            nv[NV_RESET + k] = max(1.0, math.ceil(self.reset_after_s
+                                                  * getattr(sensors, name).rate_hz - 1e-9))
         return nv
 
 
@@ -251,6 +263,8 @@ def nav_init(nav, meas, cfg):
     _store_quat(nav, N_Q, q0, q1, q2, q3)
     for i in range(NX * NX):
         nav[N_COV + i] = 0.0
+    for i in range(9):
+        nav[N_REJ + i] = 0.0
     for i in range(NX):
         nav[N_DX + i] = 0.0
         s = cfg[NV_P0 + i // 3]
@@ -376,6 +390,31 @@ def _fuse(nav, j, residual, var, late, gate):
 
 
 @kernel(inline=True)
+def _reset(nav, j, residual, var):
+    """Error coordinate ``j`` set to the measurement (``dx_j`` its residual), uncorrelated, with
+    the measurement's variance."""
+    P = nav[N_COV:N_COV + NX * NX]
+    nav[N_DX + j] = residual
+    for i in range(NX):
+        P[NX * j + i] = 0.0
+        P[NX * i + j] = 0.0
+    P[NX * j + j] = var
+
+
+@kernel(inline=True)
+def _measure(nav, j, residual, var, late, gate, limit):
+    """:func:`_fuse` one sample of error coordinate ``j``; one the gate rejects counts, and
+    ``limit`` rejected in a row reset the coordinate to the measurement (:func:`_reset`)."""
+    if _fuse(nav, j, residual, var, late, gate):
+        nav[N_REJ + j] = 0.0
+    else:
+        nav[N_REJ + j] += 1.0
+        if nav[N_REJ + j] >= limit:
+            nav[N_REJ + j] = 0.0
+            _reset(nav, j, residual, var)
+
+
+@kernel(inline=True)
 def _delay(k, sc, g):
     """Group ``g``'s latency in periods, as the sensors apply it (no earlier than ``t = 0``)."""
     lat = int(sc[SC_GROUP + 4 * g + 1])
@@ -405,7 +444,7 @@ def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
             ps = nav[N_P + i]
             if comp and lat > 0:
                 ps = ring[row, R_P + i] + nav[N_CP + i]
-            _fuse(nav, i, meas[i] - ps, cfg[NV_R + i] ** 2, late, gate)
+            _measure(nav, i, meas[i] - ps, cfg[NV_R + i] ** 2, late, gate, cfg[NV_RESET])
     if ss[SS_FRESH + _G_BARO] != 0.0:
         lat = _delay(k, sc, _G_BARO)
         row = (k - lat) % ring_len
@@ -413,7 +452,7 @@ def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
         ps = nav[N_P + 2]
         if comp and lat > 0:
             ps = ring[row, R_P + 2] + nav[N_CP + 2]
-        _fuse(nav, 2, meas[2] - ps, cfg[NV_R + 2] ** 2, late, gate)
+        _measure(nav, 2, meas[2] - ps, cfg[NV_R + 2] ** 2, late, gate, cfg[NV_RESET + 1])
     if ss[SS_FRESH + _G_GPSV] != 0.0:
         lat = _delay(k, sc, _G_GPSV)
         row = (k - lat) % ring_len
@@ -422,7 +461,8 @@ def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
             vs = nav[N_V + i]
             if comp and lat > 0:
                 vs = ring[row, R_V + i] + nav[N_CV + i]
-            _fuse(nav, 3 + i, meas[6 + i] - vs, cfg[NV_R + 6 + i] ** 2, late, gate)
+            _measure(nav, 3 + i, meas[6 + i] - vs, cfg[NV_R + 6 + i] ** 2, late, gate,
+                     cfg[NV_RESET + 2])
     if ss[SS_FRESH + _G_INS] != 0.0:
         lat = _delay(k, sc, _G_INS)
         row = (k - lat) % ring_len
@@ -445,9 +485,9 @@ def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
         sgn = 2.0 if e0 >= 0.0 else -2.0
         vrp = 0.5 * (cfg[NV_R + 3] ** 2 + cfg[NV_R + 4] ** 2)
         if not heading:
-            _fuse(nav, 6, sgn * e1, vrp, late, gate)
-            _fuse(nav, 7, sgn * e2, vrp, late, gate)
-        _fuse(nav, 8, sgn * e3, cfg[NV_R + 5] ** 2, late, gate)
+            _measure(nav, 6, sgn * e1, vrp, late, gate, cfg[NV_RESET + 3])
+            _measure(nav, 7, sgn * e2, vrp, late, gate, cfg[NV_RESET + 3])
+        _measure(nav, 8, sgn * e3, cfg[NV_R + 5] ** 2, late, gate, cfg[NV_RESET + 3])
     dx = nav[N_DX:N_DX + NX]
     for i in range(3):
         nav[N_P + i] += dx[i]

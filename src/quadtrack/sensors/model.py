@@ -2,7 +2,9 @@
 (and, for the baselines that measure more, GPS velocity, gyro rates and the accelerometer).
 
 Each sensor samples the true state at its own rate, ``latency`` seconds late (rounded to control
-periods), adds white Gaussian noise and a constant bias, and holds the sample until the next one.
+periods), adds white Gaussian noise (the sensor's and the airframe's vibration, added in
+variance) and a bias (constant, or walking at the sensor's rate), and holds the sample until
+the next one.
 Faults: ``dropout`` (no new samples; the held value is flagged invalid and the ESO predicts
 without that channel), ``freeze`` (the output stops changing but is still flagged valid - the
 nasty case), ``bias_jump`` (a step in the bias). Noise comes from
@@ -22,8 +24,10 @@ accel          400 Hz    0.1 m/s^2                     0.0025 s    body specific
 =============  ========  ============================  ==========  =========
 
 The accelerometer measures the specific force ``R' (P'' + g e3)`` in body axes (on the ground,
-the normal force too); its noise stands for the white noise of a consumer MEMS part plus the
-frame's vibration, which dominates on a real airframe. Only INDI uses it.
+the normal force too). The defaults above are generic; the F450 scenarios state an ICM-20602's
+figures with the frame's vibration, biases and bias walks (``docs/estimation.md``). The
+navigation filter propagates with the gyro and the accelerometer; INDI and PID's hover-thrust
+estimator read the accelerometer too.
 
 The noise is the sample-to-sample (white) part; a GPS's slowly wandering error (metres, minutes)
 is better modelled as a ``bias``.

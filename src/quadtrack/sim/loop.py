@@ -187,7 +187,7 @@ def closed_loop(kind, x, n_steps, dt, n_sub, run, acc, rec, rec_every, buf):
         if streaming:  # 6. record
             accumulate(acc, t, x, run, per, est, nav_on)
         if recording and k % rec_every == 0 and n_rec < rec.shape[0]:
-            record(rec[n_rec], k, t, x, run, per)
+            record(rec[n_rec], k, t, x, run, per, nav_on and not est)
             n_rec += 1
         if not finite:
             status = NONFINITE_COMMAND

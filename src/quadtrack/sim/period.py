@@ -62,7 +62,17 @@ from quadtrack.control.registry import AUX_SIZE, CS_SIZE, IMU_F, IMU_SIZE, IMU_U
 from quadtrack.control.spec import IO_ATT, IO_U
 from quadtrack.disturbance.sinusoid import PH_SIZE, disturbance_into, phasor_rotation
 from quadtrack.estimation.ekf import N_V, NAV_SIZE, nav_output, nav_step
-from quadtrack.observer.eso import H_SIZE, H_X1, H_X2, H_X4, eso_init_into, eso_step
+from quadtrack.observer.eso import (
+    H_SIZE,
+    H_X1,
+    H_X2,
+    H_X3,
+    H_X4,
+    H_X5,
+    H_X6,
+    eso_init_into,
+    eso_step,
+)
 from quadtrack.plant.integrate import STATE_SIZE, plant_advance, specific_force_into
 from quadtrack.plant.rigid_body import (
     PC_BOX_MAX,
@@ -456,8 +466,11 @@ def accumulate(acc, t, x, run, per, est, nav_on):
 
 
 @kernel(inline=True)
-def record(row, k, t, x, run, per):
-    """6. The recorded row (``sim.layout``) of instant ``t = k dt``."""
+def record(row, k, t, x, run, per, nav_shown):
+    """6. The recorded row (``sim.layout``) of instant ``t = k dt``; with ``nav_shown`` (a
+    controller that flies on the navigation filter and has no ESO) the estimate columns hold
+    the filter's position, velocity, attitude and rates in the ESO's places (``x1, x2, x4,
+    x5``; the disturbance estimates ``x3, x6`` zero)."""
     truth, state, ref, aux, pc = per.truth, per.state, per.ref, per.aux, run.plant
     vp = run.vehicle
     row[C_T] = t
@@ -472,6 +485,14 @@ def record(row, k, t, x, run, per):
     row[C_ATT_DES + 1] = aux[IO_ATT + 1]
     for i in range(H_SIZE):
         row[C_ESO + i] = per.xh[i]
+    if nav_shown:
+        for i in range(3):
+            row[C_ESO + H_X1 + i] = per.y[i]
+            row[C_ESO + H_X2 + i] = per.rates[i]
+            row[C_ESO + H_X3 + i] = 0.0
+            row[C_ESO + H_X4 + i] = per.y[3 + i]
+            row[C_ESO + H_X5 + i] = per.rates[3 + i]
+            row[C_ESO + H_X6 + i] = 0.0
     for i in range(4):
         row[C_UCMD + i] = aux[IO_U + i]
         row[C_UAPP + i] = per.u_app[i]

@@ -174,7 +174,7 @@ def close_period(k, t, dt, n_sub, last, finite, x, run, buf, row, need_f):
     (unless it is the ``last`` or the command is not finite) the plant; returns a status."""
     per = period_views(buf.scratch)
     actuate(k, x, run, per, finite)
-    record(row, k, t, x, run, per)
+    record(row, k, t, x, run, per, False)
     if not finite:
         return NONFINITE_COMMAND
     if last:
