@@ -35,22 +35,49 @@ def _overrides(items: Sequence[str] | None) -> dict:
     return out
 
 
-def _gains(files: Sequence[str] | None, say=None) -> dict:
-    """The scenario overrides of ``--gains FILE`` (repeatable, one file per controller);
-    ``say`` receives a line naming each file and whose gains it sets."""
+#: Built-in gains sets ``--gains NAME`` names instead of a file.
+NAMED_GAINS = ("procedure",)
+
+
+def _named_gains(name: str) -> list[tuple[str, dict]]:
+    """``(controller, scenario overrides)`` of a built-in gains set: ``procedure``, the
+    equal-bandwidth procedure's gains of the baselines whose defaults are their sources'
+    (docs/controllers.md)."""
+    from quadtrack._config import to_dict
+    from quadtrack.control.geometric import SE3Gains
+    from quadtrack.control.pid import PIDGains
+
+    return [(c, {f"controller_gains.{c}.{k}": v for k, v in to_dict(g).items()})
+            for c, g in (("PID", PIDGains.procedure()), ("SE3", SE3Gains.procedure()))]
+
+
+def _gains_sets(files: Sequence[str] | None) -> list[tuple[str, str, dict]]:
+    """``(source, controller, overrides)`` of each ``--gains`` (a file, or a built-in set)."""
     from quadtrack.control.gainsfile import load_gains_file
 
+    out = []
+    for f in files or ():
+        if f in NAMED_GAINS:
+            out += [(f, c, ov) for c, ov in _named_gains(f)]
+        else:
+            tg = load_gains_file(f)
+            out.append((f, tg.controller, tg.overrides()))
+    return out
+
+
+def _gains(files: Sequence[str] | None, say=None) -> dict:
+    """The scenario overrides of ``--gains FILE`` (repeatable, one file per controller; or a
+    built-in set, ``procedure``); ``say`` receives a line naming each and whose gains it
+    sets."""
     out: dict = {}
     seen: dict[str, str] = {}
-    for f in files or ():
-        tg = load_gains_file(f)
+    for f, c, ov in _gains_sets(files):
         if say is not None:
-            say(f"gains: {tg.controller}'s from {f}")
-        if tg.controller in seen:
-            raise InputError("--gains", f, f"sets {tg.controller}'s gains, as "
-                             f"{seen[tg.controller]} does")
-        seen[tg.controller] = f
-        out |= tg.overrides()
+            say(f"gains: {c}'s from {f}")
+        if c in seen:
+            raise InputError("--gains", f, f"sets {c}'s gains, as {seen[c]} does")
+        seen[c] = f
+        out |= ov
     return out
 
 
@@ -141,22 +168,19 @@ def _cmd_bench(args) -> int:
         raise InputError("--seeds", args.seeds, "must be an integer >= 1")
     from pathlib import Path
 
-    from quadtrack.control.gainsfile import load_gains_file
-
     controllers = _names(args.controllers) if args.controllers else None
     source = suite_path(args.suite)
     suite = load_suite(source, controllers=controllers, seeds=args.seeds)
     # each gains file: one more entry, its controller with those gains, beside the hand gains
     variants, seen = [], {}
-    for f in args.gains or []:
-        tg = load_gains_file(f)
-        label = f"{tg.controller} [{Path(f).stem}]"
+    for f, c, ov in _gains_sets(args.gains):
+        label = f"{c} [{Path(f).stem}]"
         if label in seen:
             raise InputError("--gains", f, f"gives the entry '{label}' that {seen[label]} "
                              "gives (rename one file)")
         seen[label] = f
-        variants.append((label, load_suite(source, controllers=[tg.controller],
-                                           seeds=args.seeds, overrides=tg.overrides())))
+        variants.append((label, load_suite(source, controllers=[c], seeds=args.seeds,
+                                           overrides=ov)))
     python: dict = {}
     for text in args.python_controller or []:
         name, fn = _python_factory(text)
@@ -402,6 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
     _engine_argument(bp)
     bp.add_argument("--gains", action="append", metavar="FILE",
                     help="one more entry: the gains file's controller flown with its gains "
+                         "('procedure': PID and SE3 at the equal-bandwidth procedure) "
                          "(as 'quadtrack tune' writes them), ranked as 'NAME [FILE-stem]' beside "
                          "the hand gains; repeatable (hand against tuned in one table)")
     _html_argument(bp)
@@ -525,7 +550,8 @@ def _html_argument(p: argparse.ArgumentParser) -> None:
 def _gains_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gains", action="append", metavar="FILE",
                    help="fly the gains of a gains file (as 'quadtrack tune' writes them; one "
-                        "per controller, repeatable)")
+                        "per controller, repeatable), or 'procedure': the equal-bandwidth "
+                        "procedure's gains of PID and SE3 (their defaults are their sources')")
 
 
 class _QuietOnBrokenPipe:

@@ -435,11 +435,13 @@ SEARCH_FIXED: tuple[str, ...] = ("tilt_max_deg", "yaw_weight", "hover_thrust", "
 
 @kernel(inline=True)
 def pid_diagnostics(cs, diag, before_commit):
-    """The recorded integrals of the velocity and rate errors (after the commit)."""
+    """The recorded integrals of the velocity and rate errors and the hover-thrust estimate's
+    mass over the model's (after the commit)."""
     if not before_commit:
         for i in range(3):
             diag[i] = cs[CS_VI + i]
             diag[3 + i] = cs[CS_WI + i]
+        diag[6] = 1.0 / (1.0 + cs[CS_HTE])  # the hover-thrust estimate's mass over the model's
 
 
 def hover_loops(gains: PIDGains, scenario, hover) -> dict:
@@ -485,6 +487,7 @@ SPECS = (ControllerSpec(
     commit="pid_commit(u_app, cs, gp, io, aux, dt)",
     diagnose="pid_diagnostics(cs, diag, before_commit)",
     diagnostics=(("vel_int_x", "m"), ("vel_int_y", "m"), ("vel_int_z", "m"),
-                 ("rate_int_x", "rad"), ("rate_int_y", "rad"), ("rate_int_z", "rad")),
+                 ("rate_int_x", "rad"), ("rate_int_y", "rad"), ("rate_int_z", "rad"),
+                 ("mass_ratio", "-")),
     search_space=SEARCH_SPACE, search_fixed=SEARCH_FIXED, certificate="hover_margins",
     hover_loops=hover_loops),)
