@@ -120,3 +120,18 @@ def test_gains_procedure_flies_the_equal_bandwidth_set(tmp_path, capsys):
     flown = q.Scenario.from_dict(json.loads((out / "scenario.json").read_text()))
     assert flown.controller_gains.of("SE3") == SE3Gains.procedure()
     assert flown.controller_gains.of("PID") == PIDGains.procedure()
+
+
+def test_indi_without_rotor_speeds_flies_on_its_actuator_model():
+    """Smeur et al.'s fallback without rotor-speed feedback: the increments start from a 40 ms
+    first-order model of the applied input. On f450-realistic it flies as the ESC telemetry
+    does (measured: stage-2 3-D RMSE 0.222 against 0.223 m), and the runs differ."""
+    sc = load_scenario("f450-realistic").with_overrides({"simulation.record_every": 40})
+    rms = {}
+    for mode in ("rotor_speeds", "model"):
+        r = q.simulate(sc.with_overrides({"controller_gains.INDI.delivered": mode}), "INDI")
+        assert r.ok
+        rms[mode] = float(np.linalg.norm(_stage2_rmse(r)))
+    assert rms["model"] < 0.3 and rms["model"] != rms["rotor_speeds"]
+    with pytest.raises(q.InputError, match="delivered"):
+        sc.with_overrides({"controller_gains.INDI.delivered": "telepathy"})

@@ -66,7 +66,7 @@ def controller_commit(kind, y, u_app, cs, gp, cvp, opts, dt, block):
     elif kind == 5:  # ADRC
         adrc.adrc_commit(u_app, cs, gp, cvp, io, aux, dt)
     elif kind == 6:  # INDI
-        indi.indi_commit(cs, aux)
+        indi.indi_commit(u_app, cs, gp, dt, aux)
 
 
 @kernel(inline=True)

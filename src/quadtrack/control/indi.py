@@ -30,7 +30,9 @@ rotor forces ``k_f Omega^2`` from the measured rotor speeds (ESC telemetry, exac
 with the controller's nominal ``k_f``, so a thrust-coefficient error shows as an external force
 and is cancelled like one); with per-channel actuation, the applied input of the last period
 (Smeur's actuator model, here exact). ``u2 = M1 / l``, ``u3 = M2 / l``, ``u4 = M3 / c_d``.
-Saturation needs no anti-windup: the increment starts from what was delivered.
+Saturation needs no anti-windup: the increment starts from what was delivered. Without rotor-speed
+feedback (``delivered = "model"``) the delivered input is Smeur et al.'s actuator model instead, a
+first-order lag of the applied input with the motor's time constant (``actuator_tau``).
 
 Departures from the sources, and why:
 
@@ -83,7 +85,9 @@ G_KW = 9  # rate P [1/s] (3)
 G_WF = 12  # filter natural frequency [rad/s]
 G_ZF = 13  # filter damping
 G_TILT_TAN = 14  # tan(tilt_max)
-G_SIZE = 15
+G_MODEL = 15  # 1: the delivered input from the actuator model, 0: as the engine measures it
+G_ATAU = 16  # the actuator model's time constant [s]
+G_SIZE = 17
 
 
 # Filtered channels: body rate (3), specific force (3), delivered input (4).
@@ -97,7 +101,8 @@ CS_FD = CS_FX + N_F
 CS_STARTED = CS_FD + N_F
 CS_FEXT = CS_STARTED + 1  # external specific force estimate f_e, world [m/s^2] (3)
 CS_DW = CS_FEXT + 3  # filtered angular acceleration w'_f [rad/s^2] (3)
-CS_SIZE = CS_DW + 3
+CS_UM = CS_DW + 3  # the actuator model's delivered input u1..u4 [N] (4)
+CS_SIZE = CS_UM + 4
 # Per-period scratch (the command and the desired attitude go to the I/O block ``io``): this
 # period's filter state.
 A_FEXT = 0  # (3)
@@ -127,6 +132,13 @@ class INDIGains:
         Natural frequency of the synchronising low-pass filter [rad/s].
     filter_zeta : float
         Its damping ratio.
+    delivered : {"rotor_speeds", "model"}
+        The delivered input the increments start from: as the engine measures it (the rotor
+        speeds where the plant has rotor states, ESC telemetry; else the applied input), or
+        Smeur et al.'s actuator model, a first-order lag of the applied input (what their code
+        falls back to without rotor-speed feedback).
+    actuator_tau : float
+        The actuator model's time constant [s] (a 450-size airframe's motor, 40 ms).
     tilt_max_deg : float
         Largest tilt of the thrust vector [deg].
     """
@@ -138,8 +150,13 @@ class INDIGains:
     filter_omega: float = 50.0
     filter_zeta: float = 0.55
     tilt_max_deg: float = 45.0
+    delivered: str = "rotor_speeds"
+    actuator_tau: float = 0.04
 
     def __post_init__(self) -> None:
+        v.choice("delivered", self.delivered, ("rotor_speeds", "model"))
+        object.__setattr__(self, "actuator_tau", v.nonnegative("actuator_tau",
+                                                               self.actuator_tau))
         for name in ("kp", "kv", "ka", "kw"):
             object.__setattr__(self, name, v.vector(name, getattr(self, name), 3, v.positive))
         object.__setattr__(self, "filter_omega", v.positive("filter_omega", self.filter_omega))
@@ -156,7 +173,8 @@ class INDIGains:
     def pack(self) -> np.ndarray:
         """Flat float64 array read by the kernels (layout ``G_*``)."""
         return np.array([*self.kp, *self.kv, *self.ka, *self.kw, self.filter_omega,
-                         self.filter_zeta, math.tan(math.radians(self.tilt_max_deg))])
+                         self.filter_zeta, math.tan(math.radians(self.tilt_max_deg)),
+                         1.0 if self.delivered == "model" else 0.0, self.actuator_tau])
 
 
 @kernel(inline=True)
@@ -195,7 +213,8 @@ def indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux):
         for i in range(3):
             _filter_channel(F_S + i, imu[IMU_F + i], cs, gp, dt, aux)
         for i in range(4):
-            _filter_channel(F_U + i, imu[IMU_U + i], cs, gp, dt, aux)
+            u = cs[CS_UM + i] if gp[G_MODEL] != 0.0 else imu[IMU_U + i]
+            _filter_channel(F_U + i, u, cs, gp, dt, aux)
     R00, R01, R02, R10, R11, R12, R20, R21, R22 = rotation_zyx(y[3], y[4], y[5])
     # external specific force f_e = R (s_f - e3 u1_f / m), world frame
     e0 = aux[A_FX + F_S]
@@ -261,8 +280,16 @@ def indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux):
 
 
 @kernel
-def indi_commit(cs, aux):
-    """Keep this period's filter state, and the estimates the recorder reads."""
+def indi_commit(u_app, cs, gp, dt, aux):
+    """Keep this period's filter state, and the estimates the recorder reads; the actuator
+    model follows the applied input (from it, at the first period: the motors start at the
+    first command)."""
+    a = dt / (gp[G_ATAU] + dt) if gp[G_ATAU] + dt > 0.0 else 1.0
+    for i in range(4):
+        if cs[CS_STARTED] < 0.5:
+            cs[CS_UM + i] = u_app[i]
+        else:
+            cs[CS_UM + i] += a * (u_app[i] - cs[CS_UM + i])
     for c in range(N_F):
         cs[CS_FX + c] = aux[A_FX + c]
         cs[CS_FD + c] = aux[A_FD + c]
@@ -283,7 +310,7 @@ _DIMS = [around(f"{k}.{axes}", k, comp, getattr(_G, k)[comp[0]], unit)
                             else (("rp", (0, 1)), ("yaw", (2,))))]
 _DIMS.append(Dim("filter_omega", "filter_omega", None, 15.0, 150.0, True, "rad/s"))
 SEARCH_SPACE: tuple[Dim, ...] = tuple(_DIMS)
-SEARCH_FIXED: tuple[str, ...] = ("filter_zeta", "tilt_max_deg")
+SEARCH_FIXED: tuple[str, ...] = ("filter_zeta", "tilt_max_deg", "delivered", "actuator_tau")
 
 
 @kernel(inline=True)
@@ -329,7 +356,7 @@ SPECS = (ControllerSpec(
                   "rotor_speeds"), uses_estimate=False, navigation="ekf",
     gains=INDIGains, state_size=CS_SIZE, aux_size=AUX_SIZE,
     compute="indi_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux)",
-    commit="indi_commit(cs, aux)",
+    commit="indi_commit(u_app, cs, gp, dt, aux)",
     diagnose="indi_diagnostics(cs, diag, before_commit)",
     diagnostics=(("fext_x", "m/s^2"), ("fext_y", "m/s^2"), ("fext_z", "m/s^2"),
                  ("dw_x", "rad/s^2"), ("dw_y", "rad/s^2"), ("dw_z", "rad/s^2")),
