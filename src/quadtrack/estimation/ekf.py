@@ -271,7 +271,7 @@ def nav_init(nav, meas, cfg):
         nav[N_COV + NX * i + i] = s * s
 
 
-@kernel(inline=True)
+@kernel
 def nav_predict(nav, meas, cfg, g, dt):
     """Propagation over one period with the IMU's sample (Solà (260), global error)."""
     ax = meas[12] - nav[N_BA]
@@ -357,7 +357,7 @@ def nav_predict(nav, meas, cfg, g, dt):
         P[NX * (12 + i) + 12 + i] += cfg[NV_WG + i] * cfg[NV_WG + i] * dt
 
 
-@kernel(inline=True)
+@kernel
 def _fuse(nav, j, residual, var, late, gate):
     """One scalar measurement of error coordinate ``j`` (``H = e_j``) with noise variance
     ``var``, taken ``late``'s worth of process noise ago: the Kalman update of ``dx`` and ``P``
@@ -423,7 +423,7 @@ def _delay(k, sc, g):
     return lat
 
 
-@kernel(inline=True)
+@kernel
 def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
     """Fuse the measurements taken at this instant (each against the estimate of the time it
     was taken when ``latency = "compensate"``), then inject the error state and reset it.
@@ -505,7 +505,7 @@ def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
         dx[i] = 0.0
 
 
-@kernel(inline=True)
+@kernel
 def nav_step(k, nav, meas, ss, sc, cfg, ring, g, dt):
     """The filter at instant ``k``: started from the measurements at ``k = 0``, else propagated
     over the last period and corrected; its estimate kept in the history ring's row
