@@ -71,6 +71,7 @@ import numpy as np
 
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
+from quadtrack._math import quat_from_euler_zyx, quat_mul
 from quadtrack.control.procedure import ATTITUDE_POLES, POSITION_POLES, integral_gain
 from quadtrack.control.setpoints import desired_axes, limit_thrust_priority
 from quadtrack.control.spec import IMU_F, IMU_U, IO_ATT, IO_U, ControllerSpec
@@ -235,22 +236,6 @@ class PIDGains:
 
 
 @kernel(inline=True)
-def _quat_zyx(phi, theta, psi):
-    """Quaternion (w, x, y, z) of ZYX Euler angles."""
-    cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
-    ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
-    cp, sp = math.cos(0.5 * psi), math.sin(0.5 * psi)
-    return (cf * ct * cp + sf * st * sp, sf * ct * cp - cf * st * sp,
-            cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp)
-
-
-@kernel(inline=True)
-def _qmul(a0, a1, a2, a3, b0, b1, b2, b3):
-    return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3, a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1, a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
-
-
-@kernel(inline=True)
 def _q_from_two_vectors(u0, u1, u2, w0, w1, w2):
     """Shortest rotation taking unit vector u to unit vector w (as a quaternion)."""
     c0 = u1 * w2 - u2 * w1
@@ -267,15 +252,16 @@ def _q_from_two_vectors(u0, u1, u2, w0, w1, w2):
 
 
 @kernel(inline=True)
-def hover_thrust_update(y, rates, imu, cs, m, dt, aux):
+def hover_thrust_update(q0, q1, q2, q3, rates, imu, cs, m, dt, aux):
     """One step of the hover-thrust estimator into ``aux[A_HTE:A_HTE+2]`` (the commit keeps
-    it); returns ``beta`` (the model's mass over the estimated one)."""
+    it) at the measured attitude ``q``; returns ``beta`` (the model's mass over the estimated
+    one)."""
     beta = 1.0 + cs[CS_HTE]
     p = HTE_P0 + cs[CS_HTE + 1] + HTE_Q * dt
-    # the vertical specific force and thrust (body z in the world: R e3 of the attitude y)
-    sf, cf = math.sin(y[3]), math.cos(y[3])
-    st, ct = math.sin(y[4]), math.cos(y[4])
-    r20, r21, r22 = -st, sf * ct, cf * ct
+    # the vertical specific force and thrust: the third row of R(q)
+    r20 = 2.0 * (q1 * q3 - q0 * q2)
+    r21 = 2.0 * (q2 * q3 + q0 * q1)
+    r22 = 1.0 - 2.0 * (q1 * q1 + q2 * q2)
     sz = r20 * imu[IMU_F] + r21 * imu[IMU_F + 1] + r22 * imu[IMU_F + 2]
     h = imu[IMU_U] * r22 / m  # T_z / m
     vxy = math.sqrt(rates[0] * rates[0] + rates[1] * rates[1])
@@ -298,8 +284,9 @@ def pid_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux):
     ``io[IO_ATT:IO_ATT+3]`` and the errors the integrals need (``A_*``)."""
     g = cvp[V_G]
     m = cvp[V_MASS]
+    q0, q1, q2, q3 = quat_from_euler_zyx(y[3], y[4], y[5])  # the measured attitude
     if gp[P_HTE] != 0.0:
-        m = m / hover_thrust_update(y, rates, imu, cs, cvp[V_MASS], dt, aux)
+        m = m / hover_thrust_update(q0, q1, q2, q3, rates, imu, cs, cvp[V_MASS], dt, aux)
     else:
         aux[A_HTE] = cs[CS_HTE]
         aux[A_HTE + 1] = cs[CS_HTE + 1]
@@ -338,8 +325,7 @@ def pid_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux):
     io[IO_ATT + 1] = theta_d
     io[IO_ATT + 2] = yaw_d
     # attitude P (Brescianini et al. 2013): reduced attitude, then yaw with its weight
-    q0, q1, q2, q3 = _quat_zyx(y[3], y[4], y[5])
-    d0, d1, d2, d3 = _quat_zyx(phi_d, theta_d, yaw_d)
+    d0, d1, d2, d3 = quat_from_euler_zyx(phi_d, theta_d, yaw_d)
     # body z-axes of q and q_sp in the world frame
     e0 = 2.0 * (q1 * q3 + q0 * q2)
     e1 = 2.0 * (q2 * q3 - q0 * q1)
@@ -350,9 +336,9 @@ def pid_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux):
     r0, r1, r2, r3 = _q_from_two_vectors(e0, e1, e2, t0, t1, t2)
     nr = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
     r0, r1, r2, r3 = r0 / nr, r1 / nr, r2 / nr, r3 / nr
-    qr0, qr1, qr2, qr3 = _qmul(r0, r1, r2, r3, q0, q1, q2, q3)  # reduced setpoint
+    qr0, qr1, qr2, qr3 = quat_mul(r0, r1, r2, r3, q0, q1, q2, q3)  # reduced setpoint
     # q_mix = q_red^-1 q_sp: the yaw left once the z-axes agree; scale it by the weight
-    m0, _m1, _m2, m3 = _qmul(qr0, -qr1, -qr2, -qr3, d0, d1, d2, d3)
+    m0, _m1, _m2, m3 = quat_mul(qr0, -qr1, -qr2, -qr3, d0, d1, d2, d3)
     if m0 < 0.0:  # canonical form
         m0, m3 = -m0, -m3
     m0 = min(1.0, max(-1.0, m0))
@@ -360,9 +346,9 @@ def pid_compute(y, rates, ref, imu, cs, gp, cvp, umax, dt, io, aux):
     w = gp[P_YAW_W]
     ya = w * math.acos(m0)
     yb = w * math.asin(m3)
-    sp0, sp1, sp2, sp3 = _qmul(qr0, qr1, qr2, qr3, math.cos(ya), 0.0, 0.0, math.sin(yb))
+    sp0, sp1, sp2, sp3 = quat_mul(qr0, qr1, qr2, qr3, math.cos(ya), 0.0, 0.0, math.sin(yb))
     # error quaternion in the body frame: q_e = q^-1 q_sp; rate setpoint 2 K_a sign(w) vec
-    g0, g1, g2, g3 = _qmul(q0, -q1, -q2, -q3, sp0, sp1, sp2, sp3)
+    g0, g1, g2, g3 = quat_mul(q0, -q1, -q2, -q3, sp0, sp1, sp2, sp3)
     sgn = 1.0 if g0 >= 0.0 else -1.0
     w0, w1, w2 = body_rates_from_euler_rates(y[3], y[4], rates[3], rates[4], rates[5])
     ws = (2.0 * gp[P_KA] * sgn * g1, 2.0 * gp[P_KA + 1] * sgn * g2,

@@ -17,17 +17,28 @@ VERTICAL_MIN_COS = 0.5
 
 
 @kernel(inline=True)
-def limit_thrust_vector(a0, a1, a2, g, tilt_tan, tmax):
-    """``F/m = a + g e3`` with its tilt at most ``atan(tilt_tan)`` (vertical part kept, the
-    horizontal shortened, never downward) and its norm at most ``tmax``; returns
-    ``(s0, s1, s2, |s|)``."""
+def limit_tilt(a0, a1, a2, g, tilt_tan):
+    """``F/m = a + g e3`` with its tilt at most ``atan(tilt_tan)`` (PX4's
+    ``ControlMath::limitTilt``: the vertical part kept, never downward, the horizontal
+    shortened); returns ``(s0, s1, s2, |horizontal|, cut)``."""
     s0, s1, s2 = a0, a1, max(a2 + g, 0.0)
+    cut = a2 + g < 0.0
     h = math.sqrt(s0 * s0 + s1 * s1)
     lim = tilt_tan * s2
     if h > lim:
         k = lim / h if h > 0.0 else 0.0
         s0 *= k
         s1 *= k
+        h = lim
+        cut = True
+    return s0, s1, s2, h, cut
+
+
+@kernel(inline=True)
+def limit_thrust_vector(a0, a1, a2, g, tilt_tan, tmax):
+    """``F/m = a + g e3`` within its tilt (:func:`limit_tilt`) and its norm at most ``tmax``;
+    returns ``(s0, s1, s2, |s|)``."""
+    s0, s1, s2, _h, _cut = limit_tilt(a0, a1, a2, g, tilt_tan)
     n = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
     if n > tmax:
         k = tmax / n
@@ -46,16 +57,7 @@ def limit_thrust_priority(a0, a1, a2, g, tilt_tan, tmax, margin):
     part keeps priority up to what leaves ``min(|horizontal|, margin tmax)`` for the
     horizontal, which then gets what remains; returns ``(s0, s1, s2, |s|, cut)``, ``cut``
     whether a limit shortened it."""
-    s0, s1, s2 = a0, a1, max(a2 + g, 0.0)
-    cut = a2 + g < 0.0
-    h = math.sqrt(s0 * s0 + s1 * s1)
-    lim = tilt_tan * s2
-    if h > lim:
-        k = lim / h if h > 0.0 else 0.0
-        s0 *= k
-        s1 *= k
-        h = lim
-        cut = True
+    s0, s1, s2, h, cut = limit_tilt(a0, a1, a2, g, tilt_tan)
     kept = min(h, margin * tmax)
     zmax = math.sqrt(max(tmax * tmax - kept * kept, 0.0))
     if s2 > zmax:

@@ -53,6 +53,7 @@ import numpy as np
 
 from quadtrack import _validate as v
 from quadtrack._jit import kernel
+from quadtrack._math import quat_from_euler_zyx, quat_mul
 from quadtrack.errors import InputError
 from quadtrack.plant.rigid_body import euler_from_quaternion_into, euler_rates_into
 from quadtrack.sensors.model import (
@@ -212,31 +213,12 @@ class EstimationSettings:
 
 
 @kernel(inline=True)
-def _quat_mul(a0, a1, a2, a3, b0, b1, b2, b3):
-    """The Hamilton product ``a (x) b``."""
-    return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
-
-
-@kernel(inline=True)
 def _quat_exp(h0, h1, h2):
     """``Exp(h)`` of a small rotation vector (|h| << 1: to fourth order, then normalised by the
     caller)."""
     h2n = h0 * h0 + h1 * h1 + h2 * h2
     s = 0.5 - h2n / 48.0
     return 1.0 - h2n / 8.0, s * h0, s * h1, s * h2
-
-
-@kernel(inline=True)
-def _quat_from_euler(phi, theta, psi):
-    """The ZYX rotation ``(phi, theta, psi)`` as a quaternion."""
-    cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
-    ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
-    cp, sp = math.cos(0.5 * psi), math.sin(0.5 * psi)
-    return (cp * ct * cf + sp * st * sf, cp * ct * sf - sp * st * cf,
-            cp * st * cf + sp * ct * sf, sp * ct * cf - cp * st * sf)
 
 
 @kernel(inline=True)
@@ -259,7 +241,7 @@ def nav_init(nav, meas, cfg):
         nav[N_CP + i] = 0.0
         nav[N_CV + i] = 0.0
         nav[N_CT + i] = 0.0
-    q0, q1, q2, q3 = _quat_from_euler(meas[3], meas[4], meas[5])
+    q0, q1, q2, q3 = quat_from_euler_zyx(meas[3], meas[4], meas[5])
     _store_quat(nav, N_Q, q0, q1, q2, q3)
     for i in range(NX * NX):
         nav[N_COV + i] = 0.0
@@ -300,7 +282,7 @@ def nav_predict(nav, meas, cfg, g, dt):
     nav[N_V + 2] += acc2 * dt
     d0, d1, d2, d3 = _quat_exp((meas[9] - nav[N_BG]) * dt, (meas[10] - nav[N_BG + 1]) * dt,
                                (meas[11] - nav[N_BG + 2]) * dt)
-    p0, p1, p2, p3 = _quat_mul(q0, q1, q2, q3, d0, d1, d2, d3)
+    p0, p1, p2, p3 = quat_mul(q0, q1, q2, q3, d0, d1, d2, d3)
     _store_quat(nav, N_Q, p0, p1, p2, p3)
     P = nav[N_COV:N_COV + NX * NX]
     A = nav[N_TMP:N_TMP + NX * NX]
@@ -472,7 +454,7 @@ def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
             e0, e1, e2, e3 = _quat_exp(nav[N_CT] - ring[row, R_CT],
                                        nav[N_CT + 1] - ring[row, R_CT + 1],
                                        nav[N_CT + 2] - ring[row, R_CT + 2])
-            s0, s1, s2, s3 = _quat_mul(e0, e1, e2, e3, ring[row, R_Q], ring[row, R_Q + 1],
+            s0, s1, s2, s3 = quat_mul(e0, e1, e2, e3, ring[row, R_Q], ring[row, R_Q + 1],
                                        ring[row, R_Q + 2], ring[row, R_Q + 3])
         heading = cfg[NV_HEADING] != 0.0
         phi, theta = meas[3], meas[4]
@@ -480,8 +462,8 @@ def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
             r31 = 2.0 * (s1 * s3 - s0 * s2)
             phi = math.atan2(2.0 * (s2 * s3 + s0 * s1), 1.0 - 2.0 * (s1 * s1 + s2 * s2))
             theta = -math.asin(min(1.0, max(-1.0, r31)))
-        m0, m1, m2, m3 = _quat_from_euler(phi, theta, meas[5])
-        e0, e1, e2, e3 = _quat_mul(m0, m1, m2, m3, s0, -s1, -s2, -s3)  # q_m (x) q^-1
+        m0, m1, m2, m3 = quat_from_euler_zyx(phi, theta, meas[5])
+        e0, e1, e2, e3 = quat_mul(m0, m1, m2, m3, s0, -s1, -s2, -s3)  # q_m (x) q^-1
         sgn = 2.0 if e0 >= 0.0 else -2.0
         vrp = 0.5 * (cfg[NV_R + 3] ** 2 + cfg[NV_R + 4] ** 2)
         if not heading:
@@ -498,7 +480,7 @@ def nav_correct(k, nav, meas, ss, sc, cfg, ring, dt):
         nav[N_CV + i] += dx[3 + i]
         nav[N_CT + i] += dx[6 + i]
     e0, e1, e2, e3 = _quat_exp(dx[6], dx[7], dx[8])
-    q0, q1, q2, q3 = _quat_mul(e0, e1, e2, e3, nav[N_Q], nav[N_Q + 1], nav[N_Q + 2],
+    q0, q1, q2, q3 = quat_mul(e0, e1, e2, e3, nav[N_Q], nav[N_Q + 1], nav[N_Q + 2],
                                nav[N_Q + 3])
     _store_quat(nav, N_Q, q0, q1, q2, q3)
     for i in range(NX):
